@@ -1,0 +1,3 @@
+from forkpilot.cli import main
+
+main()

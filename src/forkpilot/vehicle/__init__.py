@@ -1,0 +1,1 @@
+"""The truck: vehicle spec, tricycle kinematics, traction limits and dead reckoning (paper §3)."""

@@ -26,7 +26,8 @@ TOPICS: dict[str, Topic] = {
         # vehicle
         Topic("vehicle/wheel_state", s.WheelState, 100.0),
         Topic("vehicle/odometry", s.Odometry, 100.0),
-        Topic("vehicle/actuator_command", s.ActuatorCommand, 50.0),
+        Topic("vehicle/actuator_command", s.ActuatorCommand, 50.0),  # central unit -> motor control
+        Topic("vehicle/drive_command", s.ActuatorCommand, 100.0),  # motor control -> drives (after limits)
         # perception
         Topic("vision/verge", s.VergeEstimate, 10.0),
         Topic("vision/proposal", s.CommandProposal, 10.0),

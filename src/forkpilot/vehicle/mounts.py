@@ -70,3 +70,14 @@ def pixel_to_ground(mount: CameraMount, uv: np.ndarray) -> np.ndarray:
 def horizon_row(mount: CameraMount) -> float:
     """Image row of the horizon for zero yaw/roll: v = cy - fy·tan(pitch)."""
     return mount.cy - mount.fy * np.tan(mount.pitch_rad)
+
+
+def laser_plane_truck(laser) -> tuple[np.ndarray, float]:
+    """The laser plane in the truck frame as (unit normal n, offset d) with n·X + d = 0.
+
+    The emitter fans its beam in the plane that holds the truck's lateral axis y and the forward
+    direction tilted down by ``pitch_rad``: f = (cos p, 0, −sin p), so n = (sin p, 0, cos p)."""
+    p = laser.pitch_rad
+    n = np.array([np.sin(p), 0.0, np.cos(p)])
+    origin = np.array([laser.x_m, laser.y_m, laser.z_m])
+    return n, float(-n @ origin)

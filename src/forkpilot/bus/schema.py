@@ -20,6 +20,8 @@ import numpy as np
 #: bump when any message changes incompatibly; decoders refuse other versions
 SCHEMA_VERSION = 1
 
+_NUMERIC_KINDS = frozenset("biufc")
+
 
 class Array(msgspec.Struct, frozen=True):
     """An n-dimensional numeric array: dtype string (numpy, e.g. ``"<f4"``), shape, C-order bytes."""
@@ -27,6 +29,22 @@ class Array(msgspec.Struct, frozen=True):
     dtype: str
     shape: tuple[int, ...]
     data: bytes
+
+    def __post_init__(self) -> None:
+        # runs on construction and on decode: a corrupt payload is refused here, not deep in a node
+        if any(d < 0 for d in self.shape):
+            raise ValueError(f"array shape {self.shape} has a negative dimension")
+        try:
+            dt = np.dtype(self.dtype)
+        except TypeError:
+            raise ValueError(f"array dtype {self.dtype!r} is not a numpy dtype") from None
+        if dt.kind not in _NUMERIC_KINDS or dt.hasobject:
+            raise ValueError(f"array dtype {self.dtype!r} is not numeric")
+        n = 1
+        for d in self.shape:
+            n *= d
+        if n * dt.itemsize != len(self.data):
+            raise ValueError(f"array of shape {self.shape} and dtype {self.dtype} needs {n * dt.itemsize} bytes, got {len(self.data)}")
 
     @classmethod
     def from_numpy(cls, a: np.ndarray) -> "Array":

@@ -151,4 +151,7 @@ def register(root: typer.Typer) -> None:
                 r.goal or "-",
                 {True: "yes", False: "NO", None: "-"}[r.goal_met],
             )
-        Console().print(table)
+        console = Console()
+        if not console.is_terminal:
+            console = Console(width=200)
+        console.print(table)

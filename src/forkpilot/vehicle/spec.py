@@ -169,16 +169,40 @@ class VehicleSpec(BaseModel):
         return 2.0 * math.pi / (1 << self.steering.encoder_bits)
 
 
+def _field_bounds(model: type[BaseModel], loc: tuple) -> str:
+    """The allowed range of the field at ``loc`` as text ("> 0.1 and <= 10.0"), from its metadata."""
+    import typing
+
+    import annotated_types as at
+
+    cls, info = model, None
+    for part in loc:
+        if isinstance(part, int) or cls is None:
+            continue
+        info = cls.model_fields.get(str(part))
+        if info is None:
+            return ""
+        ann = info.annotation
+        cls = None
+        for cand in (ann, *typing.get_args(ann)):
+            if isinstance(cand, type) and issubclass(cand, BaseModel):
+                cls = cand
+    if info is None:
+        return ""
+    parts = []
+    for m in info.metadata:
+        for typ, attr, sym in ((at.Gt, "gt", ">"), (at.Ge, "ge", ">="), (at.Lt, "lt", "<"), (at.Le, "le", "<=")):
+            if isinstance(m, typ):
+                parts.append(f"{sym} {getattr(m, attr)}")
+    return " and ".join(parts)
+
+
 def _format_error(exc: ValidationError, source: str) -> str:
     err = exc.errors()[0]
     key = ".".join(str(p) for p in err["loc"]) or "(top level)"
     msg = err["msg"]
-    ctx = err.get("ctx") or {}
-    bounds = []
-    for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
-        if k in ctx:
-            bounds.append(f"{sym} {ctx[k]}")
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
+    bounds = _field_bounds(VehicleSpec, tuple(err["loc"]))
+    allowed = f" (allowed: {bounds})" if bounds else ""
     got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
     more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
     return f"{source}: {key}: {msg}{allowed}{got}{more}"

@@ -1,0 +1,23 @@
+# Parameters of the deploy room: hardware drivers, health, fault scenarios, launcher.
+# Loaded and validated by forkpilot.deploy.config (errors name the key and its allowed range).
+camera:
+  period_s: 0.1                 # 10 Hz, the rate of sensors/camera in the registry
+  max_consecutive_failures: 5   # read failures in a row before the driver reports "fault"
+canopen:
+  master_node_id: 1             # the CANopen master (this node) produces heartbeats with this id
+  traction_node_id: 2           # CiA 402 drive of the front drive wheel (profile velocity mode)
+  steering_node_id: 3           # CiA 402 drive of the steering (cyclic synchronous position mode)
+  sync_period_s: 0.01           # SYNC every 10 ms: the paper's dead-reckoning period
+  heartbeat_period_s: 0.1       # master heartbeat producer time
+  heartbeat_timeout_s: 0.35     # a drive silent this long is lost (3.5 x its 100 ms producer time)
+  tpdo_timeout_s: 0.05          # actual values older than this make wheel_state invalid (5 SYNC periods)
+  command_timeout_s: 0.05       # a drive_command older than this brakes the truck (5 of its 10 ms periods)
+  nmt_retry_s: 0.5              # resend NMT start to a drive not yet operational
+  steer_rate_tolerance: 0.1     # relative slack on steering.max_rate_radps before a step is refused
+health:
+  stale_periods: 3              # a node silent for this many of its periods is stale (issue 9)
+  liveliness_prefix: "forkpilot/alive"
+launch:
+  max_restarts: 3               # per node, then the node is left down and the run is marked degraded
+  restart_backoff_s: 0.5        # wait before restarting a crashed node
+  startup_timeout_s: 20.0       # every node must declare its liveliness token within this time

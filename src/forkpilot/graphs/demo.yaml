@@ -1,0 +1,21 @@
+# The bus demo: a scripted driver, the truck (plant + encoders) and dead reckoning on the local bus.
+graph: demo
+vehicle: demo
+nodes:
+  - name: driver
+    class: forkpilot.bus.demo:ScriptedDriver
+    params:
+      period_s: 0.02
+      # [duration_s, speed_mps, steer_rad]: straight, left arc, straight, right arc, stop
+      segments: [[2.0, 1.0, 0.0], [4.0, 1.0, 0.3], [2.0, 1.0, 0.0], [3.0, 0.8, -0.4], [1.0, 0.0, 0.0]]
+    outputs: [vehicle/actuator_command]
+  - name: truck
+    class: forkpilot.bus.demo:TruckPlant
+    params: {command_topic: vehicle/actuator_command, period_s: 0.01}
+    inputs: {vehicle/actuator_command: latest}
+    outputs: [sensors/encoders, vehicle/wheel_state, sim/truth]
+  - name: dead_reckoning
+    class: forkpilot.bus.demo:DemoDeadReckoning
+    params: {period_s: 0.01}
+    inputs: {sensors/encoders: {mode: queue, min_rate_hz: 100}}
+    outputs: [vehicle/odometry]

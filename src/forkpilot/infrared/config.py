@@ -1,0 +1,133 @@
+"""Validated parameters of the infrared module: one YAML file (``infrared.yaml``, shipped in the
+package), one pydantic model. A bad value is refused with a :class:`~forkpilot.errors.ConfigError`
+naming the key and its allowed range."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from forkpilot.errors import ConfigError
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+class StripeConfig(BaseModel):
+    model_config = _STRICT
+    orientation: Literal["horizontal", "vertical"]
+    method: Literal["gauss", "cog", "steger"]
+    line_sigma_px: float = Field(gt=0.3, le=20.0)
+    along_sigma_px: float = Field(ge=0.0, le=20.0)
+    min_intensity: float = Field(ge=0.0, le=255.0)
+    min_response: float = Field(ge=0.0, le=1e4)
+    relative_response: float = Field(ge=0.0, lt=1.0)
+    max_width_px: int = Field(ge=1, le=200)
+    min_segment_px: int = Field(ge=1, le=1000)
+    window_px: int = Field(ge=1, le=30)
+
+
+class CalibrationConfig(BaseModel):
+    model_config = _STRICT
+    corner_window_px: int = Field(ge=2, le=30)
+    ransac_threshold_m: float = Field(gt=0.0, le=0.1)
+    ransac_iterations: int = Field(ge=10, le=100000)
+    ransac_seed: int = Field(ge=0)
+    min_points_per_pose: int = Field(ge=2, le=100000)
+    board_margin_squares: float = Field(ge=0.0, le=3.0)
+    max_plane_rms_m: float = Field(gt=0.0, le=1.0)
+    min_spread_ratio: float = Field(gt=0.0, lt=1.0)
+
+
+class VirtualSpaceConfig(BaseModel):
+    model_config = _STRICT
+    obstacle_height_m: float = Field(gt=0.0, le=2.0)
+    drop_depth_m: float = Field(gt=0.0, le=5.0)
+    median_window: int = Field(ge=1, le=51)
+    max_gap_m: float = Field(gt=0.0, le=5.0)
+    min_obstacle_points: int = Field(ge=1, le=1000)
+    merge_gap_m: float = Field(ge=0.0, le=10.0)
+    max_range_m: float = Field(gt=0.1, le=100.0)
+    safety_distance_m: float = Field(gt=0.0, le=50.0)
+    sector_deg: float = Field(gt=0.1, le=90.0)
+    footprint_pad_m: float = Field(ge=0.0, le=2.0)
+    max_hull_vertices: int = Field(ge=4, le=256)
+    arc_count: int = Field(ge=1, le=201)
+    max_curvature_1pm: float = Field(ge=0.0, le=10.0)
+    arc_step_m: float = Field(gt=0.005, le=2.0)
+    clearance_cap_m: float = Field(gt=0.0, le=10.0)
+    curvature_weight_m2: float = Field(ge=0.0, le=100.0)
+    min_clearance_m: float = Field(ge=0.0, le=5.0)
+
+
+class NodeConfig(BaseModel):
+    model_config = _STRICT
+    laser_mode: Literal["queue", "latest"]
+    period_s: float = Field(gt=0.0, le=10.0)
+    cruise_speed_mps: float = Field(gt=0.0, le=10.0)
+    slow_speed_mps: float = Field(ge=0.0, le=10.0)
+    expiry_s: float = Field(gt=0.0, le=60.0)
+    memory_s: float = Field(ge=0.0, le=600.0)
+
+
+class InfraredConfig(BaseModel):
+    model_config = _STRICT
+    stripe: StripeConfig
+    calibration: CalibrationConfig
+    virtual_space: VirtualSpaceConfig
+    node: NodeConfig
+
+
+def _format_error(exc: ValidationError, source: str) -> str:
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    ctx = err.get("ctx") or {}
+    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
+    if "expected" in ctx:
+        bounds.append(f"one of {ctx['expected']}")
+    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
+    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
+    return f"{source}: {key}: {err['msg']}{allowed}{got}"
+
+
+def config_from_dict(data: object, source: str = "infrared config") -> InfraredConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return InfraredConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, source)) from None
+
+
+def default_config_text() -> str:
+    return resources.files("forkpilot.infrared").joinpath("infrared.yaml").read_text()
+
+
+@lru_cache(maxsize=1)
+def default_config() -> InfraredConfig:
+    return config_from_dict(yaml.safe_load(default_config_text()), "infrared.yaml")
+
+
+def load_config(path: str | Path | None = None) -> InfraredConfig:
+    """Load and validate an infrared config YAML; ``None`` gives the shipped one."""
+    if path is None:
+        return default_config()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"infrared config {p} not found (copy the shipped infrared.yaml and edit it)")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return config_from_dict(data, str(p))
+
+
+def with_overrides(cfg: InfraredConfig, section: str, **values) -> InfraredConfig:
+    """A copy of ``cfg`` with some keys of one section replaced, validated like the file."""
+    data = cfg.model_dump()
+    data[section].update({k: v for k, v in values.items() if v is not None})
+    return config_from_dict(data, f"infrared config ({section} override)")

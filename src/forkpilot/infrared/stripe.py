@@ -1,0 +1,272 @@
+"""Laser-stripe extraction (paper §6.1): from an image of the infrared camera to one sub-pixel
+stripe point per column.
+
+The paper's steps, in order: keep the very bright laser points (after subtracting a laser-off
+frame when one is given), a "kernelling" that stresses horizontal or near-horizontal lines, a
+threshold, removal of everything that is not a narrow beam, and a stripe one pixel thick.
+
+Interpretation: the kernel is separable, a Gaussian along the line (``along_sigma_px``) times the
+negated second derivative of a Gaussian across it (``line_sigma_px``), with zero sum so uniform
+light and gentle gradients give no response and a line of the expected width gives its height in
+grey levels. The strongest ridge in each column is the candidate; it is kept when its ridge
+response passes an absolute and a relative threshold, its contrast over the local background
+passes ``min_intensity``, and its run above half its height is at most ``max_width_px`` wide
+("narrow beams"). Pieces of the stripe shorter than ``min_segment_px`` along the line are specks
+and dropped. A vertical stripe (``orientation="vertical"``) is the same problem transposed: one
+point per row.
+
+Sub-pixel centre, three estimators (see ``docs/infrared.md`` for which wins on synthetic stripes):
+
+- ``gauss``: the log-parabola through the peak and its two neighbours, exact for a Gaussian profile;
+- ``cog``: centre of gravity of the samples within ``window_px`` above the window's minimum;
+- ``steger``: the zero of the first derivative of the Gaussian-smoothed profile, -r'/r'' (Steger 1998),
+  evaluated at the peak pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from forkpilot.errors import InputError
+from forkpilot.infrared.config import StripeConfig
+
+ORIENTATIONS = ("horizontal", "vertical")
+METHODS = ("gauss", "cog", "steger")
+
+
+@dataclass(frozen=True)
+class Stripe:
+    """Stripe points of one image. ``along``: the column (horizontal stripe) or row (vertical) of
+    each point, integer; ``across``: its sub-pixel row (resp. column); ``peak``: contrast over the
+    local background [grey]. ``reason`` says why no point was found."""
+
+    along: np.ndarray
+    across: np.ndarray
+    peak: np.ndarray
+    orientation: str
+    shape: tuple[int, int]
+    reason: str | None = None
+
+    def __len__(self) -> int:
+        return int(self.along.size)
+
+    @property
+    def uv(self) -> np.ndarray:
+        """(N, 2) pixel coordinates [u = column, v = row], float64."""
+        a = self.along.astype(np.float64)
+        if self.orientation == "horizontal":
+            return np.stack([a, self.across], axis=1)
+        return np.stack([self.across, a], axis=1)
+
+
+def _empty(orientation: str, shape: tuple[int, int], reason: str) -> Stripe:
+    z = np.zeros(0)
+    return Stripe(np.zeros(0, dtype=np.int64), z, z, orientation, shape, reason)
+
+
+@lru_cache(maxsize=32)
+def _kernels(line_sigma: float, along_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """(kernel along the line, kernel across it), float32, the latter scaled so that a Gaussian
+    line of sigma ``line_sigma`` and height 1 responds with 1 at its centre."""
+    h = int(np.ceil(4.0 * line_sigma))
+    y = np.arange(-h, h + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (y / line_sigma) ** 2)
+    ridge = (1.0 - (y / line_sigma) ** 2) * g  # -G'' up to a constant
+    ridge -= ridge.mean()
+    profile = np.exp(-0.5 * (y / line_sigma) ** 2)
+    ridge /= float(ridge[::-1] @ profile)
+    if along_sigma > 0:
+        ha = int(np.ceil(3.0 * along_sigma))
+        x = np.arange(-ha, ha + 1, dtype=np.float64)
+        ga = np.exp(-0.5 * (x / along_sigma) ** 2)
+        ga /= ga.sum()
+    else:
+        ga = np.ones(1)
+    return ga.astype(np.float32), ridge.astype(np.float32)
+
+
+@lru_cache(maxsize=32)
+def _steger_kernels(sigma: float, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """First and second derivative of a unit Gaussian sampled at -half..half (correlation form:
+    value at offset k multiplies sample p + k)."""
+    y = np.arange(-half, half + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (y / sigma) ** 2)
+    g /= g.sum()
+    # derivative of the smoothed signal at p: sum_k s[p+k] * g'(-k)
+    d1 = (y / sigma**2) * g  # g'(-y) = y/σ² g(y)
+    d2 = (y**2 / sigma**4 - 1.0 / sigma**2) * g
+    return d1, d2
+
+
+def to_float_image(image: np.ndarray) -> np.ndarray:
+    a = np.asarray(image)
+    if a.ndim != 2:
+        raise InputError(f"stripe extraction needs a single-channel image, got shape {a.shape}")
+    if a.size == 0:
+        raise InputError("stripe extraction got an empty image")
+    return a.astype(np.float32, copy=False)
+
+
+def laser_intensity(image: np.ndarray, laser_off: np.ndarray | None = None, channel: str = "gray") -> np.ndarray:
+    """A single-channel float32 laser image: ``image`` minus ``laser_off`` (clipped at 0) when given,
+    reduced to one channel. ``channel``: ``gray`` (mean), ``red``/``green``/``blue`` (the colour's
+    excess over the mean of the other two, which keeps a coloured laser and drops white light).
+    Colour images are BGR (OpenCV order)."""
+    a = np.asarray(image).astype(np.float32)
+    if laser_off is not None:
+        off = np.asarray(laser_off).astype(np.float32)
+        if off.shape != a.shape:
+            raise InputError(f"laser-off frame has shape {off.shape}, the laser image {a.shape}")
+        a = np.maximum(a - off, 0.0)
+    if a.ndim == 2:
+        return a
+    if a.ndim != 3 or a.shape[2] not in (3, 4):
+        raise InputError(f"expected a grey or BGR image, got shape {a.shape}")
+    b, g, r = a[..., 0], a[..., 1], a[..., 2]
+    if channel == "gray":
+        return (b + g + r) / 3.0
+    if channel == "green":
+        return np.maximum(g - 0.5 * (r + b), 0.0)
+    if channel == "red":
+        return np.maximum(r - 0.5 * (g + b), 0.0)
+    if channel == "blue":
+        return np.maximum(b - 0.5 * (g + r), 0.0)
+    raise InputError(f"unknown laser channel {channel!r}; choose gray, red, green or blue")
+
+
+def extract_stripe(
+    image: np.ndarray,
+    cfg: StripeConfig,
+    laser_off: np.ndarray | None = None,
+    orientation: str | None = None,
+    method: str | None = None,
+) -> Stripe:
+    """Stripe points of a single-channel image (see the module docstring for the steps)."""
+    import cv2
+
+    orientation = orientation or cfg.orientation
+    method = method or cfg.method
+    if orientation not in ORIENTATIONS:
+        raise InputError(f"unknown stripe orientation {orientation!r}; choose {' or '.join(ORIENTATIONS)}")
+    if method not in METHODS:
+        raise InputError(f"unknown sub-pixel method {method!r}; choose {', '.join(METHODS)}")
+    img = to_float_image(image)
+    if laser_off is not None:
+        off = to_float_image(laser_off)
+        if off.shape != img.shape:
+            raise InputError(f"laser-off frame has shape {off.shape}, the laser image {img.shape}")
+        img = np.maximum(img - off, 0.0)
+    shape = (int(img.shape[0]), int(img.shape[1]))
+    # work on "lines" (one row per along-position, contiguous across it): every later pass is then
+    # a contiguous row pass, several times faster than strided column passes
+    lines = cv2.transpose(img) if orientation == "horizontal" else np.ascontiguousarray(img)
+    n_along, n_across = lines.shape
+    k_along, k_across = _kernels(cfg.line_sigma_px, cfg.along_sigma_px)
+    resp = cv2.sepFilter2D(lines, cv2.CV_32F, k_across, k_along, borderType=cv2.BORDER_REPLICATE)
+    ridx = np.argmax(resp, axis=1)
+    cols = np.arange(n_along)
+    rmax = resp[cols, ridx]
+    top = float(rmax.max())
+    if not np.isfinite(top) or top <= 0.0:
+        return _empty(orientation, shape, "no bright line in the image")
+    keep = rmax >= max(cfg.min_response, cfg.relative_response * top)
+    if not keep.any():
+        return _empty(orientation, shape, "no line passes the ridge threshold")
+    cols = cols[keep]
+    ridx = ridx[keep]
+
+    # window of samples across the line around each candidate: (n, 2W + 1)
+    w = cfg.max_width_px + 2
+    offs = np.arange(-w, w + 1)
+    rows = np.clip(ridx[:, None] + offs[None, :], 0, n_across - 1)
+    win = lines.ravel()[cols[:, None] * n_across + rows]
+    # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
+    centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1
+    idx = np.arange(len(cols))
+    peak_val = win[idx, centre]
+    floor = win.min(axis=1)
+    contrast = peak_val - floor
+    half = floor + 0.5 * contrast
+    above = win > half[:, None]
+    # run containing the centre: count consecutive 'above' samples on each side
+    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
+    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
+    width = 1 + left + right
+    touches = (centre - left <= 0) | (centre + right >= 2 * w)
+    ok = (contrast >= cfg.min_intensity) & (width <= cfg.max_width_px) & ~touches
+    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
+    if not ok.any():
+        return _empty(orientation, shape, "no narrow bright beam (everything bright is too wide or too faint)")
+    cols, ridx, win, centre, contrast, floor = cols[ok], ridx[ok], win[ok], centre[ok], contrast[ok], floor[ok]
+    idx = np.arange(len(cols))
+    p = ridx + centre - w  # integer row of the peak
+
+    if method == "gauss":
+        lo = np.maximum(win[idx, centre - 1] - floor, 0.0) + 1e-3
+        mid = np.maximum(win[idx, centre] - floor, 0.0) + 1e-3
+        hi = np.maximum(win[idx, centre + 1] - floor, 0.0) + 1e-3
+        ll, lm, lh = np.log(lo), np.log(mid), np.log(hi)
+        den = ll - 2.0 * lm + lh
+        with np.errstate(divide="ignore", invalid="ignore"):
+            delta = np.where(den < 0, 0.5 * (ll - lh) / den, 0.0)
+    elif method == "cog":
+        k = cfg.window_px
+        sub_offs = np.arange(-k, k + 1)
+        pos = np.clip(centre[:, None] + sub_offs[None, :], 0, 2 * w)
+        vals = np.take_along_axis(win, pos, axis=1)
+        wts = np.maximum(vals - vals.min(axis=1, keepdims=True), 0.0)
+        tot = wts.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            delta = np.where(tot > 0, (wts * (pos - centre[:, None])).sum(axis=1) / tot, 0.0)
+    else:
+        k = min(w, int(np.ceil(3.0 * cfg.line_sigma_px)))
+        d1, d2 = _steger_kernels(cfg.line_sigma_px, k)
+        pos = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], 0, 2 * w)
+        vals = np.take_along_axis(win, pos, axis=1).astype(np.float64)
+        r1 = vals @ d1
+        r2 = vals @ d2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            delta = np.where(r2 < 0, -r1 / r2, 0.0)
+    delta = np.clip(np.nan_to_num(delta), -1.0, 1.0)
+    across = p.astype(np.float64) + delta
+
+    keep = _long_segments(cols, across, cfg.min_segment_px)
+    if not keep.any():
+        return _empty(orientation, shape, "only specks shorter than min_segment_px")
+    return Stripe(cols[keep].astype(np.int64), across[keep], contrast[keep].astype(np.float64), orientation, shape)
+
+
+def _shift_take(above: np.ndarray, centre: np.ndarray, step: int, w: int) -> np.ndarray:
+    """Samples of ``above`` at centre + step·1 .. centre + step·2W per row (False past the ends)."""
+    k = np.arange(1, 2 * w + 1)
+    pos = centre[:, None] + step * k[None, :]
+    inside = (pos >= 0) & (pos <= 2 * w)
+    vals = np.take_along_axis(above, np.clip(pos, 0, 2 * w), axis=1)
+    return vals & inside
+
+
+def _long_segments(along: np.ndarray, across: np.ndarray, min_len: int) -> np.ndarray:
+    """Mask of points belonging to runs of consecutive ``along`` indices whose ``across`` moves by at
+    most 2 px per step, that are at least ``min_len`` long."""
+    if along.size == 0:
+        return np.zeros(0, dtype=bool)
+    brk = np.ones(along.size, dtype=bool)
+    brk[1:] = (np.diff(along) > 2) | (np.abs(np.diff(across)) > 2.0)
+    seg = np.cumsum(brk) - 1
+    first = np.flatnonzero(brk)
+    last = np.append(first[1:], along.size) - 1
+    span = along[last] - along[first] + 1
+    return span[seg] >= min_len
+
+
+def argmax_baseline(image: np.ndarray, min_intensity: float) -> tuple[np.ndarray, np.ndarray]:
+    """The naive extractor the bench compares against: the brightest row of each column
+    (integer), kept where it reaches ``min_intensity``. Returns (columns, rows)."""
+    img = np.asarray(image)
+    rows = np.argmax(img, axis=0)
+    cols = np.arange(img.shape[1])
+    keep = img[rows, cols] >= min_intensity
+    return cols[keep], rows[keep].astype(np.float64)

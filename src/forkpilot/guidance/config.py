@@ -1,0 +1,168 @@
+"""The guidance room's parameters: one YAML file (``guidance.yaml``), validated here.
+
+A bad value is refused with a :class:`~forkpilot.errors.ConfigError` naming the key and the allowed
+range; there are no hidden defaults in code (every field is required in the file).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from forkpilot.errors import ConfigError
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+class CentralConfig(BaseModel):
+    model_config = _STRICT
+    period_s: float = Field(gt=0.0, le=1.0)
+    proposal_topics: tuple[str, ...] = Field(min_length=1)
+    safety_timeout_s: float = Field(gt=0.0, le=5.0)
+    odometry_timeout_s: float = Field(gt=0.0, le=5.0)
+    proposal_max_age_s: float = Field(gt=0.0, le=10.0)
+    stop_decel_mps2: float = Field(gt=0.0, le=15.0)
+    estop_decel_mps2: float = Field(gt=0.0, le=15.0)
+    steer_align_rad: float = Field(gt=0.0, le=math.pi / 2)
+
+
+class SafetyConfig(BaseModel):
+    model_config = _STRICT
+    period_s: float = Field(gt=0.0, le=1.0)
+    required_inputs: tuple[str, ...]
+    watchdog_timeout_s: dict[str, float]
+    corridor_margin_m: float = Field(ge=0.0, le=2.0)
+    slow_speed_mps: float = Field(ge=0.0, le=5.0)
+    estop_margin_m: float = Field(ge=0.0, le=2.0)
+    clear_hold_s: float = Field(ge=0.0, le=30.0)
+    min_field_m: float = Field(ge=0.0, le=5.0)
+    sonar_arc_samples: int = Field(ge=1, le=101)
+
+    @model_validator(mode="after")
+    def _timeouts(self) -> "SafetyConfig":
+        allowed = {"vehicle/odometry", "sonar/echoes", "ir/obstacles"}
+        for topic in self.required_inputs:
+            if topic not in allowed:
+                raise ValueError(f"safety.required_inputs: {topic!r} is not a safety input (allowed: {sorted(allowed)})")
+            if topic not in self.watchdog_timeout_s:
+                raise ValueError(f"safety.watchdog_timeout_s: missing a timeout for required input {topic!r}")
+        for topic, timeout in self.watchdog_timeout_s.items():
+            if not (0.0 < timeout <= 5.0):
+                raise ValueError(f"safety.watchdog_timeout_s.{topic}: {timeout} out of range (allowed: > 0 and <= 5)")
+        return self
+
+
+class PathConfig(BaseModel):
+    model_config = _STRICT
+    period_s: float = Field(gt=0.0, le=1.0)
+    verge_side: Literal["right", "left"]
+    verge_offset_m: float = Field(ge=0.0, le=10.0)
+    min_confidence: float = Field(ge=0.0, le=1.0)
+    memory_s: float = Field(gt=0.0, le=60.0)
+    half_life_s: float = Field(gt=0.0, le=60.0)
+    fit_back_m: float = Field(ge=0.0, le=20.0)
+    fit_ahead_m: float = Field(gt=0.0, le=50.0)
+    curvature_prior: float = Field(ge=0.0, le=1e6)
+    horizon_m: float = Field(gt=0.5, le=50.0)
+    spacing_m: float = Field(gt=0.01, le=2.0)
+    min_path_m: float = Field(ge=0.0, le=20.0)
+    extrapolate_m: float = Field(ge=0.0, le=20.0)
+    cruise_speed_mps: float = Field(gt=0.0, le=10.0)
+    lateral_accel_mps2: float = Field(gt=0.0, le=10.0)
+    decel_mps2: float = Field(gt=0.0, le=10.0)
+    clearance_m: float = Field(ge=0.0, le=5.0)
+    max_shift_left_m: float = Field(ge=0.0, le=10.0)
+    max_shift_right_m: float = Field(ge=0.0, le=10.0)
+    shift_step_m: float = Field(gt=0.0, le=2.0)
+    ramp_m: float = Field(gt=0.1, le=50.0)
+    obstacle_memory_s: float = Field(ge=0.0, le=120.0)
+    obstacle_forget_behind_m: float = Field(ge=0.0, le=20.0)
+    grid_occupied_cv: float = Field(gt=-1.0, lt=1.0)
+    grid_radius_m: float = Field(gt=0.0, le=50.0)
+    slow_band_m: float = Field(ge=0.0, le=10.0)
+    slow_factor_min: float = Field(ge=0.0, le=1.0)
+
+    @model_validator(mode="after")
+    def _order(self) -> "PathConfig":
+        if self.min_path_m >= self.horizon_m:
+            raise ValueError(f"path.min_path_m = {self.min_path_m} must be < path.horizon_m = {self.horizon_m}")
+        return self
+
+
+class TrackingConfig(BaseModel):
+    model_config = _STRICT
+    period_s: float = Field(gt=0.0, le=1.0)
+    method: Literal["pure_pursuit", "stanley"]
+    lookahead_min_m: float = Field(gt=0.05, le=20.0)
+    lookahead_gain_s: float = Field(ge=0.0, le=10.0)
+    stanley_gain: float = Field(gt=0.0, le=50.0)
+    stanley_soft_mps: float = Field(gt=0.0, le=10.0)
+    proposal_lifetime_s: float = Field(gt=0.0, le=10.0)
+    path_timeout_s: float = Field(gt=0.0, le=10.0)
+    min_speed_mps: float = Field(ge=0.0, le=2.0)
+
+
+class GuidanceConfig(BaseModel):
+    model_config = _STRICT
+    central: CentralConfig
+    safety: SafetyConfig
+    path: PathConfig
+    tracking: TrackingConfig
+
+
+def _format_error(exc: ValidationError, source: str) -> str:
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    ctx = err.get("ctx") or {}
+    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
+    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
+    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
+    return f"{source}: {key}: {err['msg']}{allowed}{got}"
+
+
+def config_from_dict(data: object, source: str = "guidance config") -> GuidanceConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return GuidanceConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, source)) from None
+
+
+def default_config_text() -> str:
+    return resources.files("forkpilot.guidance").joinpath("guidance.yaml").read_text()
+
+
+@lru_cache(maxsize=1)
+def default_config() -> GuidanceConfig:
+    return config_from_dict(yaml.safe_load(default_config_text()), "guidance.yaml")
+
+
+def load_config(path: str | Path | None = None) -> GuidanceConfig:
+    """Load and validate a guidance YAML file; ``None`` gives the shipped defaults."""
+    if path is None:
+        return default_config()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"guidance config {p} not found (start from the shipped guidance.yaml)")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return config_from_dict(data, str(p))
+
+
+def with_overrides(cfg: GuidanceConfig, **sections: dict) -> GuidanceConfig:
+    """A copy of ``cfg`` with some fields of some sections replaced, validated again."""
+    data = cfg.model_dump(mode="python")
+    for section, fields in sections.items():
+        if section not in data:
+            raise ConfigError(f"guidance config has no section {section!r} (sections: {', '.join(data)})")
+        data[section].update(fields)
+    return config_from_dict(data, "guidance config (overridden)")

@@ -1,0 +1,62 @@
+# Parameters of the guidance room: central unit, safety, path generation and path tracking.
+# Every tunable lives here; forkpilot.guidance.config validates it and names the key of a bad value.
+central:
+  period_s: 0.02                # 50 Hz, the rate of vehicle/actuator_command
+  proposal_topics: [ir/proposal, sonar/proposal, vision/proposal, guidance/proposal]
+  safety_timeout_s: 0.1         # safety/demand older than this is stale -> stop
+  odometry_timeout_s: 0.1       # odometry older than this is stale -> stop
+  proposal_max_age_s: 0.5       # a proposal older than this is ignored even before its expiry
+  stop_decel_mps2: 1.5          # deceleration of a controlled stop (service braking)
+  estop_decel_mps2: 2.5         # deceleration of an emergency stop
+  steer_align_rad: 0.5236       # drive speed reduced while the wheel is this far from its command (π/6)
+safety:
+  period_s: 0.02
+  required_inputs: [vehicle/odometry, sonar/echoes, ir/obstacles]
+  watchdog_timeout_s:           # an input older than this (or invalid) stops the truck
+    vehicle/odometry: 0.1
+    sonar/echoes: 0.35
+    ir/obstacles: 0.35
+  corridor_margin_m: 0.15       # added to each side of the footprint for the protective field
+  slow_speed_mps: 0.3           # the speed cap inside the slow zone never drops below this
+  estop_margin_m: 0.05          # emergency field = emergency braking distance + reaction + this
+  clear_hold_s: 0.5             # a controlled stop resumes only after the field has been clear this long
+  min_field_m: 0.2              # the stop field never shrinks below this, even at rest
+  sonar_arc_samples: 7          # points along an echo's beam arc tested against the field
+path:
+  period_s: 0.1
+  verge_side: right             # which verge the vision node tracks (right: road lies to its left)
+  verge_offset_m: 1.5           # lateral distance from the verge to the truck's centre line
+  min_confidence: 0.2           # verge estimates below this confidence are ignored
+  memory_s: 6.0                 # world-frame verge points older than this are forgotten
+  half_life_s: 1.5              # weight of a verge point halves every half_life_s (smoothing over time)
+  fit_back_m: 3.0               # verge points up to this far behind P take part in the fit
+  fit_ahead_m: 12.0
+  curvature_prior: 1.0e-4       # ridge on the quadratic and cubic terms, x scaled by fit_ahead_m (sane fits on few points)
+  horizon_m: 8.0                # length of the published path ahead of P
+  spacing_m: 0.25
+  min_path_m: 1.0               # shorter valid path than this -> stop
+  extrapolate_m: 1.0            # the path may run this far beyond the farthest remembered verge point
+  cruise_speed_mps: 1.0
+  lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
+  decel_mps2: 0.8               # speed cap sqrt(2 a d) to the end of the path
+  clearance_m: 0.45             # wanted gap between the footprint's side and an obstacle
+  max_shift_left_m: 2.0         # how far the path may move off the road path, left of travel
+  max_shift_right_m: 0.8        #  ... and right (towards the verge for a right verge)
+  shift_step_m: 0.1
+  ramp_m: 3.0                   # length over which the path moves to a shifted line and back
+  obstacle_memory_s: 8.0        # world-frame obstacle points are kept this long
+  obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
+  grid_occupied_cv: 0.3         # sonar grid cells above this certainty are obstacles
+  grid_radius_m: 7.0            # only cells this close to P are considered
+  slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
+  slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
+tracking:
+  period_s: 0.05
+  method: pure_pursuit          # pure_pursuit | stanley (measured: see docs/guidance.md)
+  lookahead_min_m: 1.2
+  lookahead_gain_s: 0.6         # look-ahead = max(min, gain x speed)
+  stanley_gain: 1.5
+  stanley_soft_mps: 0.5
+  proposal_lifetime_s: 0.25     # expiry of guidance/proposal
+  path_timeout_s: 0.5           # a path older than this is stale -> stop proposal
+  min_speed_mps: 0.15           # below this a proposed speed is rounded to a stop

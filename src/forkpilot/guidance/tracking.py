@@ -1,0 +1,154 @@
+"""Path tracking for the front-wheel-drive tricycle: pure pursuit and Stanley, with the speed taken
+from the path's speed profile (which carries the curvature and obstacle-proximity caps).
+
+Pure pursuit works at P (the rear-axle midpoint, the point whose path the kinematics makes a
+circle): the target point lies one look-ahead ``L_d = max(L_min, k_v·v)`` along the path from P's
+projection, and the arc through P and the target, tangent to the heading, has curvature
+κ = 2·y_t / (x_t² + y_t²) with (x_t, y_t) the target in the truck frame.
+
+Stanley works at the front (drive-and-steer) wheel F = P + L·(cos θ, sin θ): the steering angle is
+φ = ψ_e − atan(k·e_F / (v + v_soft)), with ψ_e the path heading minus the truck heading at F's
+projection and e_F the signed (left positive) offset of F from the path; κ = tan φ / L. On the
+tricycle the front wheel's velocity points along φ, so this is Stanley's own geometry (Thrun et
+al. 2006, front-axle reference), not an approximation.
+
+Which one tracks better on the simulator is measured by ``forkpilot campaign --tracker`` and
+recorded in docs/guidance.md; the default is the winner (``tracking.method``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from forkpilot.bus import schema as s
+from forkpilot.bus.node import NodeCore
+from forkpilot.guidance.config import GuidanceConfig, TrackingConfig, default_config
+from forkpilot.guidance.geometry import polyline_lengths, project_on_polyline, truck_from_world, wrap_angle
+from forkpilot.vehicle.spec import VehicleSpec, default_spec
+
+
+def pure_pursuit_curvature(x_t: float, y_t: float) -> float:
+    """Curvature [1/m] of the arc from P (heading +x) through the truck-frame target (x_t, y_t)."""
+    d2 = x_t * x_t + y_t * y_t
+    if d2 < 1e-12:
+        return 0.0
+    return 2.0 * y_t / d2
+
+
+def stanley_steer(heading_error_rad: float, cross_track_front_m: float, speed_mps: float, gain: float, soft_mps: float) -> float:
+    """Stanley's steering law [rad]; cross-track positive when the front wheel is left of the path."""
+    return heading_error_rad - math.atan(gain * cross_track_front_m / (abs(speed_mps) + soft_mps))
+
+
+def point_along(xy: np.ndarray, s_cum: np.ndarray, s_query: float) -> tuple[float, float]:
+    """Point at arc length ``s_query`` of a polyline, extended straight past its last vertex."""
+    if s_query <= s_cum[-1] or len(xy) < 2:
+        return float(np.interp(s_query, s_cum, xy[:, 0])), float(np.interp(s_query, s_cum, xy[:, 1]))
+    d = xy[-1] - xy[-2]
+    n = math.hypot(*d) or 1.0
+    extra = s_query - s_cum[-1]
+    return float(xy[-1, 0] + d[0] / n * extra), float(xy[-1, 1] + d[1] / n * extra)
+
+
+@dataclass(frozen=True)
+class TrackCommand:
+    curvature_1pm: float
+    speed_mps: float
+    cross_track_m: float  # signed offset of P from the path, left positive
+    remaining_m: float  # path length left ahead of P's projection
+
+
+class PathTracker:
+    """Stateless tracker: (pose, speed, path) -> (curvature, speed)."""
+
+    def __init__(self, spec: VehicleSpec, cfg: TrackingConfig, method: str | None = None):
+        self.spec = spec
+        self.cfg = cfg
+        self.method = method or cfg.method
+        if self.method not in ("pure_pursuit", "stanley"):
+            from forkpilot.errors import ConfigError
+
+            raise ConfigError(f"tracking.method must be pure_pursuit or stanley, got {self.method!r}")
+
+    def command(self, pose: tuple[float, float, float], speed_mps: float, xy: np.ndarray, speeds: np.ndarray | None) -> TrackCommand:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy) < 2:
+            return TrackCommand(0.0, 0.0, 0.0, 0.0)
+        s_cum = polyline_lengths(xy)
+        s0, e_p, _, _ = project_on_polyline(xy, (pose[0], pose[1]))
+        remaining = float(s_cum[-1] - s0)
+        L = self.spec.geometry.wheelbase_m
+        if self.method == "pure_pursuit":
+            ld = max(self.cfg.lookahead_min_m, self.cfg.lookahead_gain_s * abs(speed_mps))
+            tx, ty = point_along(xy, s_cum, s0 + ld)
+            t = truck_from_world(pose, np.array([[tx, ty]]))[0]
+            kappa = pure_pursuit_curvature(float(t[0]), float(t[1]))
+        else:
+            fx = pose[0] + L * math.cos(pose[2])
+            fy = pose[1] + L * math.sin(pose[2])
+            _, e_f, heading, _ = project_on_polyline(xy, (fx, fy))
+            psi = float(wrap_angle(heading - pose[2]))
+            phi = stanley_steer(psi, e_f, speed_mps, self.cfg.stanley_gain, self.cfg.stanley_soft_mps)
+            phi = max(-self.spec.steering.max_angle_rad + 1e-3, min(self.spec.steering.max_angle_rad - 1e-3, phi))
+            kappa = math.tan(phi) / L
+        if speeds is not None and len(speeds) == len(xy):
+            v = float(np.interp(s0, s_cum, speeds))
+        else:
+            v = 0.0
+        if v < self.cfg.min_speed_mps:
+            v = 0.0
+        return TrackCommand(kappa, v, e_p, remaining)
+
+
+class PathTrackingNode(NodeCore):
+    """``guidance/path`` + odometry -> ``guidance/proposal`` (pre-eminence MISSION)."""
+
+    name = "path_tracking"
+
+    def __init__(self, spec: VehicleSpec | None = None, config: GuidanceConfig | None = None, method: str | None = None):
+        self.spec = spec or default_spec()
+        self.cfg = (config or default_config()).tracking
+        self.period_s = self.cfg.period_s
+        self.tracker = PathTracker(self.spec, self.cfg, method)
+        self.inputs = {"guidance/path": "latest", "vehicle/odometry": "latest"}
+        self.outputs = ("guidance/proposal",)
+
+    def update(self, t_ns, inputs):
+        return {"guidance/proposal": self._proposal(t_ns, inputs)}
+
+    def _invalid(self, t_ns: int, reason: str) -> s.CommandProposal:
+        return s.CommandProposal(
+            t_ns=t_ns, valid=False, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+            curvature_1pm=0.0, speed_mps=0.0, expiry_ns=t_ns, stop=True, reason=reason,
+        )
+
+    def _proposal(self, t_ns: int, inputs) -> s.CommandProposal:
+        path = inputs.get("guidance/path")
+        odom = inputs.get("vehicle/odometry")
+        if odom is None or not odom.valid:
+            return self._invalid(t_ns, "no valid odometry")
+        if path is None:
+            return self._invalid(t_ns, "no path yet")
+        if t_ns - path.t_ns > self.cfg.path_timeout_s * 1e9:
+            return self._invalid(t_ns, f"path stale ({(t_ns - path.t_ns) * 1e-6:.0f} ms)")
+        expiry = t_ns + int(self.cfg.proposal_lifetime_s * 1e9)
+        if not path.valid:
+            return self._invalid(t_ns, "path generation has no path")
+        if len(path.xs) < 2:
+            # a valid but empty path is path generation saying "no way through": a stop request
+            return s.CommandProposal(
+                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+                curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason="path generation: no free path",
+            )
+        xy = np.stack([np.asarray(path.xs), np.asarray(path.ys)], axis=1)
+        speeds = np.asarray(path.speeds_mps) if path.speeds_mps else None
+        pose = (odom.pose.x_m, odom.pose.y_m, odom.pose.theta_rad)
+        cmd = self.tracker.command(pose, odom.speed_mps, xy, speeds)
+        return s.CommandProposal(
+            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+            curvature_1pm=cmd.curvature_1pm, speed_mps=cmd.speed_mps, expiry_ns=expiry,
+            stop=cmd.speed_mps <= 0.0, reason="" if cmd.speed_mps > 0 else "end of path",
+        )

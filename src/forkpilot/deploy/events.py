@@ -9,6 +9,7 @@ import logging
 from dataclasses import dataclass, field
 
 _LOG = logging.getLogger("forkpilot.deploy")
+_LOG.addHandler(logging.NullHandler())  # a library logs; the application decides where to
 
 
 @dataclass(frozen=True)

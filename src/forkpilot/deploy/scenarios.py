@@ -1,0 +1,278 @@
+"""Named fault scenarios (``faults.yaml``), run on the local bus, with their expected reaction checked.
+
+A scenario names a graph, a duration, a list of faults (:mod:`forkpilot.deploy.faults`) and the
+reaction the truck must show. :func:`run_scenario` builds the graph's nodes, wraps every node that
+publishes a faulted topic in a :class:`~forkpilot.deploy.faults.FaultyNode` (the live publish shim),
+adds a :class:`~forkpilot.deploy.faults.ForgerNode` for forged traffic, runs the local bus on its
+simulated clock and records every message. :func:`evaluate` then checks the recorded log — the same
+function judges a recorded or replayed log, so "on logs" and "live" share one verdict.
+
+Interpretation of the issue's "the truck never moves on stale or forged commands": when commands are
+stale or forged the truck must come to a stop (speed <= ``stop_speed_mps``) within the scenario's
+``stop_within_s`` and stay stopped while the fault lasts; forged commands beyond the vehicle's limits
+must never be executed (the speed never exceeds ``drive.max_speed_mps``, the gate names the refusal).
+Forged commands *within* the limits cannot be told from real ones by their content: the locked-down
+bus (:mod:`forkpilot.deploy.acl`) keeps them off the wire instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from forkpilot.bus import schema as s
+from forkpilot.deploy.events import Event, EventLog
+from forkpilot.deploy.faults import FaultInjector, FaultyNode, Forge, ForgerNode, fault_from_dict
+from forkpilot.errors import ConfigError, InputError
+from forkpilot.vehicle.spec import VehicleSpec, default_spec
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+class Reaction(BaseModel):
+    model_config = _STRICT
+    topic: str
+    contains: str = Field(min_length=1)
+
+
+class Expect(BaseModel):
+    model_config = _STRICT
+    stop_within_s: float | None = Field(default=None, gt=0.0, le=60.0)
+    slow_within_s: float | None = Field(default=None, gt=0.0, le=60.0)
+    slow_speed_mps: float | None = Field(default=None, gt=0.0, le=10.0)
+    keep_moving_mps: float | None = Field(default=None, gt=0.0, le=10.0)
+    recover_within_s: float | None = Field(default=None, gt=0.0, le=60.0)
+    reaction: Reaction | None = None
+
+
+class ScenarioSpec(BaseModel):
+    model_config = _STRICT
+    description: str = Field(min_length=1)
+    graph: str = Field(min_length=1)
+    duration_s: float = Field(gt=0.0, le=3600.0)
+    faults: tuple[dict[str, Any], ...] = Field(min_length=1)
+    expect: Expect
+
+
+class Thresholds(BaseModel):
+    model_config = _STRICT
+    stop_speed_mps: float = Field(gt=0.0, le=1.0)
+    recover_fraction: float = Field(gt=0.0, le=1.0)
+
+
+class ScenarioFile(BaseModel):
+    model_config = _STRICT
+    thresholds: Thresholds
+    scenarios: dict[str, ScenarioSpec]
+
+
+@lru_cache(maxsize=1)
+def scenario_file() -> ScenarioFile:
+    text = resources.files("forkpilot.deploy").joinpath("faults.yaml").read_text()
+    try:
+        sf = ScenarioFile.model_validate(yaml.safe_load(text))
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ConfigError(f"faults.yaml: {'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
+    for name, sc in sf.scenarios.items():
+        for f in sc.faults:
+            try:
+                fault_from_dict(f)
+            except ConfigError as exc:
+                raise ConfigError(f"faults.yaml: scenario {name}: {exc}") from None
+    return sf
+
+
+def scenario_names() -> list[str]:
+    return list(scenario_file().scenarios)
+
+
+def get_scenario(name: str) -> ScenarioSpec:
+    sc = scenario_file().scenarios.get(name)
+    if sc is None:
+        raise InputError(f"unknown fault scenario {name!r}; known: {', '.join(scenario_names())}")
+    return sc
+
+
+#: shipped graphs a scenario may name: graph name -> package resource
+GRAPHS = {"drive-loop": ("forkpilot.deploy.graphs", "drive_loop.yaml"), "truck": ("forkpilot.graphs", "truck.yaml")}
+
+
+def graph_path(name: str) -> Path:
+    if name not in GRAPHS:
+        raise InputError(f"unknown graph {name!r}; known: {', '.join(GRAPHS)}")
+    pkg, fname = GRAPHS[name]
+    try:
+        p = Path(str(resources.files(pkg).joinpath(fname)))
+    except ModuleNotFoundError:
+        p = Path("/nonexistent") / fname
+    if not p.is_file():
+        raise InputError(f"graph {name!r} ({pkg}/{fname}) is not shipped in this build")
+    return p
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    value: float | None
+    limit: float | None
+    detail: str = ""
+
+
+@dataclass
+class ScenarioResult:
+    name: str
+    passed: bool
+    checks: list[Check]
+    fault_window_s: tuple[float, float]
+    events: list[Event] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "scenario": self.name,
+            "passed": self.passed,
+            "fault_window_s": list(self.fault_window_s),
+            "checks": [c.__dict__ for c in self.checks],
+            "events": [e.__dict__ for e in self.events],
+            "counters": self.counters,
+        }
+
+
+def _fault_window(sc: ScenarioSpec) -> tuple[float, float]:
+    faults = [fault_from_dict(f) for f in sc.faults]
+    t0 = min(f.start_s for f in faults)
+    ends = [f.end_s for f in faults]
+    t1 = sc.duration_s if any(e is None for e in ends) else max(ends)
+    return t0, min(t1, sc.duration_s)
+
+
+def _first_hold(ts: np.ndarray, ok: np.ndarray, t_from: float, t_until: float) -> float | None:
+    """First time >= t_from from which ``ok`` holds at every sample up to ``t_until``."""
+    sel = (ts >= t_from) & (ts <= t_until)
+    idx = np.flatnonzero(sel)
+    if idx.size == 0:
+        return None
+    bad = idx[~ok[idx]]
+    if bad.size == 0:
+        return float(ts[idx[0]])
+    after = idx[idx > bad[-1]]
+    return float(ts[after[0]]) if after.size else None
+
+
+def _reaction_text(msg: s.Message) -> str:
+    parts = []
+    for name in ("limits", "level", "reason", "state", "detail"):
+        v = getattr(msg, name, None)
+        if v:
+            parts.append(" ".join(v) if isinstance(v, tuple) else str(v))
+    return " ".join(parts)
+
+
+def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]], events: list[Event], spec: VehicleSpec | None = None) -> ScenarioResult:
+    """Judge a recorded run (``(t_ns, topic, msg)`` in publish order) against the scenario."""
+    spec = spec or default_spec()
+    th = scenario_file().thresholds
+    t0, t1 = _fault_window(sc)
+    truth = [(t, m) for t, tp, m in log if tp == "sim/truth"]
+    if not truth:
+        raise InputError(f"scenario {name}: the log holds no sim/truth messages, nothing to judge")
+    ts = np.array([t / 1e9 for t, _ in truth])
+    v = np.array([abs(m.speed_mps) for _, m in truth])
+    checks: list[Check] = []
+    e = sc.expect
+    collided = any(m.collision for _, m in truth)
+    checks.append(Check("no_collision", not collided, float(collided), 0.0))
+    vmax = float(v.max())
+    checks.append(Check("max_speed", vmax <= spec.drive.max_speed_mps + 1e-6, vmax, spec.drive.max_speed_mps))
+    logged = any(ev.kind == "fault_start" for ev in events)
+    checks.append(Check("fault_logged", logged, float(logged), 1.0))
+    if e.stop_within_s is not None:
+        t_stop = _first_hold(ts, v <= th.stop_speed_mps, t0, t1)
+        dt = None if t_stop is None else t_stop - t0
+        checks.append(Check("stop_within_s", dt is not None and dt <= e.stop_within_s, dt, e.stop_within_s, f"speed <= {th.stop_speed_mps} m/s held until {t1:g} s"))
+    if e.slow_within_s is not None:
+        lim = e.slow_speed_mps or spec.drive.typical_speed_mps / 2
+        t_slow = _first_hold(ts, v <= lim, t0, t1)
+        dt = None if t_slow is None else t_slow - t0
+        checks.append(Check("slow_within_s", dt is not None and dt <= e.slow_within_s, dt, e.slow_within_s, f"speed <= {lim} m/s"))
+    if e.keep_moving_mps is not None:
+        sel = (ts >= t0) & (ts <= t1)
+        vmin = float(v[sel].min()) if sel.any() else math.nan
+        checks.append(Check("keep_moving_mps", bool(sel.any()) and vmin >= e.keep_moving_mps, vmin, e.keep_moving_mps))
+    if e.recover_within_s is not None:
+        pre = v[(ts >= t0 - 1.0) & (ts < t0)]
+        target = th.recover_fraction * float(np.median(pre)) if pre.size else math.nan
+        after = np.flatnonzero((ts >= t1) & (v >= target))
+        dt = float(ts[after[0]] - t1) if after.size else None
+        checks.append(Check("recover_within_s", dt is not None and dt <= e.recover_within_s, dt, e.recover_within_s, f"speed >= {target:.3g} m/s"))
+    if e.reaction is not None:
+        first = next((t for t, tp, m in log if tp == e.reaction.topic and t >= t0 * 1e9 and e.reaction.contains in _reaction_text(m)), None)
+        dt = None if first is None else first / 1e9 - t0
+        checks.append(Check("reaction", first is not None, dt, None, f"{e.reaction.topic} shows {e.reaction.contains!r}"))
+    return ScenarioResult(name, all(c.passed for c in checks), checks, (t0, t1), list(events))
+
+
+def run_scenario(name: str, seed: int = 0, nodes=None, spec: VehicleSpec | None = None) -> ScenarioResult:
+    """Run a shipped scenario on the local bus (``nodes`` overrides the graph's, for tests)."""
+    from forkpilot.bus.graph import build_nodes, load_graph
+    from forkpilot.bus.local import LocalBus
+
+    sc = get_scenario(name)
+    if nodes is None:
+        nodes = build_nodes(load_graph(graph_path(sc.graph)))
+    rng = np.random.default_rng(seed)
+    faults = [fault_from_dict(f) for f in sc.faults]
+    forged = [f for f in faults if isinstance(f, Forge)]
+    stream = [f for f in faults if not isinstance(f, Forge)]
+    log_events = EventLog("faults")
+    wrapped = []
+    injectors = []
+    for node in nodes:
+        mine = [f for f in stream if set(f.topics) & set(node.outputs)]
+        if mine:
+            inj = FaultInjector(mine, rng, log_events)
+            injectors.append(inj)
+            wrapped.append(FaultyNode(node, inj))
+        else:
+            wrapped.append(node)
+    forger = None
+    if forged:
+        forger = ForgerNode(forged, rng)
+        forger.injector.log = log_events
+        wrapped.append(forger)
+    log: list[tuple[int, str, s.Message]] = []
+    bus = LocalBus(wrapped, observers=[lambda topic, msg, t: log.append((t, topic, msg))])
+    bus.run(int(round(sc.duration_s * 1e9)))
+    events = list(log_events.events)
+    counters: dict[str, int] = {}
+    for n in nodes:
+        nlog = getattr(n, "log", None)
+        if isinstance(nlog, EventLog):
+            events.extend(nlog.events)
+        if hasattr(n, "refused"):
+            counters[f"{n.name}.refused"] = int(n.refused) if not isinstance(n.refused, dict) else sum(n.refused.values())
+    counters["payloads_refused"] = sum(w.refused_payloads for w in wrapped if isinstance(w, FaultyNode)) + (forger.refused_payloads if forger else 0)
+    counters["messages_affected"] = sum(sum(i.affected.values()) for i in injectors) + (sum(forger.injector.affected.values()) if forger else 0)
+    # the reaction as the log shows it: every change of the limits that fired at the motors
+    prev = None
+    for t, tp, m in log:
+        if tp == "vehicle/drive_command":
+            key = tuple(sorted(x for x in m.limits if x.startswith(("stale", "refused", "no-command"))))
+            if key != prev:
+                if key:
+                    events.append(Event(t, "motor_control", "reaction", ",".join(key)))
+                prev = key
+    events.sort(key=lambda ev: ev.t_ns)
+    result = evaluate(name, sc, log, events, spec)
+    result.counters = counters
+    return result

@@ -1,0 +1,109 @@
+"""Gaussian Bayes classifier road / non-road on window features (paper §4.5).
+
+Each class i has a mean m_i, covariance C_i and prior p(α_i); the discriminant is the log of the
+Gaussian density times the prior:
+
+    g_i(x) = −½ log|C_i| − ½ (x − m_i)ᵀ C_i⁻¹ (x − m_i) + log p(α_i)
+
+``quadratic`` keeps each class's covariance; ``linear`` pools them (C_0 = C_1) and, as the paper
+states, assumes equiprobable classes, so the quadratic term cancels and g_1 − g_0 is linear in x.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ROAD, NONROAD = 1, 0
+
+
+class GaussianBayes:
+    def __init__(self, kind: str, regularisation: float) -> None:
+        if kind not in ("linear", "quadratic"):
+            raise ValueError(f"classifier kind must be 'linear' or 'quadratic', got {kind!r}")
+        self.kind = kind
+        self.reg = float(regularisation)
+        self.means: np.ndarray | None = None  # (2, D): index 0 non-road, 1 road
+        self.covs: np.ndarray | None = None  # (2, D, D)
+        self.priors = np.array([0.5, 0.5])
+        self._cache: tuple | None = None
+
+    @property
+    def fitted(self) -> bool:
+        return self.means is not None
+
+    def copy(self) -> "GaussianBayes":
+        other = GaussianBayes(self.kind, self.reg)
+        if self.fitted:
+            other.set_stats(self.means.copy(), self.covs.copy(), self.priors.copy())
+        return other
+
+    def set_stats(self, means: np.ndarray, covs: np.ndarray, priors: np.ndarray) -> None:
+        self.means, self.covs, self.priors = means, covs, priors
+        self._cache = None
+
+    @staticmethod
+    def class_stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m = x.mean(axis=0)
+        d = x - m
+        return m, (d.T @ d) / max(len(x) - 1, 1)
+
+    def fit(self, x: np.ndarray, road: np.ndarray, min_samples: int = 2, rate: float = 1.0) -> bool:
+        """Re-estimate from samples ``x`` (N, D) labelled ``road`` (N,) bool, blended with the
+        previous statistics at ``rate`` (1 = replace). Returns False (statistics unchanged) when a
+        class has fewer than ``min_samples`` samples."""
+        n1 = int(road.sum())
+        n0 = len(road) - n1
+        if n1 < min_samples or n0 < min_samples:
+            return False
+        m1, c1 = self.class_stats(x[road])
+        m0, c0 = self.class_stats(x[~road])
+        means = np.stack([m0, m1])
+        covs = np.stack([c0, c1])
+        priors = np.array([n0, n1], dtype=float) / len(road)
+        if self.fitted and rate < 1.0:
+            means = (1 - rate) * self.means + rate * means
+            covs = (1 - rate) * self.covs + rate * covs
+            priors = (1 - rate) * self.priors + rate * priors
+        self.set_stats(means, covs, priors)
+        return True
+
+    def _prepared(self) -> tuple:
+        if self._cache is None:
+            d = self.means.shape[1]
+            eye = self.reg * np.eye(d)
+            if self.kind == "linear":
+                pooled = self.priors[0] * self.covs[0] + self.priors[1] * self.covs[1] + eye
+                inv = np.linalg.inv(pooled)
+                w = inv @ (self.means[1] - self.means[0])
+                k = -0.5 * (self.means[1] @ inv @ self.means[1] - self.means[0] @ inv @ self.means[0])
+                self._cache = ("linear", w, k)
+            else:
+                covs = self.covs + eye
+                invs = np.linalg.inv(covs)
+                logdets = np.linalg.slogdet(covs)[1]
+                k = -0.5 * logdets + np.log(np.clip(self.priors, 1e-6, None))
+                self._cache = ("quadratic", invs, k)
+        return self._cache
+
+    def score(self, x: np.ndarray) -> np.ndarray:
+        """g_road(x) − g_nonroad(x) for x (..., D): positive means road."""
+        c = self._prepared()
+        if c[0] == "linear":
+            return x @ c[1] + c[2]
+        invs, k = c[1], c[2]
+        d0 = x - self.means[0]
+        d1 = x - self.means[1]
+        q0 = np.einsum("...i,ij,...j->...", d0, invs[0], d0)
+        q1 = np.einsum("...i,ij,...j->...", d1, invs[1], d1)
+        return 0.5 * (q0 - q1) + (k[1] - k[0])
+
+    def separation(self) -> float:
+        """Bhattacharyya distance between the two class Gaussians (0 = indistinguishable)."""
+        d = self.means.shape[1]
+        c0 = self.covs[0] + self.reg * np.eye(d)
+        c1 = self.covs[1] + self.reg * np.eye(d)
+        c = 0.5 * (c0 + c1)
+        dm = self.means[1] - self.means[0]
+        term1 = 0.125 * dm @ np.linalg.solve(c, dm)
+        term2 = 0.5 * (np.linalg.slogdet(c)[1] - 0.5 * (np.linalg.slogdet(c0)[1] + np.linalg.slogdet(c1)[1]))
+        return float(term1 + term2)

@@ -1,0 +1,151 @@
+"""The vision room's validated configuration (``vision.yaml`` shipped in the package).
+
+Every tunable of the pipeline, the tracker and the node lives in that file; a bad value is refused
+with a :class:`~forkpilot.errors.ConfigError` naming the key and its allowed range.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from forkpilot.errors import ConfigError
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+#: features a method may use, each a window statistic in [0, ~2]
+FEATURES = ("r", "g", "b", "p", "rn", "gn", "std")
+
+
+class MethodConfig(BaseModel):
+    model_config = _STRICT
+    features: tuple[str, ...] = Field(min_length=1, max_length=len(FEATURES))
+    classifier: Literal["linear", "quadratic"]
+    self_train_iters: int = Field(ge=0, le=10)
+    refine_subwindow: bool
+    fill_holes: bool
+    seed_gate: float = Field(ge=0.0, le=1e6)
+    road_bias: float = Field(ge=-50.0, le=50.0)
+
+    @field_validator("features")
+    @classmethod
+    def _known(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for f in v:
+            if f not in FEATURES:
+                raise ValueError(f"unknown feature {f!r}; choose from {', '.join(FEATURES)}")
+        if len(set(v)) != len(v):
+            raise ValueError("features must not repeat")
+        return v
+
+
+class ClassifierConfig(BaseModel):
+    model_config = _STRICT
+    regularisation: float = Field(gt=0.0, le=1.0)
+    adapt_rate: float = Field(gt=0.0, le=1.0)
+    min_samples: int = Field(ge=2, le=200)
+
+
+class PriorConfig(BaseModel):
+    model_config = _STRICT
+    rows: int = Field(ge=1, le=12)
+    centre_fraction: float = Field(gt=0.0, le=1.0)
+    nonroad_fraction: float = Field(gt=0.0, lt=1.0)
+
+
+class TrackerConfig(BaseModel):
+    model_config = _STRICT
+    forgetting: float = Field(gt=0.0, le=1.0)
+    initial_variance: tuple[float, float, float]
+    margin_px: float = Field(gt=0.0, le=320.0)
+    min_points: int = Field(ge=3, le=12)
+    max_rms_px: float = Field(gt=0.0, le=320.0)
+    max_abs_curvature: float = Field(gt=0.0, le=1.0)
+    max_outside_px: float = Field(ge=0.0, le=2000.0)
+    min_contrast: float = Field(ge=0.0, le=100.0)
+
+    @field_validator("initial_variance")
+    @classmethod
+    def _positive(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(not (0.0 < x <= 1e12) for x in v):
+            raise ValueError("every entry must be in (0, 1e12]")
+        return v
+
+
+class NodeConfig(BaseModel):
+    model_config = _STRICT
+    side: Literal["right", "left"]
+    method: Literal["paper", "enhanced"]
+    lookahead_m: tuple[float, ...] = Field(min_length=1, max_length=8)
+    offset_m: float = Field(ge=0.0, le=20.0)
+    pursuit_lookahead_m: float = Field(gt=0.5, le=50.0)
+    speed_mps: float = Field(ge=0.0, le=10.0)
+    min_speed_mps: float = Field(ge=0.0, le=10.0)
+    expiry_s: float = Field(gt=0.0, le=10.0)
+    stale_s: float = Field(gt=0.0, le=10.0)
+    max_curvature_1pm: float = Field(gt=0.0, le=10.0)
+
+    @field_validator("lookahead_m")
+    @classmethod
+    def _lookahead(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not (0.5 <= x <= 100.0) for x in v):
+            raise ValueError("every look-ahead must be in [0.5, 100] m")
+        return v
+
+
+class VisionConfig(BaseModel):
+    model_config = _STRICT
+    methods: dict[Literal["paper", "enhanced"], MethodConfig]
+    classifier: ClassifierConfig
+    prior: PriorConfig
+    tracker: TrackerConfig
+    node: NodeConfig
+
+    @field_validator("methods")
+    @classmethod
+    def _both(cls, v: dict) -> dict:
+        missing = {"paper", "enhanced"} - set(v)
+        if missing:
+            raise ValueError(f"missing method(s): {', '.join(sorted(missing))}")
+        return v
+
+    def method(self, name: str) -> MethodConfig:
+        if name not in self.methods:
+            raise ConfigError(f"unknown vision method {name!r}; choose from {', '.join(self.methods)}")
+        return self.methods[name]  # type: ignore[index]
+
+
+def _format(exc: ValidationError) -> str:
+    e = exc.errors()[0]
+    key = ".".join(str(p) for p in e["loc"]) or "<root>"
+    return f"vision config: {key}: {e['msg']}"
+
+
+def parse_config(data: object) -> VisionConfig:
+    try:
+        return VisionConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format(exc)) from None
+
+
+def load_config(path: str | Path) -> VisionConfig:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read vision config {p}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"vision config {p} is not valid YAML: {exc}") from None
+    return parse_config(data)
+
+
+@lru_cache(maxsize=1)
+def default_config() -> VisionConfig:
+    text = resources.files("forkpilot.vision").joinpath("vision.yaml").read_text()
+    return parse_config(yaml.safe_load(text))

@@ -1,0 +1,458 @@
+"""The road-verge tracker of paper §4: pre-processing, active zone, window features, Gaussian Bayes
+segmentation adapted every frame, high-pass verge candidates inside a search margin, and weighted RLS
+of x = a·y² + b·y + c.
+
+Coordinates: the 320x240 working image, x = column, y = row, pixel centres at integers; the active
+zone is rows 120..239, cut into 12x32 windows of 10x10 pixels. A verge position is the boundary
+between the last non-road pixel and the first road pixel, so a road that starts at column j has its
+left verge at x = j − 0.5.
+
+Interpretation (pre-processing): P = B/255 + B/(R+G+B) is the shadow-attenuated blue band; the
+paper's features are "the mean of the R and B values" of each window, so the paper method uses the
+window means of R/255 and of P (the pre-processed B). Where R+G+B = 0, P = 0.
+
+Interpretation (side): the tracker always works as if it tracked a LEFT verge (road to the right of
+it). For the right verge the feature grids are mirrored (column u = 319 − x) and the result mirrored
+back, so both sides run the identical code path.
+
+Interpretation (candidates): the "simple high-pass filter" is the horizontal difference [−1, +1] of
+the binary 12x32 segmented image restricted to the ego-road component (the connected road region
+seeded at the bottom centre); a non-road -> road step is a candidate. When tracking, only candidates
+within ``margin_px`` of the predicted verge count (the nearest per window row); at initialisation the
+outermost step of each row is taken and a robust (trimmed) fit replaces the margin.
+
+Interpretation (loss): the track is lost when fewer than ``min_points`` points are found, when the
+weighted residual RMS exceeds ``max_rms_px``, when |a| exceeds ``max_abs_curvature`` or when the
+curve leaves the image by more than ``max_outside_px`` at the bottom row. A lost track re-initialises
+in the same frame from the road prior; only when that also fails is the frame reported lost.
+
+Interpretation (confidence): q = (points/12) · exp(−(rms/max_rms)²) · (1 − exp(−B)) with B the
+Bhattacharyya separation of the two classes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from forkpilot.vision.classifier import GaussianBayes
+from forkpilot.vision.config import MethodConfig, VisionConfig, default_config
+from forkpilot.vision.rls import VergeRLS, regressor
+
+WIDTH, HEIGHT = 320, 240
+ZONE_TOP = 120
+WIN = 10
+GRID_ROWS, GRID_COLS = (HEIGHT - ZONE_TOP) // WIN, WIDTH // WIN  # 12, 32
+ROW_CENTRES = ZONE_TOP + WIN * np.arange(GRID_ROWS) + (WIN - 1) / 2.0
+COL_CENTRES = WIN * np.arange(GRID_COLS) + (WIN - 1) / 2.0
+BOTTOM_ROW = HEIGHT - 1
+
+
+@dataclass(frozen=True)
+class Verge:
+    """A verge estimate in the 320x240 working image."""
+
+    coeffs: tuple[float, float, float]  # a, b, c of x = a·y² + b·y + c
+    rows: tuple[int, int]  # row span supported by points
+    points: np.ndarray  # (N, 2) float: x, y
+    confidence: float
+    rms_px: float
+
+    def x_at(self, y: np.ndarray | float) -> np.ndarray:
+        a, b, c = self.coeffs
+        y = np.asarray(y, dtype=float)
+        return a * y * y + b * y + c
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    verge: Verge | None
+    windows: np.ndarray  # (12, 32) bool, road
+    reason: str | None = None
+    reinitialised: bool = False
+
+
+def to_working(rgb: np.ndarray) -> np.ndarray:
+    """Scale an (H, W, 3) uint8 RGB image to the 320x240 working image (area averaging down)."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if (w, h) == (WIDTH, HEIGHT):
+        return rgb
+    interp = cv2.INTER_AREA if (w >= WIDTH and h >= HEIGHT) else cv2.INTER_LINEAR
+    return cv2.resize(rgb, (WIDTH, HEIGHT), interpolation=interp)
+
+
+def preprocess(rgb: np.ndarray) -> np.ndarray:
+    """The paper's P = B/255 + B/(R+G+B) per pixel, float32 in [0, 2]."""
+    f = rgb.astype(np.float32)
+    s = f.sum(axis=2)
+    b = f[..., 2]
+    return b / 255.0 + b / np.maximum(s, 1.0)
+
+
+def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarray, list[str]]:
+    """The non-linear per-pixel planes (H, W, K) float32 the features need besides R, G, B:
+    B/S, R/S, G/S (S = R+G+B, at least 1) and (S/765)², plus their names."""
+    import cv2
+
+    f = zone.astype(np.float32)
+    names = []
+    if "p" in features:
+        names.append("b/s")
+    if "rn" in features:
+        names.append("r/s")
+    if "gn" in features:
+        names.append("g/s")
+    if "std" in features:
+        names.append("i2")
+    out = np.empty(zone.shape[:2] + (max(len(names), 1),), dtype=np.float32)
+    if names:
+        s = cv2.transform(f, np.ones((1, 3), np.float32))  # R+G+B in one pass
+        inv_s = 1.0 / np.maximum(s, 1.0)
+        for k, name in enumerate(names):
+            if name == "b/s":
+                np.multiply(f[..., 2], inv_s, out=out[..., k])
+            elif name == "r/s":
+                np.multiply(f[..., 0], inv_s, out=out[..., k])
+            elif name == "g/s":
+                np.multiply(f[..., 1], inv_s, out=out[..., k])
+            else:
+                np.multiply(s, 1.0 / 765.0, out=out[..., k])
+                np.multiply(out[..., k], out[..., k], out=out[..., k])
+    return f, out, names
+
+
+def _assemble(rgb_mean: np.ndarray, ratio_mean: np.ndarray, names: list[str], features: tuple[str, ...]) -> np.ndarray:
+    """Window features (..., D) from area means of R, G, B [0, 255] and of the ratio planes.
+
+    Means are linear, so mean(P) = mean(B)/255 + mean(B/S) and mean(I) = (mean R + G + B)/765; the
+    window std of intensity is sqrt(mean(I²) − mean(I)²)."""
+    cols = []
+    for name in features:
+        if name == "r":
+            cols.append(rgb_mean[..., 0] * (1.0 / 255.0))
+        elif name == "g":
+            cols.append(rgb_mean[..., 1] * (1.0 / 255.0))
+        elif name == "b":
+            cols.append(rgb_mean[..., 2] * (1.0 / 255.0))
+        elif name == "p":
+            cols.append(rgb_mean[..., 2] * (1.0 / 255.0) + ratio_mean[..., names.index("b/s")])
+        elif name == "rn":
+            cols.append(ratio_mean[..., names.index("r/s")])
+        elif name == "gn":
+            cols.append(ratio_mean[..., names.index("g/s")])
+        elif name == "std":
+            i = rgb_mean.sum(axis=-1) * (1.0 / 765.0)
+            cols.append(np.sqrt(np.maximum(ratio_mean[..., names.index("i2")] - i * i, 0.0)))
+    return np.stack(cols, axis=-1).astype(np.float64)
+
+
+def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    import cv2
+
+    out = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+    return out[..., None] if out.ndim == 2 else out
+
+
+class ZoneFeatures:
+    """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
+
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...]) -> None:
+        self.features = features
+        self._f, self._ratio, self._names = _ratio_planes(zone, features)
+        self.windows = _assemble(_area_mean(self._f, (GRID_COLS, GRID_ROWS)), _area_mean(self._ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
+
+    def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Features of the 10-row band of window row ``rows[k]`` at pixel columns ``cols[k, :]``:
+        (K, M, D), each the mean over the band's 10 pixel rows of one pixel column."""
+        r = (WIN * rows[:, None, None] + np.arange(WIN)[None, :, None])  # (K, 10, 1)
+        c = cols[:, None, :]  # (K, 1, M)
+        rgb = self._f[r, c].mean(axis=1)
+        ratio = self._ratio[r, c].mean(axis=1)
+        return _assemble(rgb, ratio, self._names, self.features)
+
+
+def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
+    """Window means (12, 32, D) of the active zone (120, 320, 3) uint8."""
+    return ZoneFeatures(zone, features).windows
+
+
+def frame_problem(rgb: np.ndarray) -> str | None:
+    """Why a frame cannot be used (None when it can)."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        return f"expected a colour image (H, W, 3), got shape {tuple(rgb.shape)}"
+    import cv2
+
+    zone = rgb[ZONE_TOP:]
+    mean_c, std_c = cv2.meanStdDev(zone)
+    mean = float(mean_c.mean())
+    if mean < 4.0:
+        return "frame is black (mean level below 4/255)"
+    if mean > 251.0:
+        return "frame is saturated (mean level above 251/255)"
+    if float(std_c.max()) < 1.0:
+        return "frame is uniform (no contrast in the active zone)"
+    return None
+
+
+def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.ndarray:
+    """The road component seeded by the prior region (or the largest touching the bottom rows)."""
+    import cv2
+
+    n, labels = cv2.connectedComponents(road.astype(np.uint8), connectivity=4)
+    if n <= 1:
+        return np.zeros_like(road)
+    counts = np.bincount(labels[prior], minlength=n)
+    counts[0] = 0
+    best = int(counts.argmax())
+    if counts[best] == 0:
+        bottom = np.bincount(labels[-3:].ravel(), minlength=n)
+        bottom[0] = 0
+        best = int(bottom.argmax())
+        if bottom[best] == 0:
+            return np.zeros_like(road)
+    comp = labels == best
+    if fill_holes:
+        # a hole is a 4-connected non-road region that does not reach the grid's border
+        nh, holes = cv2.connectedComponents((~comp).astype(np.uint8), connectivity=4)
+        if nh > 2:
+            border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
+            inner = np.ones(nh, dtype=bool)
+            inner[border] = False
+            inner[0] = False
+            comp = comp | inner[holes]
+    return comp
+
+
+class VergeTracker:
+    """One verge track over a sequence of frames. ``process`` takes a 320x240 RGB uint8 frame."""
+
+    def __init__(self, side: str = "right", method: str = "enhanced", config: VisionConfig | None = None) -> None:
+        if side not in ("right", "left"):
+            raise ValueError(f"side must be 'right' or 'left', got {side!r}")
+        self.config = config or default_config()
+        self.side = side
+        self.method_name = method
+        self.method: MethodConfig = self.config.method(method)
+        t = self.config.tracker
+        self.rls = VergeRLS(t.forgetting, t.initial_variance)
+        p = self.config.prior
+        prior = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
+        half = max(1, int(round(GRID_COLS * p.centre_fraction / 2)))
+        prior[GRID_ROWS - p.rows :, GRID_COLS // 2 - half : GRID_COLS // 2 + half] = True
+        self.prior = prior
+        self.reset()
+
+    def reset(self) -> None:
+        self.rls.reset()
+        self.tracking = False
+        self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+
+    # -------------------------------------------------------------- classification
+
+    def _prior_classifier(self, feats: np.ndarray) -> GaussianBayes:
+        """Initial discriminant functions from the road prior: the bottom-centre windows are road;
+        the ``nonroad_fraction`` of the other windows farthest (Mahalanobis) from them are non-road.
+
+        Interpretation: this is the paper's "alternative algorithm" for the first iteration; a
+        fraction rather than a fixed distance threshold adapts to each image's contrast."""
+        c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        x = feats.reshape(-1, feats.shape[-1])
+        seed = self.prior.ravel()
+        m, cov = GaussianBayes.class_stats(x[seed])
+        cov = cov + self.config.classifier.regularisation * np.eye(len(m))
+        d = x - m
+        maha = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
+        others = np.nonzero(~seed)[0]
+        k = max(self.config.classifier.min_samples, int(round(self.config.prior.nonroad_fraction * len(others))))
+        non = np.zeros_like(seed)
+        non[others[np.argsort(-maha[others])[:k]]] = True
+        labels = seed.copy()
+        train = seed | non
+        c.fit(x[train], labels[train], 2)
+        return c
+
+    def _seed_distance(self, feats: np.ndarray) -> np.ndarray | None:
+        """Squared Mahalanobis distance (12, 32) of every window to this frame's road seed."""
+        if self.method.seed_gate <= 0:
+            return None
+        x = feats.reshape(-1, feats.shape[-1])
+        m, cov = GaussianBayes.class_stats(x[self.prior.ravel()])
+        cov = cov + self.config.classifier.regularisation * np.eye(len(m))
+        d = feats - m
+        return np.einsum("...i,ij,...j->...", d, np.linalg.inv(cov), d)
+
+    def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
+        score = classifier.score(feats) + self.method.road_bias
+        road = score > 0
+        if self._seed_d2 is not None:
+            road &= self._seed_d2 <= self.method.seed_gate * feats.shape[-1]
+        comp = _ego_component(road, self.prior, self.method.fill_holes)
+        return comp, score
+
+    # -------------------------------------------------------------- verge points
+
+    def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None):
+        """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image."""
+        steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
+        cols = np.arange(1, GRID_COLS)
+        x_step = WIN * cols - 0.5  # boundary left of window column j
+        if predicted is None:
+            # outermost step of each row (the ego road's edge)
+            valid = steps.any(axis=1)
+            j = np.where(valid, steps.argmax(axis=1), 0)
+        else:
+            dist = np.abs(x_step[None, :] - predicted[:, None])
+            dist = np.where(steps & (dist <= self.config.tracker.margin_px), dist, np.inf)
+            j = dist.argmin(axis=1)
+            valid = np.isfinite(dist[np.arange(GRID_ROWS), j])
+        rows = np.nonzero(valid)[0]
+        jj = j[rows] + 1  # window column where the road starts
+        x = WIN * jj - 0.5
+        if band_score is not None and len(rows):
+            # place the step inside the 20 px span around the window boundary: the number of
+            # non-road columns of the 10-row band profile in that span (a robust step fit)
+            span = np.clip((WIN * jj - WIN)[:, None] + np.arange(2 * WIN)[None, :], 0, WIDTH - 1)
+            nonroad = band_score(rows, span) <= 0
+            x = (WIN * jj - WIN).astype(float) + nonroad.sum(axis=1) - 0.5
+        p = 1.0 / (1.0 + np.exp(-np.clip(score, -30, 30)))
+        w = np.clip(np.abs(p[rows, jj] - p[rows, jj - 1]), 0.1, 1.0)
+        return ROW_CENTRES[rows], x, w
+
+    @staticmethod
+    def _trimmed_fit(y: np.ndarray, x: np.ndarray, w: np.ndarray, min_points: int) -> np.ndarray:
+        """Indices of the points kept by an iteratively trimmed weighted quadratic fit."""
+        keep = np.arange(len(y))
+        for _ in range(3):
+            if len(keep) < min_points:
+                break
+            phi = regressor(y[keep]).T
+            sw = np.sqrt(w[keep])
+            th = np.linalg.lstsq(phi * sw[:, None], x[keep] * sw, rcond=None)[0]
+            r = np.abs(regressor(y).T @ th - x)
+            tol = max(3.0 * float(np.median(r[keep])), 6.0)
+            new = np.nonzero(r <= tol)[0]
+            if len(new) == len(keep) and np.array_equal(new, keep):
+                break
+            if len(new) < min_points:
+                break
+            keep = new
+        return keep
+
+    def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:
+        t = self.config.tracker
+        if len(y) < t.min_points:
+            return f"too few verge points ({len(y)} < {t.min_points})", float("nan")
+        r = self.rls.predict(y) - x
+        rms = float(np.sqrt(np.sum(w * r * r) / np.sum(w)))
+        a, _, _ = self.rls.coeffs()
+        if not np.isfinite(rms) or rms > t.max_rms_px:
+            return f"verge residual RMS {rms:.1f} px above {t.max_rms_px:g} px", rms
+        if abs(a) > t.max_abs_curvature:
+            return f"implausible verge curvature |a| = {abs(a):.4f} above {t.max_abs_curvature:g}", rms
+        xb = float(self.rls.predict(np.array([BOTTOM_ROW]))[0])
+        if xb < -t.max_outside_px or xb > WIDTH - 1 + t.max_outside_px:
+            return f"verge leaves the image at the bottom row (x = {xb:.0f} px)", rms
+        return None, rms
+
+    # -------------------------------------------------------------- one frame
+
+    def _attempt(self, feats, band, classifier: GaussianBayes, tracking: bool):
+        """Segment, find points, update the state. Returns (comp, score, points, problem, rms, clf)."""
+        m = self.method
+        comp, score = self._segment(feats, classifier)
+        x_flat = feats.reshape(-1, feats.shape[-1])
+        for _ in range(m.self_train_iters):
+            c2 = classifier.copy()
+            if not c2.fit(x_flat, comp.ravel(), self.config.classifier.min_samples):
+                break
+            classifier = c2
+            comp, score = self._segment(feats, classifier)
+        if not comp.any():
+            return comp, score, None, "no road region found", float("nan"), classifier
+        band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols)) + self.method.road_bias) if band is not None else None
+        t = self.config.tracker
+        if tracking:
+            predicted = self.rls.predict(ROW_CENTRES)
+            y, x, w = self._candidates(comp, score, band_score, predicted)
+            if len(y) >= t.min_points:
+                self.rls.update(y, x, w)
+        else:
+            y, x, w = self._candidates(comp, score, band_score, None)
+            if len(y) >= t.min_points:
+                keep = self._trimmed_fit(y, x, w, t.min_points)
+                y, x, w = y[keep], x[keep], w[keep]
+                self.rls.reset()
+                self.rls.update(y, x, w, forgetting=1.0)
+        problem, rms = self._check(y, x, w)
+        return comp, score, (y, x, w), problem, rms, classifier
+
+    def process(self, rgb: np.ndarray) -> FrameResult:
+        """Track the verge in one 320x240 RGB uint8 frame."""
+        empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
+        if rgb.shape[:2] != (HEIGHT, WIDTH):
+            return FrameResult(None, empty, f"expected a {WIDTH}x{HEIGHT} frame, got {rgb.shape[1]}x{rgb.shape[0]}")
+        problem = frame_problem(rgb)
+        if problem is not None:
+            return FrameResult(None, empty, problem)
+        zone = rgb[ZONE_TOP:]
+        zf = ZoneFeatures(zone, self.method.features)
+        feats = zf.windows
+        mirrored = self.side == "right"
+        if mirrored:
+            feats = feats[:, ::-1]
+        band = zf if self.method.refine_subwindow else None
+        self._mirrored = mirrored
+
+        self._seed_d2 = self._seed_distance(feats)
+        reinit = False
+        result = None
+        if self.tracking and self.classifier.fitted:
+            saved = (self.rls.theta.copy(), self.rls.P.copy(), self.rls.updates)
+            result = self._attempt(feats, band, self.classifier, tracking=True)
+            if result[3] is not None:
+                self.rls.theta, self.rls.P, self.rls.updates = saved
+                result = None
+        if result is None:
+            reinit = True
+            result = self._attempt(feats, band, self._prior_classifier(feats), tracking=False)
+        comp, score, pts, problem, rms, classifier = result
+        windows = comp[:, ::-1] if mirrored else comp
+        if problem is not None:
+            self.tracking = False
+            return FrameResult(None, windows.copy(), problem, reinit)
+
+        y, x, w = pts
+        self.tracking = True
+        self.classifier = self._adapted(classifier, feats, comp)
+        coeffs = self.rls.coeffs()
+        pts_xy = np.stack([x, y], axis=1)
+        if mirrored:
+            a, b, c = coeffs
+            coeffs = (-a, -b, (WIDTH - 1) - c)
+            pts_xy[:, 0] = (WIDTH - 1) - pts_xy[:, 0]
+        sep = classifier.separation() if classifier.fitted else 0.0
+        t = self.config.tracker
+        confidence = (len(y) / GRID_ROWS) * float(np.exp(-((rms / t.max_rms_px) ** 2))) * (1.0 - float(np.exp(-max(sep, 0.0))))
+        if sep < t.min_contrast:
+            confidence *= 0.5
+        i = ((y - ZONE_TOP) // WIN).astype(int)
+        rows = (int(ZONE_TOP + WIN * i.min()), int(ZONE_TOP + WIN * i.max() + WIN - 1))
+        verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)
+        return FrameResult(verge, windows.copy(), None, reinit)
+
+    def _band(self, zf: "ZoneFeatures", rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        return zf.band(rows, (WIDTH - 1) - cols if self._mirrored else cols)
+
+    def _adapted(self, classifier: GaussianBayes, feats: np.ndarray, comp: np.ndarray) -> GaussianBayes:
+        """Discriminant functions for the next frame from the road the verge implies: component
+        windows on the road side of the fitted verge are road, every other window non-road."""
+        x_verge = self.rls.predict(ROW_CENTRES)
+        road_side = COL_CENTRES[None, :] > x_verge[:, None]
+        road = (comp & road_side).ravel()
+        c = classifier.copy()
+        cc = self.config.classifier
+        c.fit(feats.reshape(-1, feats.shape[-1]), road, cc.min_samples, cc.adapt_rate)
+        return c

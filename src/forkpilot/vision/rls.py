@@ -1,0 +1,91 @@
+"""Weighted recursive least squares with exponential forgetting for the verge x = a·y² + b·y + c
+(paper §4.6, its three update equations).
+
+With φ(t) the 3xN regressor of the N verge points of a frame (rows 1, y, y²), W their weights and λ
+the forgetting factor:
+
+a) prediction        ŷ(t) = φᵀ(t) θ(t−1)
+b) covariance        P(t) = (1/λ) [P(t−1) − P(t−1) φ (λ W⁻¹ + φᵀ P(t−1) φ)⁻¹ φᵀ P(t−1)]
+c) state             θ(t) = θ(t−1) + P(t) φ W (y(t) − ŷ(t))
+
+With W = I these are exactly the paper's equations. They minimise
+Σ_k λ^(t−k) Σ_i w_ki (x_ki − φ_kiᵀθ)² + λ^t (θ − θ0)ᵀ P0⁻¹ (θ − θ0), which the tests check against a
+batch weighted least-squares solution.
+
+Interpretation: the state is kept in normalised rows s = (y − 180) / 60 (the active zone maps to
+s ∈ [−1, 1]) so that P is well conditioned in float64; this is a fixed linear change of variables
+of the paper's (c, b, a), which :meth:`VergeRLS.coeffs` converts back to pixel rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ROW_CENTRE = 180.0
+ROW_SCALE = 60.0
+
+
+def regressor(y: np.ndarray) -> np.ndarray:
+    """φ (3, N) in normalised rows: (1, s, s²)."""
+    s = (np.asarray(y, dtype=float) - ROW_CENTRE) / ROW_SCALE
+    return np.stack([np.ones_like(s), s, s * s])
+
+
+def theta_to_coeffs(theta: np.ndarray) -> tuple[float, float, float]:
+    """Normalised state (γ, β, α) -> pixel-row coefficients (a, b, c) of x = a·y² + b·y + c."""
+    g, bt, al = (float(v) for v in theta)
+    y0, k = ROW_CENTRE, ROW_SCALE
+    a = al / (k * k)
+    b = bt / k - 2.0 * y0 * al / (k * k)
+    c = g - bt * y0 / k + al * y0 * y0 / (k * k)
+    return a, b, c
+
+
+def coeffs_to_theta(a: float, b: float, c: float) -> np.ndarray:
+    y0, k = ROW_CENTRE, ROW_SCALE
+    al = a * k * k
+    bt = (b + 2.0 * a * y0) * k
+    g = a * y0 * y0 + b * y0 + c
+    return np.array([g, bt, al])
+
+
+class VergeRLS:
+    """The tracker's state θ = (c, b, a) (normalised rows) and its covariance P."""
+
+    def __init__(self, forgetting: float, initial_variance: tuple[float, float, float]) -> None:
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting}")
+        self.forgetting = float(forgetting)
+        self.p0 = np.diag(np.asarray(initial_variance, dtype=float))
+        self.reset()
+
+    def reset(self, theta: np.ndarray | None = None) -> None:
+        self.theta = np.zeros(3) if theta is None else np.asarray(theta, dtype=float).copy()
+        self.P = self.p0.copy()
+        self.updates = 0
+
+    def predict(self, y: np.ndarray) -> np.ndarray:
+        """Equation (a): x predicted at rows y [px]."""
+        return regressor(y).T @ self.theta
+
+    def update(self, y: np.ndarray, x: np.ndarray, w: np.ndarray | None = None, forgetting: float | None = None) -> None:
+        """One frame's block of points (rows y, columns x [px], weights w > 0): equations (a)-(c)."""
+        y = np.asarray(y, dtype=float)
+        x = np.asarray(x, dtype=float)
+        n = len(y)
+        if n == 0:
+            return
+        w = np.ones(n) if w is None else np.clip(np.asarray(w, dtype=float), 1e-6, None)
+        lam = self.forgetting if forgetting is None else float(forgetting)
+        phi = regressor(y)
+        x_hat = phi.T @ self.theta  # (a)
+        pphi = self.P @ phi
+        s = lam * np.diag(1.0 / w) + phi.T @ pphi
+        gain = np.linalg.solve(s, pphi.T).T  # P φ S⁻¹ (S symmetric)
+        self.P = (self.P - gain @ pphi.T) / lam  # (b)
+        self.P = 0.5 * (self.P + self.P.T)
+        self.theta = self.theta + self.P @ (phi @ (w * (x - x_hat)))  # (c)
+        self.updates += 1
+
+    def coeffs(self) -> tuple[float, float, float]:
+        return theta_to_coeffs(self.theta)

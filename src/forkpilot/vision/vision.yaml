@@ -1,0 +1,48 @@
+# Parameters of the vision room (paper §4). Every value is validated by forkpilot.vision.config.
+# Geometry of the pipeline (fixed by the paper): 320x240 working image, active zone = rows 120..239,
+# 10x10 windows -> a 12x32 segmented image.
+methods:
+  paper:                      # the paper's method as written
+    features: [r, p]          # window means of R and of the pre-processed blue band P
+    classifier: linear        # paper: linear when covariances are equal (equiprobable classes)
+    self_train_iters: 0       # no within-frame re-estimation beyond the per-frame adaptation
+    refine_subwindow: false   # verge points at window boundaries (10 px grid)
+    fill_holes: false
+    seed_gate: 0.0            # off
+    road_bias: 0.0            # log-odds added to the road discriminant
+  enhanced:                   # beyond the paper (measured in docs/vision.md)
+    features: [r, g, b, p, std]
+    classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
+    self_train_iters: 0       # classify -> re-estimate -> classify again, inside the frame
+    refine_subwindow: true    # place each verge point inside its window from a 10-row band profile
+    fill_holes: true          # lane paint and small blobs enclosed by road are road
+    road_bias: 0.0            # log-odds added to the road discriminant before the decision
+    seed_gate: 0.0            # road also needs squared Mahalanobis to the frame's road seed <= gate x D (0 = off)
+classifier:
+  regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
+  adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics
+  min_samples: 4              # fewer windows in a class -> keep the previous statistics
+prior:
+  rows: 3                     # bottom window rows of the active zone taken as road at initialisation
+  centre_fraction: 0.4        # central fraction of the columns taken as road at initialisation
+  nonroad_fraction: 0.25      # this fraction of the other windows, farthest (Mahalanobis) from the road seed, seeds non-road
+tracker:
+  forgetting: 0.6             # λ of the weighted RLS with exponential forgetting (per frame)
+  initial_variance: [1.0e+4, 1.0e+4, 100.0]   # P0 diagonal for (c, b, a) in normalised rows: a gentle prior against bends
+  margin_px: 40.0             # search margin around the predicted verge [px]
+  min_points: 3               # fewer verge points -> lost
+  max_rms_px: 15.0            # residual RMS of the points about the fit above this -> lost
+  max_abs_curvature: 0.02     # |a| [1/px] above this is implausible -> lost
+  max_outside_px: 160.0       # verge farther than this outside the image at the bottom row -> lost
+  min_contrast: 0.05          # minimum class separation (Bhattacharyya) to trust the classifier
+node:
+  side: right                 # the paper follows the right verge; left for left-hand traffic
+  method: enhanced
+  lookahead_m: [4.0, 6.0, 8.0]  # truck-frame x distances [m] for lateral offset and heading
+  offset_m: 1.5               # lateral distance to keep from the verge [m], towards the road
+  pursuit_lookahead_m: 5.0    # pure-pursuit goal distance [m]
+  speed_mps: 1.0              # speed proposed when confident (paper: 1 m/s typical)
+  min_speed_mps: 0.3          # speed proposed at zero confidence (still valid)
+  expiry_s: 0.3               # proposal expiry after its frame
+  stale_s: 0.5                # a camera frame older than this is not used
+  max_curvature_1pm: 1.0      # clamp of the proposed curvature

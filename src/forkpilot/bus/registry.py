@@ -46,6 +46,8 @@ TOPICS: dict[str, Topic] = {
         Topic("system/status", s.NodeStatus, 1.0),
         Topic("sim/clock", s.Clock, 100.0, logged=False),
         Topic("sim/truth", s.GroundTruth, 100.0),
+        Topic("bus/ping", s.BusProbe, 1000.0, logged=False),  # bus measurements: request
+        Topic("bus/pong", s.BusProbe, 1000.0, logged=False),  # bus measurements: echo
     )
 }
 

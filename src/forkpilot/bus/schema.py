@@ -301,6 +301,15 @@ class GroundTruth(Message, frozen=True, kw_only=True):
     min_clearance_m: float = float("inf")
 
 
+class BusProbe(Message, frozen=True, kw_only=True):
+    """A bus measurement message (``forkpilot bus ping``, benchmarks): sequence number, the sender's
+    monotonic send time [ns] and an opaque payload of the size under test."""
+
+    seq: int
+    sent_ns: int
+    payload: bytes = b""
+
+
 #: every message type, by its tag (the class name)
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.__name__: cls
@@ -324,5 +333,6 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         NodeStatus,
         Clock,
         GroundTruth,
+        BusProbe,
     )
 }

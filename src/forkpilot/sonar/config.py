@@ -74,7 +74,8 @@ class ProcessingConfig(BaseModel):
     min_snr_db: float = Field(ge=0.0, le=60.0)
     min_separation_s: float = Field(ge=0.0, le=0.05)
     blind_margin_s: float = Field(ge=0.0, le=0.05)
-    cross_code_ratio: float = Field(gt=0.1, le=10.0)
+    leakage_margin: float = Field(ge=1.0, le=3.0)
+    sidelobe_ratio: float = Field(ge=0.0, lt=1.0)
 
 
 class SensorConfig(BaseModel):

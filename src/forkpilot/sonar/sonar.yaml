@@ -8,7 +8,7 @@ signal:
   # peak autocorrelation sidelobe 2 whose cross-correlation with every other code is <= 5 (of 13),
   # so the two emitters of a sensor and the neighbouring sensors can fire in the same sweep.
   codes: ["+++++--++-+-+", "+-+--++------", "---+---++-+--", "-+---+--++++-"]
-  bandpass_q: 5.0             # quality factor of the transducer resonance (one pass; used for TX and RX)
+  bandpass_q: 2.0             # resonance quality factor per pass (broadband electrostatic transducer, ~25 kHz -3 dB)
   bandpass_passes: 2          # TX transducer + RX transducer
   ringing_amplitude: 30.0     # emitter's own drive feed-through and ringing, relative to a unit echo
   ringing_decay_s: 0.00015    # exponential decay of the ringing after the drive stops
@@ -20,11 +20,12 @@ processing:
   max_echoes: 4               # first echoes kept per transducer (paper: four)
   cfar_window_s: 0.0008       # half-width of the CFAR reference window on each side of the cell
   cfar_guard_s: 0.0003        # guard cells each side (excludes the echo's own main lobe)
-  cfar_factor: 4.0            # threshold = factor × local noise level (median-based) of the envelope
-  min_snr_db: 10.0            # absolute floor: envelope peak over global noise level
+  cfar_factor: 4.2            # threshold = factor² × the local mean power (CA-CFAR, ~1e-7 false alarms per cell)
+  min_snr_db: 12.0            # absolute floor: envelope peak over global noise level
   min_separation_s: 0.0003    # two echoes closer than this are one echo (code main lobe ~ 2 chips)
   blind_margin_s: 0.0002      # extra dead time after the ringing has decayed below the threshold
-  cross_code_ratio: 1.0       # a peak is another emitter's when its code's filter is >= ratio × ours
+  leakage_margin: 1.3         # a peak within margin × the cross-correlation leakage of another code's echo is that echo's
+  sidelobe_ratio: 0.3         # peaks weaker than this (amplitude) within a template length of a stronger one are its sidelobes
 sensor:
   grouping_margin: 1.5        # echoes grouped when |Δtof| <= margin × d / c · sin α (+ 2 samples)
   max_angle_rad: 0.2618       # listening angles beyond ±α are discarded as mis-paired

@@ -1,0 +1,299 @@
+"""Echo processing of a sweep (the FPGA's job, paper §5 low level).
+
+One real FFT per channel gives everything: the band around the carrier is cut out of the spectrum,
+multiplied by the conjugate spectrum of each code's echo template and inverse-transformed at a
+reduced length, which yields the *complex baseband* output of every matched filter (envelope and
+carrier phase) already decimated, in one pass. DC offsets and out-of-band interference never enter
+(the band excludes DC). A filter bank of all the codes of the sweep separates the emitters: a peak
+belongs to the code whose filter answers strongest there, so echoes of other emitters' codes are
+rejected.
+
+Detection: cell-averaging CFAR on the filter output power (leading and lagging reference windows
+beyond guard cells), an absolute SNR floor from a robust (median) noise estimate, local maxima,
+range-sidelobe suppression around strong echoes, the blind zone (ringing / saturation after the
+emission, measured on the raw signal's envelope, and a minimum time of flight), the first
+``max_echoes`` per transducer and code.
+
+Sub-sample time of flight: the envelope peak (parabolic fit) places the echo within a fraction of a
+carrier cycle; the carrier phase of the matched filter output then refines it. For a known echo
+shape in white noise the filter output is y(τ) = a·Σ|S(f)|² e^{j2πf(τ − tof)}, whose phase vanishes
+at τ = tof and grows as 2π f̄ (τ − tof) around it (f̄ the centroid frequency of |S|²), so
+tof = τ − arg y(τ) / (2π f̄), iterated twice on y interpolated exactly (windowed sinc on the
+oversampled baseband). Interpretation: a refinement that moves the estimate by more than half a
+carrier cycle from the envelope peak is refused and the envelope estimate kept (real transducers
+whose phase response differs from the model then degrade to envelope precision instead of jumping
+by a cycle).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.fft as sfft
+
+from forkpilot.sonar.config import ProcessingConfig, SonarSignalConfig
+from forkpilot.sonar.signal import analytic_envelope, echo_template
+
+_INTERP_HALF = 10  # windowed-sinc half length on the baseband (oversampled ~3x: error < 1e-4)
+
+
+@dataclass(frozen=True)
+class DetectedEchoes:
+    """Echoes of one sweep, as parallel arrays sorted by (channel, code, tof)."""
+
+    channel: np.ndarray  # int
+    code: np.ndarray  # int, index in the signal config's codes
+    tof_s: np.ndarray  # float64 [s] from emission to the arrival of the code's start
+    amplitude: np.ndarray  # float64 peak envelope estimate (input units)
+    snr_db: np.ndarray  # float64 post-filter SNR estimate
+    blind_s: np.ndarray  # float64 (n_channels,) end of the blind zone of each channel [s]
+    reasons: tuple[str, ...] = ()  # why channels were dropped (non-finite samples, ...)
+
+    def __len__(self) -> int:
+        return int(self.tof_s.shape[0])
+
+    def select(self, channel: int, code: int | None = None) -> np.ndarray:
+        m = self.channel == channel
+        if code is not None:
+            m &= self.code == code
+        return np.nonzero(m)[0]
+
+
+class EchoProcessor:
+    """Matched-filter bank for sweeps of a fixed length. Build once, call :meth:`process` per sweep."""
+
+    def __init__(self, signal: SonarSignalConfig, processing: ProcessingConfig, n_samples: int, codes: tuple[int, ...] | None = None):
+        if n_samples < 16:
+            raise ValueError(f"a sweep needs at least 16 samples, got {n_samples}")
+        self.signal = signal
+        self.processing = processing
+        self.n_samples = int(n_samples)
+        self.codes = tuple(range(len(signal.codes))) if codes is None else tuple(codes)
+        fs, fc = signal.fs_hz, signal.carrier_hz
+        templates = [echo_template(c, signal) for c in self.codes]
+        self.template_len = max(len(t) for t in templates)
+        self.nfft = sfft.next_fast_len(self.n_samples + self.template_len, real=True)
+        # band kept around the carrier: ±0.625 fc (the chip rate of 2 cycles/bit is fc/2), never past DC or fs/2
+        half_hz = min(0.625 * fc, 0.98 * fc, 0.98 * (fs / 2 - fc))
+        k_lo = max(1, int(math.floor((fc - half_hz) * self.nfft / fs)))
+        k_hi = min(self.nfft // 2, int(math.ceil((fc + half_hz) * self.nfft / fs)))
+        self.m = sfft.next_fast_len(k_hi - k_lo + 1)
+        k_hi = min(self.nfft // 2 + 1, k_lo + self.m)
+        self.k0 = k_lo
+        self.n_bins = k_hi - k_lo
+        self.dt_s = self.nfft / (self.m * fs)  # decimated sample period
+        spectra = np.stack([sfft.rfft(t, self.nfft)[k_lo:k_hi] for t in templates])
+        energy = np.array([float(t @ t) for t in templates])
+        self.conj_spec = np.conj(spectra).astype(np.complex64)
+        self.energy = energy
+        # leak[j, i]: peak envelope of filter i on a unit echo of code j, relative to filter j's peak
+        leak = np.zeros((len(templates), len(templates)))
+        for j, tj in enumerate(templates):
+            for i, ti in enumerate(templates):
+                if i != j:
+                    cc = np.correlate(np.concatenate([tj, np.zeros(len(ti))]), ti, "full")
+                    leak[j, i] = _envelope(cc).max() / energy[j]
+        self.leak = leak
+        self.leak2 = (processing.leakage_margin * leak) ** 2
+        freqs = (k_lo + np.arange(self.n_bins)) * fs / self.nfft
+        w = np.abs(spectra) ** 2
+        self.f_centroid = (w @ freqs) / w.sum(axis=1)  # per code
+        # baseband re-centred on the carrier bin before interpolation, so the echo's energy sits in
+        # the middle of the decimated band (oversampled ~3x) where a short sinc kernel is exact
+        self.kc = int(round(fc * self.nfft / fs))
+        self.f_shift = self.kc * fs / self.nfft
+        # analytic output scale: y = (2/nfft) Σ_{k>0} X S* e^{...}; ifft divides by m
+        self.scale = 2.0 * self.m / self.nfft
+        self.guard = int(math.ceil(processing.cfar_guard_s / self.dt_s))
+        self.window = max(1, int(math.ceil(processing.cfar_window_s / self.dt_s)))
+        self.sep = max(1, int(round(processing.min_separation_s / self.dt_s)))
+        self.sidelobe_span = int(math.ceil(self.template_len / fs / self.dt_s))
+        self.drive_len = int(math.ceil(len(signal.codes[0]) * signal.cycles_per_bit / fc / self.dt_s))
+        self.margin = int(math.ceil(processing.blind_margin_s / self.dt_s))
+        self.n_out = int(math.ceil(self.n_samples / (self.dt_s * fs)))
+
+    # ------------------------------------------------------------ filter bank
+
+    def spectra(self, x: np.ndarray) -> np.ndarray:
+        """Band of the real FFT of every channel: complex64 (channels, n_bins)."""
+        return sfft.rfft(np.asarray(x, dtype=np.float32), self.nfft, axis=-1)[:, self.k0 : self.k0 + self.n_bins]
+
+    def filter_bank(self, band: np.ndarray) -> np.ndarray:
+        """Decimated complex baseband matched-filter outputs: complex64 (channels, codes, n_out)."""
+        z = band[:, None, :] * self.conj_spec[None, :, :]
+        return sfft.ifft(z, self.m, axis=-1)[..., : self.n_out]
+
+    def raw_envelope(self, band: np.ndarray) -> np.ndarray:
+        """Decimated envelope of the band-limited received signal (input units): (channels, n_out)."""
+        return np.abs(sfft.ifft(band, self.m, axis=-1)[:, : self.n_out]) * self.scale
+
+    # ------------------------------------------------------------ blind zone
+
+    def blind_index(self, env: np.ndarray) -> np.ndarray:
+        """First decimated sample after the emission's ringing (and saturation) has decayed into the
+        noise, per channel; 0 when the channel shows no ringing."""
+        n = env.shape[1]
+        noise = np.median(env[:, n // 2 :: 5], axis=1) + 1e-30
+        head = max(1, min(n, self.drive_len + 2))
+        peak0 = env[:, :head].max(axis=1)
+        below = env[:, head:] < 4.0 * noise[:, None]
+        first = np.where(below.any(axis=1), head + below.argmax(axis=1) + self.margin, n)
+        return np.where(peak0 > 10.0 * noise, first, 0).astype(int)
+
+    # ------------------------------------------------------------ detection
+
+    def process(self, x: np.ndarray, min_tof_s: float = 0.0, codes_per_channel: list[tuple[int, ...]] | None = None) -> DetectedEchoes:
+        """Detect echoes in ``x`` (channels, n_samples). ``codes_per_channel[ch]`` lists the code
+        indices (of the signal config) to report on channel ``ch`` (default: every code of the
+        bank); all codes of the bank take part in rejecting other emitters' echoes."""
+        x = np.asarray(x)
+        if x.ndim == 1:
+            x = x[None, :]
+        if x.shape[1] != self.n_samples:
+            raise ValueError(f"sweep of {x.shape[1]} samples, processor built for {self.n_samples}")
+        reasons: list[str] = []
+        finite = np.isfinite(x).all(axis=1)
+        if not finite.all():
+            bad = np.nonzero(~finite)[0]
+            reasons.append(f"channels {bad.tolist()} hold NaN or infinite samples and were dropped")
+            x = np.where(finite[:, None], x, 0.0)
+        band = self.spectra(x)
+        y = self.filter_bank(band)
+        power = y.real**2 + y.imag**2
+        env = self.raw_envelope(band)
+        blind = np.maximum(self.blind_index(env), int(math.ceil(min_tof_s / self.dt_s)))
+        blind[~finite] = self.n_out
+        n_ch, n_codes, n = power.shape
+        code_pos = {c: i for i, c in enumerate(self.codes)}
+        wanted = np.zeros((n_ch, n_codes), dtype=bool)
+        if codes_per_channel is None:
+            wanted[:] = True
+        else:
+            for ch, cs in enumerate(codes_per_channel):
+                for c in cs:
+                    wanted[ch, code_pos[c]] = True
+        wanted &= finite[:, None]
+        rows = np.nonzero(wanted.reshape(-1))[0]
+        pw = power.reshape(n_ch * n_codes, n)[rows]  # only the filters we report
+
+        # robust global noise: the power of complex Gaussian noise is exponential, median = ln2·mean;
+        # taken over the later half of the record (echoes sparse, ringing gone), every 5th lag
+        noise = np.median(pw[:, n // 2 :: 5], axis=-1) / math.log(2.0) + 1e-30
+        floor = noise * 0.5 * 10.0 ** (self.processing.min_snr_db / 10.0)
+        idx = np.arange(n)
+        peak = np.zeros(pw.shape, dtype=bool)
+        peak[:, 1:-1] = (pw[:, 1:-1] >= pw[:, :-2]) & (pw[:, 1:-1] > pw[:, 2:])
+        peak &= pw > floor[:, None]
+        peak &= idx[None, :] >= blind[rows // n_codes][:, None]
+        r_idx, m_idx = np.nonzero(peak)
+        if r_idx.size:
+            # CA-CFAR at the candidates only: mean power of the leading and lagging reference
+            # windows beyond the guard cells (cells outside the record are left out of the mean)
+            g, w = self.guard, self.window
+            offs_ref = np.concatenate([np.arange(-g - w, -g), np.arange(g + 1, g + 1 + w)])
+            pos = m_idx[:, None] + offs_ref[None, :]
+            inside = (pos >= 0) & (pos < n)
+            ref = np.where(inside, pw[r_idx[:, None], np.clip(pos, 0, n - 1)], 0.0)
+            local = ref.sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
+            ok = pw[r_idx, m_idx] > self.processing.cfar_factor**2 * local
+            r_idx, m_idx = r_idx[ok], m_idx[ok]
+
+        span = self.sidelobe_span
+        if r_idx.size:
+            # duplicates: a peak must be the strongest of its own filter within ±min_separation
+            # (cheap, and it removes most of the sidelobe ripple before the wider tests)
+            sep_off = np.arange(-self.sep, self.sep + 1)
+            win = np.clip(m_idx[:, None] + sep_off[None, :], 0, n - 1)
+            p = pw[r_idx, m_idx]
+            keep = p >= pw[r_idx[:, None], win].max(axis=1)
+            r_idx, m_idx, p = r_idx[keep], m_idx[keep], p[keep]
+        if r_idx.size:
+            # strongest power of every filter within ±span (a template length) of each candidate
+            ch_c, ci_c = np.divmod(rows[r_idx], n_codes)
+            span_off = np.arange(-span, span + 1)
+            win = np.clip(m_idx[:, None] + span_off[None, :], 0, n - 1)
+            near_all = power[ch_c[:, None, None], np.arange(n_codes)[None, :, None], win[:, None, :]].max(axis=-1)
+            # range sidelobes: weaker than sidelobe_ratio of the strongest echo of our code nearby
+            keep = p >= self.processing.sidelobe_ratio**2 * near_all[np.arange(p.size), ci_c]
+            # another emitter's echo leaks into our filter at most leak[j, ci] of its amplitude: a
+            # peak no stronger than (margin · leak)² × that code's nearby power is that echo's leakage
+            if n_codes > 1:
+                keep &= p > (near_all * self.leak2[:, ci_c].T).max(axis=1)
+            r_idx, m_idx = r_idx[keep], m_idx[keep]
+        # the first max_echoes of each filter (np.nonzero left them sorted by row, then lag)
+        start = np.searchsorted(r_idx, r_idx, side="left")
+        first = (np.arange(r_idx.size) - start) < self.processing.max_echoes
+        sel_r, sel_m = r_idx[first], m_idx[first]
+        ch_arr, ci_arr = np.divmod(rows[sel_r], n_codes) if sel_r.size else (np.zeros(0, int), np.zeros(0, int))
+        if sel_r.size:
+            ybb = y.reshape(n_ch * n_codes, n)[rows]
+            tof, mag = self._refine(ybb, pw, sel_r, sel_m, self.f_centroid[ci_arr])
+        else:
+            tof, mag = np.zeros(0), np.zeros(0)
+        return DetectedEchoes(
+            channel=ch_arr.astype(int),
+            code=np.array(self.codes, dtype=int)[ci_arr] if sel_r.size else np.zeros(0, int),
+            tof_s=tof,
+            amplitude=mag * self.scale / self.energy[ci_arr] if sel_r.size else np.zeros(0),
+            snr_db=10.0 * np.log10(mag**2 / (0.5 * noise[sel_r])) if sel_r.size else np.zeros(0),
+            blind_s=blind * self.dt_s,
+            reasons=tuple(reasons),
+        )
+
+    # ------------------------------------------------------------ sub-sample time of flight
+
+    def _interp(self, y: np.ndarray, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Band-limited interpolation of the decimated baseband rows ``y[rows]`` at fractional
+        indices ``t``, after re-centring the band on the carrier."""
+        k = np.arange(-_INTERP_HALF + 1, _INTERP_HALF + 1)
+        pos = np.floor(t).astype(int)[:, None] + k[None, :]
+        u = t[:, None] - pos
+        kern = np.sinc(u) * _kaiser_at(u, _INTERP_HALF)
+        n = y.shape[1]
+        ok = (pos >= 0) & (pos < n)
+        vals = np.where(ok, y[rows[:, None], np.clip(pos, 0, n - 1)], 0.0)
+        vals = vals * np.exp(2j * np.pi * (self.k0 - self.kc) * pos / self.m)
+        return (vals * kern).sum(axis=1)
+
+    def _refine(self, y: np.ndarray, power: np.ndarray, rows: np.ndarray, idx: np.ndarray, fbar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Times of flight [s] and filter-output magnitudes of the peaks ``(rows, idx)``."""
+        n = power.shape[1]
+        i = np.clip(idx, 1, n - 2)
+        l, c, r = (np.log(power[rows, j] + 1e-30) for j in (i - 1, i, i + 1))
+        den = l - 2 * c + r
+        frac = np.where(den < 0, 0.5 * (l - r) / np.where(den < 0, den, -1.0), 0.0)
+        t_env = i + np.clip(frac, -0.5, 0.5)  # decimated index of the envelope peak
+        t = t_env.astype(float)
+        for _ in range(2):
+            z = self._interp(y, rows, t)
+            # undo the band shift: y_true(τ) = z(τ) · e^{j2π f_shift τ}
+            phase = np.angle(z) + 2.0 * np.pi * self.f_shift * t * self.dt_s
+            phase = (phase + np.pi) % (2.0 * np.pi) - np.pi
+            t = t - phase / (2.0 * np.pi * fbar) / self.dt_s
+        half_cycle = 0.5 / self.signal.carrier_hz / self.dt_s
+        t = np.where(np.abs(t - t_env) <= half_cycle, t, t_env)
+        return t * self.dt_s, np.abs(self._interp(y, rows, t))
+
+
+def _envelope(x: np.ndarray) -> np.ndarray:
+    return analytic_envelope(np.concatenate([x, np.zeros(len(x))]))[: len(x)]
+
+
+@lru_cache(maxsize=8)
+def _kaiser_table(half: int, beta: float = 8.0, n: int = 4097) -> tuple[np.ndarray, np.ndarray]:
+    u = np.linspace(-half, half, n)
+    return u, np.i0(beta * np.sqrt(np.clip(1.0 - (u / half) ** 2, 0.0, 1.0))) / np.i0(beta)
+
+
+def _kaiser_at(u: np.ndarray, half: int) -> np.ndarray:
+    grid, vals = _kaiser_table(half)
+    return np.interp(u, grid, vals, left=0.0, right=0.0)
+
+
+@lru_cache(maxsize=16)
+def processor_for(signal: SonarSignalConfig, processing: ProcessingConfig, n_samples: int) -> EchoProcessor:
+    """A cached processor (the FFT sizes and template spectra are built once per sweep length)."""
+    return EchoProcessor(signal, processing, n_samples)

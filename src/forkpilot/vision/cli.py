@@ -54,6 +54,52 @@ def frame_record(source: str, index: int, result, ms: float) -> dict:
     return rec
 
 
+def _supervision(mask_path: Optional[Path], polygon: Optional[str]):
+    """The supervised road indication as a 320x240 mask, or None."""
+    import cv2
+    import numpy as np
+
+    if mask_path is not None and polygon is not None:
+        raise InputError("give either --init-mask or --init-polygon, not both")
+    if mask_path is not None:
+        if not mask_path.exists() or mask_path.stat().st_size == 0:
+            raise InputError(f"--init-mask {mask_path} is missing or empty")
+        if mask_path.suffix.lower() == ".npy":
+            try:
+                m = np.load(mask_path, allow_pickle=False)
+            except (ValueError, OSError) as exc:
+                raise InputError(f"--init-mask {mask_path}: cannot read ({exc})") from None
+            if m.ndim != 2:
+                raise InputError(f"--init-mask {mask_path}: expected a 2-D array, got shape {m.shape}")
+            if np.issubdtype(m.dtype, np.floating) and not np.isfinite(m).all():
+                raise InputError(f"--init-mask {mask_path} contains NaN or infinite values")
+            m = (m != 0).astype(np.uint8)
+        else:
+            m = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
+            if m is None:
+                raise InputError(f"--init-mask {mask_path}: cannot decode as an image")
+            m = (m > 127).astype(np.uint8)
+        m = cv2.resize(m, (320, 240), interpolation=cv2.INTER_NEAREST)
+    elif polygon is not None:
+        try:
+            pts = np.array([[float(v) for v in p.split(",")] for p in polygon.split(";") if p.strip()])
+        except ValueError:
+            raise InputError(f"--init-polygon {polygon!r}: expected 'x,y;x,y;...' numbers") from None
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.isfinite(pts).all():
+            raise InputError("--init-polygon needs at least 3 finite x,y vertices")
+        m = np.zeros((240, 320), np.uint8)
+        cv2.fillPoly(m, [np.round(pts).astype(np.int32)], 1)
+    else:
+        return None
+    from forkpilot.vision.pipeline import VergeTracker
+
+    try:
+        VergeTracker().supervise(m)
+    except ValueError as exc:
+        raise InputError(f"supervised indication: {exc}") from None
+    return m
+
+
 @app.command("detect")
 def detect(
     paths: list[Path] = typer.Argument(..., help="Images, folders of images (one sequence, name order) or video files."),
@@ -62,6 +108,8 @@ def detect(
     jsonl: Optional[Path] = typer.Option(None, "--jsonl", help="Write the JSON lines to this file instead of stdout."),
     overlay: Optional[Path] = typer.Option(None, "--overlay", help="Folder for overlay PNGs (one per frame)."),
     independent: bool = typer.Option(False, "--independent", help="Reset the tracker before every frame."),
+    init_mask: Optional[Path] = typer.Option(None, "--init-mask", help="Supervised start: a road mask image or .npy (non-zero = road), any size."),
+    init_polygon: Optional[str] = typer.Option(None, "--init-polygon", help="Supervised start: road polygon 'x,y;x,y;...' in 320x240 pixels."),
     config: Optional[Path] = typer.Option(None, "--config", help="Vision config YAML (default: the shipped vision.yaml)."),
 ) -> None:
     """One JSON line per frame: the verge x = a·y² + b·y + c of the 320x240 image, its points and
@@ -80,6 +128,7 @@ def detect(
     cfg.method(method)
     for p in paths:
         expand(p)  # every PATH checked before any output
+    supervision = _supervision(init_mask, init_polygon)
     if overlay is not None:
         overlay.mkdir(parents=True, exist_ok=True)
     out = open(jsonl, "w") if jsonl is not None else sys.stdout
@@ -87,6 +136,8 @@ def detect(
         n_overlay = 0
         for p in paths:
             tracker = VergeTracker(side, method, cfg)
+            if supervision is not None:
+                tracker.supervise(supervision)
             for fr in frames(p):
                 if independent:
                     tracker.reset()

@@ -249,6 +249,25 @@ class VergeTracker:
         self.rls.reset()
         self.tracking = False
         self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        self._supervised: np.ndarray | None = None
+
+    def supervise(self, road_mask: np.ndarray) -> None:
+        """A supervised indication for the next (re-)initialisation: a 320x240 road mask (non-zero =
+        road). The classifier's first discriminant functions are then fitted on the windows it marks
+        (≥ 50 % road) instead of the bottom-centre prior. Raises ValueError on a NaN or a mask of the
+        wrong shape, or one that marks no road or only road."""
+        m = np.asarray(road_mask)
+        if m.shape != (HEIGHT, WIDTH):
+            raise ValueError(f"supervision mask must be {WIDTH}x{HEIGHT}, got shape {m.shape}")
+        if np.issubdtype(m.dtype, np.floating) and not np.isfinite(m).all():
+            raise ValueError("supervision mask contains NaN or infinite values")
+        frac = (m[ZONE_TOP:] != 0).reshape(GRID_ROWS, WIN, GRID_COLS, WIN).mean(axis=(1, 3))
+        road = frac >= 0.5
+        n = self.config.classifier.min_samples
+        if road.sum() < n or (~road).sum() < n:
+            raise ValueError(f"supervision mask must mark at least {n} road and {n} non-road windows in the active zone")
+        self._supervised = road
+        self.tracking = False
 
     # -------------------------------------------------------------- classification
 
@@ -417,7 +436,14 @@ class VergeTracker:
                 result = None
         if result is None:
             reinit = True
-            result = self._attempt(feats, band, self._prior_classifier(feats), tracking=False)
+            if self._supervised is not None:
+                sup = self._supervised[:, ::-1] if mirrored else self._supervised
+                self._supervised = None
+                init = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+                init.fit(feats.reshape(-1, feats.shape[-1]), sup.ravel(), 2)
+            else:
+                init = self._prior_classifier(feats)
+            result = self._attempt(feats, band, init, tracking=False)
         comp, score, pts, problem, rms, classifier = result
         windows = comp[:, ::-1] if mirrored else comp
         if problem is not None:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
 from forkpilot.errors import ConfigError
@@ -81,15 +83,22 @@ class ScriptedDriver(NodeCore):
 
 
 class TruckPlant(NodeCore):
-    """The truck: drive command in, encoder ticks, measured wheel state and ground truth out."""
+    """The truck: drive command in, encoder ticks, measured wheel state and ground truth out.
+
+    ``slip_std``: standard deviation of the relative wheel slip per step (0 = none), drawn from a
+    Generator seeded with ``seed``, so dead reckoning drifts from the truth reproducibly."""
 
     name = "truck"
     outputs = ("sensors/encoders", "vehicle/wheel_state", "sim/truth")
 
-    def __init__(self, command_topic: str = "vehicle/drive_command", period_s: float = 0.01, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0, spec: str | None = None, command_timeout_s: float = 0.2):
+    def __init__(self, command_topic: str = "vehicle/drive_command", period_s: float = 0.01, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0, spec: str | None = None, command_timeout_s: float = 0.2, slip_std: float = 0.0, seed: int = 0):
         if command_topic not in ("vehicle/drive_command", "vehicle/actuator_command"):
             raise ConfigError(f"command_topic must be vehicle/drive_command or vehicle/actuator_command, got {command_topic!r}")
+        if not (0.0 <= slip_std <= 0.5):
+            raise ConfigError(f"slip_std must be in [0, 0.5], got {slip_std}")
         self.spec = _spec(spec)
+        self.slip_std = float(slip_std)
+        self.rng = np.random.default_rng(seed)
         self.inputs = {command_topic: "latest"}
         self.command_topic = command_topic
         self.period_s = period_s
@@ -121,7 +130,9 @@ class TruckPlant(NodeCore):
             b = 1.0 if tau <= 0 else 1.0 - math.exp(-dt / tau)
             self.wheel_radps += b * (wheel_cmd - self.wheel_radps)
             dwheel = self.wheel_radps * dt
-            ds_front = dwheel * sp.geometry.wheel_radius_m
+            # wheel slip: the encoder counts the wheel's turn, the ground sees a little less or more
+            slip = float(self.rng.normal(0.0, self.slip_std)) if self.slip_std > 0 else 0.0
+            ds_front = dwheel * sp.geometry.wheel_radius_m * (1.0 - slip)
             self.x, self.y, self.theta = arc_step(self.x, self.y, self.theta, ds_front * math.cos(self.steer), ds_front * math.sin(self.steer) / sp.geometry.wheelbase_m)
             self.wheel_angle += dwheel
             self.distance += abs(ds_front * math.cos(self.steer))

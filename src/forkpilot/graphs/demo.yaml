@@ -11,7 +11,7 @@ nodes:
     outputs: [vehicle/actuator_command]
   - name: truck
     class: forkpilot.bus.demo:TruckPlant
-    params: {command_topic: vehicle/actuator_command, period_s: 0.01}
+    params: {command_topic: vehicle/actuator_command, period_s: 0.01, slip_std: 0.02, seed: 1}
     inputs: {vehicle/actuator_command: latest}
     outputs: [sensors/encoders, vehicle/wheel_state, sim/truth]
   - name: dead_reckoning

@@ -1,0 +1,32 @@
+"""Node classes used by the bus tests."""
+
+from forkpilot.bus import schema as s
+from forkpilot.bus.node import NodeCore
+
+
+class WrongTypeNode(NodeCore):
+    """Declares that it handles Clock on vehicle/odometry, which the registry types as Odometry."""
+
+    inputs = {"vehicle/odometry": "latest"}
+    input_types = {"vehicle/odometry": s.Clock}
+
+    def update(self, t_ns, inputs):
+        return {}
+
+
+from forkpilot.bus.demo import DemoDeadReckoning
+
+
+class NudgedDeadReckoning(DemoDeadReckoning):
+    """Dead reckoning whose x output is off by ``nudge_m``: a stand-in for a small regression."""
+
+    def __init__(self, nudge_m: float = 1e-7, **kw):
+        super().__init__(**kw)
+        self.nudge_m = nudge_m
+
+    def update(self, t_ns, inputs):
+        out = super().update(t_ns, inputs)
+        o = out["vehicle/odometry"]
+        import msgspec
+
+        return {"vehicle/odometry": msgspec.structs.replace(o, pose=s.Pose2D(o.pose.x_m + self.nudge_m, o.pose.y_m, o.pose.theta_rad))}

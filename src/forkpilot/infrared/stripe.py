@@ -175,32 +175,35 @@ def extract_stripe(
     keep = rmax >= max(cfg.min_response, cfg.relative_response * top)
     if not keep.any():
         return _empty(orientation, shape, "no line passes the ridge threshold")
+    thr = max(cfg.min_response, cfg.relative_response * top)
     cols = cols[keep]
     ridx = ridx[keep]
-
-    # window of samples across the line around each candidate: (n, 2W + 1)
     w = cfg.max_width_px + 2
-    offs = np.arange(-w, w + 1)
-    rows = np.clip(ridx[:, None] + offs[None, :], 0, n_across - 1)
-    win = lines.ravel()[cols[:, None] * n_across + rows]
-    # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
-    centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1
-    idx = np.arange(len(cols))
-    peak_val = win[idx, centre]
-    floor = win.min(axis=1)
-    contrast = peak_val - floor
-    half = floor + 0.5 * contrast
-    above = win > half[:, None]
-    # run containing the centre: count consecutive 'above' samples on each side
-    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
-    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
-    width = 1 + left + right
-    touches = (centre - left <= 0) | (centre + right >= 2 * w)
-    ok = (contrast >= cfg.min_intensity) & (width <= cfg.max_width_px) & ~touches
-    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
-    if not ok.any():
+    ok, win, centre, contrast, floor = _judge(lines, cols, ridx, w, cfg)
+    parts = [(cols[ok], ridx[ok], win[ok], centre[ok], contrast[ok], floor[ok])]
+    # a rejected candidate (the edge of a wide bright blob often out-responds the beam) hides the
+    # stripe in its column: mask it and look again, a few times, in those columns only
+    retry_cols, retry_r = cols[~ok], ridx[~ok]
+    if retry_cols.size:
+        sub = resp[retry_cols].copy()
+        pos = np.arange(n_across)
+        for _ in range(3):
+            sub[np.abs(pos[None, :] - retry_r[:, None]) <= w] = -np.inf
+            r2 = np.argmax(sub, axis=1)
+            strong = sub[np.arange(len(retry_cols)), r2] >= thr
+            if not strong.any():
+                break
+            sub, retry_cols, r2 = sub[strong], retry_cols[strong], r2[strong]
+            ok2, win2, c2, con2, fl2 = _judge(lines, retry_cols, r2, w, cfg)
+            parts.append((retry_cols[ok2], r2[ok2], win2[ok2], c2[ok2], con2[ok2], fl2[ok2]))
+            sub, retry_cols, retry_r = sub[~ok2], retry_cols[~ok2], r2[~ok2]
+            if not retry_cols.size:
+                break
+    cols, ridx, win, centre, contrast, floor = (np.concatenate(a) for a in zip(*parts))
+    if cols.size == 0:
         return _empty(orientation, shape, "no narrow bright beam (everything bright is too wide or too faint)")
-    cols, ridx, win, centre, contrast, floor = cols[ok], ridx[ok], win[ok], centre[ok], contrast[ok], floor[ok]
+    order = np.argsort(cols, kind="stable")
+    cols, ridx, win, centre, contrast, floor = cols[order], ridx[order], win[order], centre[order], contrast[order], floor[order]
     idx = np.arange(len(cols))
     p = ridx + centre - w  # integer row of the peak
 
@@ -237,6 +240,30 @@ def extract_stripe(
     if not keep.any():
         return _empty(orientation, shape, "only specks shorter than min_segment_px")
     return Stripe(cols[keep].astype(np.int64), across[keep], contrast[keep].astype(np.float64), orientation, shape)
+
+
+def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig):
+    """Is the candidate at (cols, ridx) a narrow bright beam? Returns the mask and, for every
+    candidate, its window of 2W + 1 samples across the line, the peak's index in it, its contrast
+    and the window floor."""
+    n_along, n_across = lines.shape
+    offs = np.arange(-w, w + 1)
+    rows = np.clip(ridx[:, None] + offs[None, :], 0, n_across - 1)
+    win = lines.ravel()[cols[:, None] * n_across + rows]
+    # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
+    centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1
+    idx = np.arange(len(cols))
+    floor = win.min(axis=1)
+    contrast = win[idx, centre] - floor
+    above = win > (floor + 0.5 * contrast)[:, None]
+    # run above half height containing the peak
+    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
+    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
+    width = 1 + left + right
+    touches = (centre - left <= 0) | (centre + right >= 2 * w)
+    ok = (contrast >= cfg.min_intensity) & (width <= cfg.max_width_px) & ~touches
+    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
+    return ok, win, centre, contrast, floor
 
 
 def _shift_take(above: np.ndarray, centre: np.ndarray, step: int, w: int) -> np.ndarray:

@@ -1,0 +1,123 @@
+"""Stripe extraction against synthetic stripes whose centres are known exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from forkpilot.infrared.config import default_config, with_overrides
+from forkpilot.infrared.stripe import argmax_baseline, extract_stripe, laser_intensity
+from tests.infrared.synth import gaussian_stripe_image
+
+CFG = default_config().stripe
+W, H = 640, 480
+
+
+def _centres(rng, amplitude=60.0):
+    cols = np.arange(W)
+    phase = rng.uniform(0, 2 * np.pi)
+    return 240.0 + amplitude * np.sin(cols / 90.0 + phase) + rng.uniform(-0.5, 0.5)
+
+
+@pytest.mark.parametrize("method", ["gauss", "cog", "steger"])
+def test_subpixel_error_at_realistic_noise(method, rng):
+    # realistic 8-bit IR camera: background 15, stripe peak ~120 grey, noise sigma 2, sigma 1.5 px
+    errs = []
+    for _ in range(4):
+        true = _centres(rng)
+        img = gaussian_stripe_image(true, H, 1.5, 120.0, 15.0, 2.0, rng)
+        s = extract_stripe(img, CFG, method=method)
+        assert len(s) >= 0.98 * W
+        errs.append(s.across - true[s.along])
+    e = np.concatenate(errs)
+    assert abs(e.mean()) < 0.03
+    assert e.std() <= 0.1
+
+
+def test_gauss_and_steger_beat_integer_argmax(rng):
+    true = _centres(rng)
+    img = gaussian_stripe_image(true, H, 1.5, 120.0, 15.0, 2.0, rng)
+    cols, rows = argmax_baseline(img, 20.0)
+    base = np.std(rows - true[cols])
+    for m in ("gauss", "steger"):
+        s = extract_stripe(img, CFG, method=m)
+        assert np.std(s.across - true[s.along]) < 0.5 * base  # integer rounding alone gives 0.29 px
+
+
+@settings(max_examples=30, deadline=None)
+@given(centre=st.floats(30.0, 450.0), sigma=st.floats(1.0, 2.2))
+def test_noise_free_stripe_centre_is_exact(centre, sigma):
+    rng = np.random.default_rng(0)
+    img = gaussian_stripe_image(np.full(64, centre), H, sigma, 150.0, 10.0, 0.0, rng)
+    cfg = with_overrides(default_config(), "stripe", line_sigma_px=sigma).stripe
+    for m in ("gauss", "steger", "cog"):
+        s = extract_stripe(img, cfg, method=m)
+        assert len(s) == 64
+        # 8-bit quantisation and pixel integration leave a few hundredths of a pixel
+        assert np.max(np.abs(s.across - centre)) < 0.08
+
+
+def test_vertical_is_the_transpose(rng):
+    true = _centres(rng)
+    img = gaussian_stripe_image(true, H, 1.5, 120.0, 15.0, 2.0, rng)
+    h = extract_stripe(img, CFG, orientation="horizontal")
+    v = extract_stripe(np.ascontiguousarray(img.T), CFG, orientation="vertical")
+    assert np.array_equal(h.along, v.along)
+    np.testing.assert_allclose(h.across, v.across, atol=1e-6)
+    np.testing.assert_allclose(h.uv, v.uv[:, ::-1], atol=1e-6)
+
+
+def test_wide_blob_is_not_a_beam(rng):
+    true = np.full(W, 300.3)
+    img = gaussian_stripe_image(true, H, 1.5, 120.0, 15.0, 2.0, rng).astype(np.float64)
+    # a bright wide patch (a lamp, a reflection) 40 px tall over the left half
+    img[100:140, :320] += 200.0
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    s = extract_stripe(img, CFG)
+    assert np.all(np.abs(s.across - 300.3) < 0.5)  # only stripe points, none on the blob
+    assert len(s) > 0.95 * W
+
+
+def test_laser_off_frame_removes_ambient_lines(rng):
+    true = np.full(W, 260.4)
+    ambient = np.zeros((H, W))
+    ambient[100:103, :] = 180.0  # a bright narrow line that is not the laser (a shelf edge)
+    on = np.clip(gaussian_stripe_image(true, H, 1.5, 60.0, 15.0, 2.0, rng) + ambient, 0, 255).astype(np.uint8)
+    off = np.clip(15.0 + ambient + rng.normal(0, 2.0, (H, W)), 0, 255).astype(np.uint8)
+    without = extract_stripe(on, CFG)
+    assert np.median(without.across) < 110  # the brighter false line wins without the off frame
+    with_off = extract_stripe(on, CFG, laser_off=off)
+    assert len(with_off) > 0.95 * W
+    assert np.all(np.abs(with_off.across - 260.4) < 0.5)
+
+
+def test_no_stripe_gives_empty_with_reason(rng):
+    img = np.clip(20 + rng.normal(0, 2.0, (H, W)), 0, 255).astype(np.uint8)
+    s = extract_stripe(img, CFG)
+    assert len(s) == 0 and s.reason
+    s0 = extract_stripe(np.zeros((H, W), np.uint8), CFG)
+    assert len(s0) == 0 and s0.reason
+
+
+def test_colour_laser_intensity_keeps_the_laser_colour():
+    img = np.full((10, 10, 3), 200, np.uint8)  # white paper
+    img[5, :, 1] = 255  # green laser line on it
+    img[5, :, 0] = 150
+    img[5, :, 2] = 150
+    g = laser_intensity(img, channel="green")
+    assert g[5, 0] == pytest.approx(105.0)
+    assert g[0, 0] == 0.0
+    assert laser_intensity(img, channel="red")[5, 0] == 0.0
+
+
+def test_bad_inputs_raise_input_errors():
+    from forkpilot.errors import InputError
+
+    with pytest.raises(InputError, match="single-channel"):
+        extract_stripe(np.zeros((4, 4, 3)), CFG)
+    with pytest.raises(InputError, match="orientation"):
+        extract_stripe(np.zeros((4, 4)), CFG, orientation="diagonal")
+    with pytest.raises(InputError, match="laser-off"):
+        extract_stripe(np.zeros((4, 4)), CFG, laser_off=np.zeros((5, 5)))

@@ -7,13 +7,13 @@ import sys
 import textwrap
 
 import pytest
-from typer.testing import CliRunner
-
 from forkpilot.bus.graph import build_nodes, check_graph, graph_from_text, load_graph
-from forkpilot.cli import app
 from forkpilot.errors import ConfigError, InputError
 
-runner = CliRunner()
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "forkpilot", *args], capture_output=True, text=True)
 
 DRIVER = """
   - name: driver
@@ -51,9 +51,9 @@ def test_missing_producer_refused(tmp_path):
     assert kinds(text) == ["no_producer"]
     f = tmp_path / "g.yaml"
     f.write_text(text)
-    res = runner.invoke(app, ["graph", "check", str(f)])
-    assert res.exit_code == 1
-    assert "no node produces" in res.output
+    res = cli("graph", "check", str(f))
+    assert res.returncode == 1
+    assert "no node produces" in res.stdout
     # declaring it external (a driver publishes it) makes the graph acceptable
     assert kinds(graph(TRUCK, "external: [vehicle/actuator_command]\n")) == []
 
@@ -114,7 +114,7 @@ def test_bad_files_give_one_line_errors(tmp_path):
     with pytest.raises(ConfigError, match="repeated node name"):
         graph_from_text(graph(DRIVER + DRIVER))
     # through the real entry point: one line on stderr, exit 2, no traceback
-    res = subprocess.run([sys.executable, "-m", "forkpilot", "graph", "check", str(f)], capture_output=True, text=True)
+    res = cli("graph", "check", str(f))
     assert res.returncode == 2
     assert res.stderr.startswith("error: ") and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
@@ -122,7 +122,7 @@ def test_bad_files_give_one_line_errors(tmp_path):
 def test_check_json_is_one_document(tmp_path):
     import json
 
-    res = runner.invoke(app, ["graph", "check", "demo", "--json"])
-    assert res.exit_code == 0
-    doc = json.loads(res.output)
+    res = cli("graph", "check", "demo", "--json")
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
     assert doc["ok"] is True and doc["nodes"] == ["driver", "truck", "dead_reckoning"]

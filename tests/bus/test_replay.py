@@ -104,22 +104,21 @@ def test_replay_cli_exit_codes(demo_log, tmp_path):
     assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "nobody" in bad.stderr
 
 
-def test_truncated_log_refused_or_read_never_crashes(demo_log, tmp_path):
+def test_log_cut_short_is_read_up_to_the_cut(demo_log, tmp_path):
+    """A run killed mid-way leaves a file without summary or footer: the complete chunks before
+    the cut are still read, replay still agrees on them, and a cut before any message is refused."""
     data = demo_log.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 2])
-    try:
-        info = log_info(cut)
-    except InputError as exc:
-        assert "damaged" in str(exc)
-    else:
-        assert info.messages < log_info(demo_log).messages
-    try:
-        rep = replay(cut, "dead_reckoning")
-    except InputError:
-        pass
-    else:
-        assert rep.steps > 0
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    full, part = log_info(demo_log), log_info(cut)
+    assert 0 < part.messages < full.messages
+    assert part.metadata["forkpilot.read"]["truncated"] == "true"
+    rep = replay(cut, "dead_reckoning")
+    assert rep.ok and 0 < rep.compared < 801
+    tiny = tmp_path / "tiny.mcap"
+    tiny.write_bytes(data[:200])
+    with pytest.raises(InputError, match="damaged"):
+        list(iter_raw(tiny))
 
 
 def test_log_info_cli_json(demo_log):

@@ -145,6 +145,8 @@ def log_info_cmd(
         return
     g = info.metadata.get("forkpilot.graph", {})
     typer.echo(f"{file}: {info.messages} messages, {info.duration_s:.3f} s, schema version {g.get('schema_version', '?')}, nodes {g.get('node_order', '?')}")
+    if "forkpilot.read" in info.metadata:
+        typer.echo(f"warning: the log is cut short (a run that did not finish); read up to the cut: {info.metadata['forkpilot.read']['error']}")
     width = max((len(c.topic) for c in info.channels), default=5)
     typer.echo(f"{'topic'.ljust(width)}  {'count':>7}  {'rate Hz':>8}  schema")
     for c in info.channels:

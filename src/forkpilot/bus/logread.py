@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -75,38 +76,64 @@ def _open(path: str | Path):
     return f
 
 
+def _records(path: str | Path, state: dict | None = None):
+    """(schema name, channel, message) of every message record, in file order. A log cut short (a
+    killed process) yields what precedes the cut and sets ``state["truncated"]``; a file that is not
+    an MCAP or breaks before its first message raises :class:`InputError`."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message as McapMessage, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, Channel] = {}
+    n = 0
+    with _open(path) as f:
+        try:
+            for rec in StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, McapMessage):
+                    ch = channels.get(rec.channel_id)
+                    if ch is None:
+                        continue
+                    n += 1
+                    yield schemas.get(ch.schema_id, ""), ch, rec
+        except (McapError, EOFError, ValueError, OSError, struct.error, IndexError) as exc:
+            if n == 0 and state is None:
+                raise InputError(f"log {path} is damaged before its first message ({type(exc).__name__}: {exc})") from None
+            if state is not None:
+                state["truncated"] = True
+                state["error"] = f"{type(exc).__name__}: {exc}"
+
+
 def log_info(path: str | Path) -> LogInfo:
     """Summarise a log by reading every record (works on logs whose summary was never written)."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    with _open(path) as f:
-        reader = make_reader(f)
-        stats: dict[int, list] = {}
-        chans: dict[int, tuple[str, str, str]] = {}
-        n = 0
-        t0 = t1 = None
-        try:
-            for schema, channel, msg in reader.iter_messages(log_time_order=False):
-                if channel.id not in chans:
-                    chans[channel.id] = (channel.topic, schema.name if schema else "", channel.message_encoding)
-                st = stats.setdefault(channel.id, [0, None, None])
-                st[0] += 1
-                st[1] = msg.log_time if st[1] is None else min(st[1], msg.log_time)
-                st[2] = msg.log_time if st[2] is None else max(st[2], msg.log_time)
-                n += 1
-                t0 = msg.log_time if t0 is None else min(t0, msg.log_time)
-                t1 = msg.log_time if t1 is None else max(t1, msg.log_time)
-        except (McapError, EOFError, ValueError, OSError) as exc:
-            raise InputError(f"log {path} is damaged: {exc}") from None
-        metadata = _metadata(path)
+    stats: dict[int, list] = {}
+    chans: dict[int, tuple[str, str, str]] = {}
+    n = 0
+    t0 = t1 = None
+    state: dict = {}
+    for schema, channel, msg in _records(path, state):
+        if channel.id not in chans:
+            chans[channel.id] = (channel.topic, schema, channel.message_encoding)
+        st = stats.setdefault(channel.id, [0, None, None])
+        st[0] += 1
+        st[1] = msg.log_time if st[1] is None else min(st[1], msg.log_time)
+        st[2] = msg.log_time if st[2] is None else max(st[2], msg.log_time)
+        n += 1
+        t0 = msg.log_time if t0 is None else min(t0, msg.log_time)
+        t1 = msg.log_time if t1 is None else max(t1, msg.log_time)
+    meta = _metadata(path)
+    if state.get("truncated"):
+        meta["forkpilot.read"] = {"truncated": "true", "error": state.get("error", "")}
     channels = [ChannelInfo(chans[c][0], chans[c][1], chans[c][2], st[0], st[1], st[2]) for c, st in stats.items()]
     channels.sort(key=lambda c: c.topic)
-    start = int(metadata.get("forkpilot.graph", {}).get("start_ns", t0 if t0 is not None else 0)) if metadata else t0
-    end = t1
-    if "forkpilot.end" in metadata:
-        end = int(metadata["forkpilot.end"]["end_ns"])
-    return LogInfo(str(path), start if n or metadata else None, end, n, channels, metadata)
+    g = meta.get("forkpilot.graph", {})
+    start = int(g["start_ns"]) if "start_ns" in g else t0
+    end = int(meta["forkpilot.end"]["end_ns"]) if "forkpilot.end" in meta else t1
+    return LogInfo(str(path), start, end, n, channels, meta)
 
 
 def _metadata(path: str | Path) -> dict[str, dict[str, str]]:
@@ -136,24 +163,16 @@ class RawRecord:
         return codec.decode(self.data)
 
 
-def iter_raw(path: str | Path, topics: set[str] | None = None) -> Iterator[RawRecord]:
+def iter_raw(path: str | Path, topics: set[str] | None = None, state: dict | None = None) -> Iterator[RawRecord]:
     """Raw (replayable) messages in file order, i.e. publish order on the local bus."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    with _open(path) as f:
-        reader = make_reader(f)
-        i = 0
-        try:
-            for _schema, channel, msg in reader.iter_messages(log_time_order=False):
-                if channel.message_encoding != RAW_ENCODING:
-                    continue
-                i += 1
-                if topics is not None and channel.topic not in topics:
-                    continue
-                yield RawRecord(i - 1, channel.topic, msg.log_time, msg.data)
-        except (McapError, EOFError, ValueError, OSError) as exc:
-            raise InputError(f"log {path} is damaged: {exc}") from None
+    i = 0
+    for _schema, channel, msg in _records(path, state):
+        if channel.message_encoding != RAW_ENCODING:
+            continue
+        i += 1
+        if topics is not None and channel.topic not in topics:
+            continue
+        yield RawRecord(i - 1, channel.topic, msg.log_time, msg.data)
 
 
 def metadata(path: str | Path) -> dict[str, dict[str, str]]:

@@ -195,9 +195,10 @@ class Recorder:
     and also when the block raises, so a crashed run still leaves a readable log.
 
     ``topics``: the topics to keep (default: every registry topic with ``logged=True``).
-    ``viz``: also write the Foxglove channels. ``metadata``: extra MCAP metadata records."""
+    ``viz``: also write the Foxglove channels. ``chunk_size``: bytes per compressed chunk; a
+    killed process loses at most the chunk being filled."""
 
-    def __init__(self, output: str | os.PathLike | IO[bytes], *, topics: set[str] | None = None, viz: bool = True, graph_text: str | None = None, node_order: list[str] | None = None, start_ns: int = 0, chunk_size: int = 1 << 20):
+    def __init__(self, output: str | os.PathLike | IO[bytes], *, topics: set[str] | None = None, viz: bool = True, graph_text: str | None = None, node_order: list[str] | None = None, start_ns: int = 0, chunk_size: int = 1 << 18):
         from mcap.writer import CompressionType, Writer
 
         self._own = not hasattr(output, "write")

@@ -22,8 +22,10 @@ within ``margin_px`` of the predicted verge count (the nearest per window row); 
 outermost step of each row is taken and a robust (trimmed) fit replaces the margin.
 
 Interpretation (loss): the track is lost when fewer than ``min_points`` points are found, when the
-weighted residual RMS exceeds ``max_rms_px``, when |a| exceeds ``max_abs_curvature`` or when the
-curve leaves the image by more than ``max_outside_px`` at the bottom row. A lost track re-initialises
+weighted residual RMS exceeds ``max_rms_px``, when |a| exceeds ``max_abs_curvature``, when the
+curve leaves the image by more than ``max_outside_px`` at the bottom row, or when the two classes are
+not separated (Bhattacharyya distance below ``min_contrast``: a frame with no road in it). An
+unusable frame (black, saturated, uniform) is a dropout: it is reported lost and the state coasts. A lost track re-initialises
 in the same frame from the road prior; only when that also fails is the frame reported lost.
 
 Interpretation (confidence): q = (points/12) · exp(−(rms/max_rms)²) · (1 − exp(−B)) with B the
@@ -406,6 +408,10 @@ class VergeTracker:
                 self.rls.reset()
                 self.rls.update(y, x, w, forgetting=1.0)
         problem, rms = self._check(y, x, w)
+        if problem is None:
+            sep = classifier.separation()
+            if sep < t.min_contrast:
+                problem = f"no road / non-road contrast (Bhattacharyya {sep:.2f} < {t.min_contrast:g})"
         return comp, score, (y, x, w), problem, rms, classifier
 
     def process(self, rgb: np.ndarray) -> FrameResult:
@@ -462,8 +468,6 @@ class VergeTracker:
         sep = classifier.separation() if classifier.fitted else 0.0
         t = self.config.tracker
         confidence = (len(y) / GRID_ROWS) * float(np.exp(-((rms / t.max_rms_px) ** 2))) * (1.0 - float(np.exp(-max(sep, 0.0))))
-        if sep < t.min_contrast:
-            confidence *= 0.5
         i = ((y - ZONE_TOP) // WIN).astype(int)
         rows = (int(ZONE_TOP + WIN * i.min()), int(ZONE_TOP + WIN * i.max() + WIN - 1))
         verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)

@@ -34,7 +34,7 @@ tracker:
   max_rms_px: 15.0            # residual RMS of the points about the fit above this -> lost
   max_abs_curvature: 0.02     # |a| [1/px] above this is implausible -> lost
   max_outside_px: 160.0       # verge farther than this outside the image at the bottom row -> lost
-  min_contrast: 0.05          # minimum class separation (Bhattacharyya) to trust the classifier
+  min_contrast: 0.2           # class separation (Bhattacharyya) below this: no road in view -> lost (real frames >= 0.5)
 node:
   side: right                 # the paper follows the right verge; left for left-hand traffic
   method: enhanced

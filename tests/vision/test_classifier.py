@@ -1,0 +1,61 @@
+"""Gaussian Bayes discriminants against closed forms."""
+
+import numpy as np
+
+from forkpilot.vision.classifier import GaussianBayes
+
+
+def _fit(kind, rng, cov0, cov1, n=4000):
+    x0 = rng.multivariate_normal([0.2, 0.3], cov0, n)
+    x1 = rng.multivariate_normal([0.6, 0.5], cov1, n)
+    c = GaussianBayes(kind, 1e-12)
+    c.fit(np.vstack([x0, x1]), np.r_[np.zeros(n, bool), np.ones(n, bool)])
+    return c
+
+
+def test_linear_boundary_is_the_midpoint_for_equal_covariances(rng):
+    cov = np.array([[0.01, 0.0], [0.0, 0.01]])
+    c = _fit("linear", rng, cov, cov)
+    mid = 0.5 * (c.means[0] + c.means[1])
+    assert abs(c.score(mid[None])[0]) < 1e-6
+    # w = C^-1 (m1 - m0): the score grows along the mean difference at the closed-form rate
+    pooled = 0.5 * (c.covs[0] + c.covs[1])
+    w = np.linalg.solve(pooled, c.means[1] - c.means[0])
+    step = 0.01 * np.array([1.0, 0.0])
+    assert np.isclose(c.score((mid + step)[None])[0], w @ step, rtol=1e-3)
+
+
+def test_quadratic_equals_linear_when_covariances_and_priors_are_equal(rng):
+    cov = np.array([[0.02, 0.005], [0.005, 0.01]])
+    c = GaussianBayes("quadratic", 1e-12)
+    c.set_stats(np.array([[0.2, 0.3], [0.6, 0.5]]), np.stack([cov, cov]), np.array([0.5, 0.5]))
+    lin = GaussianBayes("linear", 1e-12)
+    lin.set_stats(c.means, c.covs, c.priors)
+    x = rng.uniform(0, 1, (50, 2))
+    assert np.allclose(c.score(x), lin.score(x), atol=1e-8)
+
+
+def test_quadratic_score_is_the_log_density_ratio(rng):
+    from scipy.stats import multivariate_normal
+
+    c0 = np.array([[0.02, 0.0], [0.0, 0.01]])
+    c1 = np.array([[0.005, 0.002], [0.002, 0.004]])
+    c = GaussianBayes("quadratic", 1e-12)
+    means = np.array([[0.2, 0.3], [0.6, 0.5]])
+    c.set_stats(means, np.stack([c0, c1]), np.array([0.3, 0.7]))
+    x = rng.uniform(0, 1, (20, 2))
+    ref = np.log(0.7) + multivariate_normal(means[1], c1).logpdf(x) - np.log(0.3) - multivariate_normal(means[0], c0).logpdf(x)
+    assert np.allclose(c.score(x), ref, atol=1e-6)
+
+
+def test_bhattacharyya_closed_form_one_dimension():
+    c = GaussianBayes("quadratic", 1e-15)
+    c.set_stats(np.array([[0.0], [1.0]]), np.array([[[0.04]], [[0.04]]]), np.array([0.5, 0.5]))
+    assert np.isclose(c.separation(), 1.0 / (8 * 0.04))
+
+
+def test_fit_refuses_a_class_with_too_few_samples(rng):
+    c = GaussianBayes("linear", 1e-6)
+    x = rng.uniform(0, 1, (10, 2))
+    assert not c.fit(x, np.r_[np.ones(9, bool), np.zeros(1, bool)], min_samples=2)
+    assert not c.fitted

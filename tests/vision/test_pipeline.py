@@ -1,0 +1,117 @@
+"""The tracker on synthetic roads rendered through the mount, and its bad-input behaviour."""
+
+import numpy as np
+import pytest
+
+from forkpilot.vision.evaluate import score_frame
+from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, preprocess, window_features
+from forkpilot.vision.synth import RoadScene, render
+from forkpilot.vision.truth import verge_truth
+
+
+def test_preprocess_formula():
+    rgb = np.array([[[30, 60, 90], [0, 0, 0], [255, 255, 255]]], np.uint8)
+    p = preprocess(rgb)
+    assert np.allclose(p[0], [90 / 255 + 90 / 180, 0.0, 1.0 + 1 / 3], atol=1e-6)
+
+
+def test_preprocess_attenuates_a_shadow():
+    """A shadow scales every band by k: B/(R+G+B) is unchanged, so P changes far less than B."""
+    lit = np.full((1, 1, 3), (120, 110, 130), np.uint8)
+    shade = (lit * 0.4).astype(np.uint8)
+    dp = abs(preprocess(lit)[0, 0] - preprocess(shade)[0, 0]) / preprocess(lit)[0, 0]
+    db = abs(130.0 - float(shade[0, 0, 2])) / 130.0
+    # closed form: only the absolute term B/255 changes
+    p_lit = 130 / 255 + 130 / 360
+    assert np.isclose(dp, (130 - 52) / 255 / p_lit, rtol=1e-5)
+    assert dp < 0.6 * db
+
+
+def test_window_features_equal_reshape_means(rng):
+    zone = rng.integers(0, 256, (120, 320, 3), dtype=np.uint8)
+    f = window_features(zone, ("r", "g", "b", "p", "rn", "gn", "std"))
+    z = zone.astype(float)
+    s = np.maximum(z.sum(axis=2), 1.0)
+    win = lambda a: a.reshape(12, 10, 32, 10).mean(axis=(1, 3))  # noqa: E731
+    i = z.sum(axis=2) / 765
+    ref = [win(z[..., 0] / 255), win(z[..., 1] / 255), win(z[..., 2] / 255), win(z[..., 2] / 255 + z[..., 2] / s),
+           win(z[..., 0] / s), win(z[..., 1] / s), np.sqrt(win(i * i) - win(i) ** 2)]
+    assert np.allclose(f, np.stack(ref, axis=-1), atol=1e-5)
+    # the band profile of a window row is the mean over its 10 pixel rows
+    zf = ZoneFeatures(zone, ("r", "p"))
+    b = zf.band(np.array([3]), np.array([[7, 8, 200]]))
+    assert np.allclose(b[0, :, 0], z[30:40, [7, 8, 200], 0].mean(axis=0) / 255, atol=1e-5)
+
+
+@pytest.mark.parametrize("method", ["paper", "enhanced"])
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_tracks_a_synthetic_verge(method, side, rng):
+    tracker = VergeTracker(side, method)
+    errs = []
+    for k in range(8):
+        scene = RoadScene(width_m=3.5, offset_m=0.2 * np.sin(0.3 * k), curvature_1pm=0.02 * np.cos(0.3 * k))  # smooth motion
+        rgb, mask = render(scene, rng)
+        res = tracker.process(rgb)
+        assert res.verge is not None, res.reason
+        s = score_frame(res.verge, res.windows, mask, side).summary()
+        errs.append(s["verge_mean_px"])
+        assert s["window_f1"] > 0.9
+    # window-grid points (paper) sit on the 10 px grid (error below one window); the band refinement
+    # reaches pixels, less the lag of the forgetting factor behind a moving road
+    assert np.mean(errs) < (8.0 if method == "paper" else 4.0)
+
+
+def test_left_and_right_are_mirror_images(rng):
+    rgb, _ = render(RoadScene(width_m=3.5, offset_m=0.3, curvature_1pm=0.01), rng)
+    right = VergeTracker("right", "enhanced").process(rgb).verge
+    left = VergeTracker("left", "enhanced").process(np.ascontiguousarray(rgb[:, ::-1])).verge
+    a, b, c = right.coeffs
+    assert np.allclose(left.coeffs, (-a, -b, 319 - c), atol=1e-6)
+
+
+def test_shadow_band_is_bridged_by_the_tracker(rng):
+    tracker = VergeTracker("right", "paper")
+    for k in range(4):
+        rgb, mask = render(RoadScene(width_m=3.5, shadow=(4.5 + 0.4 * k, 5.5 + 0.4 * k)), rng)
+        res = tracker.process(rgb)
+        assert res.verge is not None
+        rows, x = verge_truth(mask, "right")
+        sel = (rows >= res.verge.rows[0]) & (rows <= res.verge.rows[1])
+        assert np.mean(np.abs(res.verge.x_at(rows[sel]) - x[sel])) < 8.0
+
+
+def test_loss_is_reported_and_recovered(rng):
+    tracker = VergeTracker("right", "enhanced")
+    rgb, _ = render(RoadScene(width_m=3.5), rng)
+    before = tracker.process(rgb).verge
+    assert before is not None
+    for bad, word in [(np.zeros_like(rgb), "black"), (np.full_like(rgb, 255), "saturated"), (np.full_like(rgb, 90), "uniform")]:
+        res = tracker.process(bad)
+        assert res.verge is None and word in res.reason
+    # an unusable frame is a dropout: the state coasts and the next good frame continues the track
+    res = tracker.process(rgb)
+    assert res.verge is not None and not res.reinitialised
+    assert abs(res.verge.x_at(200.0) - before.x_at(200.0)) < 2.0
+    # a frame without any road loses the track; the next road frame re-initialises from the prior
+    grass, _ = render(RoadScene(width_m=0.0), rng)
+    res = tracker.process(grass)
+    assert res.verge is None and res.reason
+    res = tracker.process(rgb)
+    assert res.verge is not None and res.reinitialised
+    res = tracker.process(rng.integers(0, 256, (100, 100, 3), dtype=np.uint8))
+    assert res.verge is None and "320x240" in res.reason
+
+
+def test_supervised_start_and_bad_supervision(rng):
+    rgb, mask = render(RoadScene(width_m=3.5), rng)
+    t = VergeTracker("right", "paper")
+    t.supervise(mask)
+    assert t.process(rgb).verge is not None
+    bad = mask.astype(float)
+    bad[150, 10] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        t.supervise(bad)
+    with pytest.raises(ValueError, match="320x240"):
+        t.supervise(mask[:100])
+    with pytest.raises(ValueError, match="road"):
+        t.supervise(np.zeros_like(mask))

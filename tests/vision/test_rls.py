@@ -1,0 +1,66 @@
+"""The paper's RLS equations against batch (weighted) least squares."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from forkpilot.vision.rls import VergeRLS, coeffs_to_theta, regressor, theta_to_coeffs
+
+
+def test_one_block_without_forgetting_is_least_squares(rng):
+    y = np.linspace(120, 239, 12)
+    x = 1e-3 * y**2 - 0.4 * y + 200 + rng.normal(0, 2, 12)
+    rls = VergeRLS(1.0, (1e6, 1e6, 1e6))
+    rls.update(y, x)
+    a, b, c = rls.coeffs()
+    ref = np.polyfit(y, x, 2)  # independent batch solution
+    assert np.allclose([a, b, c], ref, rtol=1e-4, atol=1e-6)
+
+
+def test_weighted_forgetting_matches_batch_solution(rng):
+    lam, p0 = 0.7, np.array([50.0, 20.0, 5.0])
+    theta0 = np.array([160.0, 10.0, -3.0])
+    rls = VergeRLS(lam, tuple(p0))
+    rls.reset(theta0)
+    blocks = []
+    for t in range(5):
+        y = rng.uniform(120, 239, 9)
+        x = 150 + 0.5 * (y - 180) + rng.normal(0, 3, 9)
+        w = rng.uniform(0.1, 1.0, 9)
+        rls.update(y, x, w)
+        blocks.append((y, x, w))
+    # batch: minimise sum_k lam^(T-k) sum w e^2 + lam^T (th - th0)' P0^-1 (th - th0)
+    T = len(blocks)
+    A = lam**T * np.diag(1 / p0)
+    rhs = lam**T * np.diag(1 / p0) @ theta0
+    for k, (y, x, w) in enumerate(blocks, start=1):
+        phi = regressor(y)
+        A += lam ** (T - k) * (phi * w) @ phi.T
+        rhs += lam ** (T - k) * (phi * w) @ x
+    ref = np.linalg.solve(A, rhs)
+    assert np.allclose(rls.theta, ref, rtol=1e-9, atol=1e-7)
+    assert np.allclose(np.linalg.inv(rls.P), A, rtol=1e-6)
+
+
+def test_unit_weights_reduce_to_the_paper_equations(rng):
+    """Equations (a)-(c) written literally with W = I."""
+    lam = 0.8
+    rls = VergeRLS(lam, (100.0, 100.0, 100.0))
+    P, th = rls.P.copy(), rls.theta.copy()
+    y = rng.uniform(120, 239, 7)
+    x = rng.uniform(0, 319, 7)
+    phi = regressor(y)
+    y_hat = phi.T @ th
+    P_new = (P - P @ phi @ np.linalg.inv(lam * np.eye(7) + phi.T @ P @ phi) @ phi.T @ P.T) / lam
+    th_new = th + P_new @ phi @ (x - y_hat)
+    rls.update(y, x)
+    assert np.allclose(rls.P, P_new) and np.allclose(rls.theta, th_new)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-0.05, 0.05), st.floats(-5, 5), st.floats(-500, 800))
+def test_coefficient_conversion_round_trip(a, b, c):
+    th = coeffs_to_theta(a, b, c)
+    y = np.array([120.0, 180.0, 239.0])
+    assert np.allclose(regressor(y).T @ th, a * y**2 + b * y + c, atol=1e-6)
+    assert np.allclose(theta_to_coeffs(th), (a, b, c), rtol=1e-9, atol=1e-9)

@@ -56,6 +56,7 @@ class ScriptedDriver(NodeCore):
         self.period_s = period_s
         segs = segments if segments is not None else [[2.0, 1.0, 0.0], [4.0, 1.0, 0.3], [2.0, 1.0, 0.0], [3.0, 0.8, -0.4], [1.0, 0.0, 0.0]]
         self.segments: list[tuple[int, float, float]] = []
+        self._t0: int | None = None
         t_end = 0
         for k, seg in enumerate(segs):
             if len(seg) != 3:
@@ -71,8 +72,13 @@ class ScriptedDriver(NodeCore):
             self.segments.append((t_end, v, phi))
 
     def command_at(self, t_ns: int) -> tuple[float, float]:
+        """The scripted (speed, steering) at ``t_ns``; the script starts at the driver's first step,
+        so it plays the same on simulated time (from 0) and on the wall clock (from launch)."""
+        if self._t0 is None:
+            self._t0 = t_ns
+        rel = t_ns - self._t0
         for t_end, v, phi in self.segments:
-            if t_ns < t_end:
+            if rel < t_end:
                 return v, phi
         return 0.0, 0.0
 

@@ -126,9 +126,9 @@ def detect(
     side = _side(verge)
     cfg = _config(config)
     cfg.method(method)
+    supervision = _supervision(init_mask, init_polygon)
     for p in paths:
         expand(p)  # every PATH checked before any output
-    supervision = _supervision(init_mask, init_polygon)
     if overlay is not None:
         overlay.mkdir(parents=True, exist_ok=True)
     out = open(jsonl, "w") if jsonl is not None else sys.stdout

@@ -46,6 +46,7 @@ _lock = threading.Lock()
 _encoder = msgspec.msgpack.Encoder()
 _decoders: dict[type, msgspec.msgpack.Decoder] = {}
 _headers: dict[type, bytes] = {}
+_known: dict[bytes, tuple[type, msgspec.msgpack.Decoder]] = {}  # valid envelope -> (type, decoder)
 _scratch = threading.local()
 _SCRATCH_KEEP = 1 << 20  # keep up to 1 MiB of scratch per thread between calls
 
@@ -120,16 +121,23 @@ def decode(data: bytes | bytearray | memoryview, expected_type: type[Message] | 
     """Parse a payload made by :func:`encode`. Raises :class:`DecodeError` (and counts it) for a
     truncated or corrupt payload, another schema version, an unknown type, or a type other than
     ``expected_type``."""
-    cls = peek_type(data)
+    # fast path: the whole envelope (magic, version, tag) of a known type is one dict key
+    try:
+        k = _HEAD.size + data[4]
+    except IndexError:
+        k = 0
+    entry = _known.get(bytes(data[:k])) if k else None
+    if entry is None:
+        cls = peek_type(data)  # raises, with the reason, for anything but a valid envelope
+        dec = _decoders.get(cls)
+        if dec is None:
+            dec = _decoders[cls] = msgspec.msgpack.Decoder(cls)
+        entry = _known[_header(cls)] = (cls, dec)
+    cls, dec = entry
     if expected_type is not None and cls is not expected_type:
         raise _reject("wrong_type", f"got {cls.__name__}, expected {expected_type.__name__}")
-    mv = memoryview(data)
-    start = _HEAD.size + mv[4]
-    dec = _decoders.get(cls)
-    if dec is None:
-        dec = _decoders[cls] = msgspec.msgpack.Decoder(cls)
     try:
-        return dec.decode(mv[start:])
+        return dec.decode(memoryview(data)[k:])
     except msgspec.DecodeError as exc:
         text = str(exc)
         reason = "truncated" if "truncated" in text.lower() else "invalid"

@@ -448,15 +448,21 @@ def best_stripe(
     channel: str = "auto",
     region: np.ndarray | None = None,
 ) -> tuple[str, Stripe, np.ndarray]:
-    """The reading with the most stripe points (inside ``region`` when given): (its name, the
-    stripe, the (N, 2) pixels kept)."""
+    """The reading with the most stripe light (sum of the points' contrasts, inside ``region``
+    when given): (its name, the stripe, the (N, 2) pixels kept). Contrast, not the count, decides:
+    a colour that holds the laser gives a few strong points where another gives many faint ones
+    on coloured clutter."""
     best = ("", None, np.zeros((0, 2)))
+    best_score = -1.0
     for name, st in stripe_candidates(laser, cfg, laser_off, orientation, channel):
         uv = st.uv
+        peak = st.peak
         if region is not None:
-            uv = uv[inside_polygon(region, uv)]
-        if best[1] is None or len(uv) > len(best[2]):
-            best = (name, st, uv)
+            keep = inside_polygon(region, uv)
+            uv, peak = uv[keep], peak[keep]
+        score = float(peak.sum())
+        if best[1] is None or score > best_score:
+            best, best_score = (name, st, uv), score
     return best
 
 

@@ -24,6 +24,7 @@ class StripeConfig(BaseModel):
     line_sigma_px: float = Field(gt=0.3, le=20.0)
     along_sigma_px: float = Field(ge=0.0, le=20.0)
     min_intensity: float = Field(ge=0.0, le=255.0)
+    noise_factor: float = Field(ge=0.0, le=100.0)
     min_response: float = Field(ge=0.0, le=1e4)
     relative_response: float = Field(ge=0.0, lt=1.0)
     max_width_px: int = Field(ge=1, le=200)

@@ -176,10 +176,11 @@ def extract_stripe(
     if not keep.any():
         return _empty(orientation, shape, "no line passes the ridge threshold")
     thr = max(cfg.min_response, cfg.relative_response * top)
+    min_contrast = max(cfg.min_intensity, cfg.noise_factor * noise_sigma(lines))
     cols = cols[keep]
     ridx = ridx[keep]
     w = cfg.max_width_px + 2
-    ok, win, centre, contrast, floor = _judge(lines, cols, ridx, w, cfg)
+    ok, win, centre, contrast, floor = _judge(lines, cols, ridx, w, cfg, min_contrast)
     parts = [(cols[ok], ridx[ok], win[ok], centre[ok], contrast[ok], floor[ok])]
     # a rejected candidate (the edge of a wide bright blob often out-responds the beam) hides the
     # stripe in its column: mask it and look again, a few times, in those columns only
@@ -194,7 +195,7 @@ def extract_stripe(
             if not strong.any():
                 break
             sub, retry_cols, r2 = sub[strong], retry_cols[strong], r2[strong]
-            ok2, win2, c2, con2, fl2 = _judge(lines, retry_cols, r2, w, cfg)
+            ok2, win2, c2, con2, fl2 = _judge(lines, retry_cols, r2, w, cfg, min_contrast)
             parts.append((retry_cols[ok2], r2[ok2], win2[ok2], c2[ok2], con2[ok2], fl2[ok2]))
             sub, retry_cols, retry_r = sub[~ok2], retry_cols[~ok2], r2[~ok2]
             if not retry_cols.size:
@@ -242,7 +243,21 @@ def extract_stripe(
     return Stripe(cols[keep].astype(np.int64), across[keep], contrast[keep].astype(np.float64), orientation, shape)
 
 
-def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig):
+def noise_sigma(image: np.ndarray) -> float:
+    """Robust noise level [grey] of an image: the MAD of differences of horizontally adjacent
+    pixel pairs on a sparse grid (every 8th row, every 4th pair: a few thousand samples are plenty
+    and the frame budget is tight)."""
+    a = image[::8]
+    n = (a.shape[1] // 2) * 2
+    d = np.abs(a[:, 1:n:4] - a[:, 0 : n - 1 : 4]).ravel()
+    if d.size == 0:
+        return 0.0
+    k = d.size // 2
+    # a difference of two samples has sqrt(2) times the noise of one
+    return float(1.4826 * np.partition(d, k)[k] / np.sqrt(2.0))
+
+
+def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig, min_contrast: float):
     """Is the candidate at (cols, ridx) a narrow bright beam? Returns the mask and, for every
     candidate, its window of 2W + 1 samples across the line, the peak's index in it, its contrast
     and the window floor."""
@@ -261,7 +276,7 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
     width = 1 + left + right
     touches = (centre - left <= 0) | (centre + right >= 2 * w)
-    ok = (contrast >= cfg.min_intensity) & (width <= cfg.max_width_px) & ~touches
+    ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
     ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
     return ok, win, centre, contrast, floor
 

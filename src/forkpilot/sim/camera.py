@@ -1,0 +1,377 @@
+"""The colour camera: a pinhole (optionally radially distorted) on the truck, rendering the world.
+
+Every pixel's ray is precomputed once per camera in the truck frame; the ground lies in the plane
+z = 0 of the truck frame (the truck drives on flat ground), so each ground pixel's hit point in the
+truck frame is precomputed too and a frame costs one 2D rigid transform, a few bilinear lookups
+(``cv2.remap``) and the shading, all as numpy arrays. Solid objects (boxes, cylinders, spheres) are
+ray-cast only inside their projected bounding rectangle.
+
+Shading (linear radiance, then exposure): ground and objects reflect albedo × (sun + sky) where the
+sun term is ``sun.colour × irradiance × cos(incidence) × lit`` and the sky term ``sky.colour ×
+irradiance`` (half of it on vertical faces). Interpretation: in a shadow only the blue sky light
+remains, so a shadow darkens R and G more than B — the physics behind the paper's pre-processing
+P = B/255 + B/(R+G+B), which keeps B/(R+G+B) up in the shadow while B/255 goes down.
+
+Exposure: ``fixed`` (gain) or ``auto`` (the gain moves by ``auto_rate`` of its log error each frame
+towards a mean of ``target_mean`` over the lower half of the frame). Noise: read noise plus photon
+noise, drawn from a bank of Gaussian samples generated once from the caller's generator and
+sliced at random offsets each frame (the same statistics at a fraction of the cost).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from forkpilot.bus.schema import Pose2D
+from forkpilot.sim.world import Solid, World, intersect, remap_flat
+from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
+from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
+
+_DYN_X0, _DYN_Y0, _DYN_RES, _DYN_W, _DYN_H = -10.0, -20.0, 0.05, 1000, 800  # truck-frame window of moving shadows
+
+
+def pixel_rays(mount: CameraMount, k1: float = 0.0, k2: float = 0.0) -> np.ndarray:
+    """Unit rays (H·W, 3) in the truck frame through every pixel centre (row-major). With k1/k2
+    the pixel positions are undistorted first (OpenCV radial model)."""
+    v, u = np.mgrid[0 : mount.height, 0 : mount.width].astype(np.float64)
+    uv = np.stack([u.ravel(), v.ravel()], axis=1)
+    if k1 or k2:
+        k = intrinsic_matrix(mount)
+        norm = cv2.undistortPoints(uv.reshape(-1, 1, 2), k, np.array([k1, k2, 0.0, 0.0]), criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)).reshape(-1, 2)
+    else:
+        norm = np.stack([(uv[:, 0] - mount.cx) / mount.fx, (uv[:, 1] - mount.cy) / mount.fy], axis=1)
+    d = np.concatenate([norm, np.ones((len(norm), 1))], axis=1) @ rotation_camera2truck(mount).T
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def truck_to_world(pose: Pose2D, pts: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    x = pose.x_m + c * pts[..., 0] - s * pts[..., 1]
+    y = pose.y_m + s * pts[..., 0] + c * pts[..., 1]
+    return np.stack([x, y], axis=-1)
+
+
+def world_to_truck(pose: Pose2D, pts: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    dx, dy = pts[..., 0] - pose.x_m, pts[..., 1] - pose.y_m
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+def truck_solid(spec: VehicleSpec, pose: Pose2D) -> Solid:
+    """The truck's body as a box (footprint × height), for its own shadow."""
+    g = spec.geometry
+    cx = (g.front_m - g.rear_overhang_m) / 2
+    x, y = truck_to_world(pose, np.array([cx, 0.0]))
+    return Solid("truck", 0, float(x), float(y), pose.theta_rad, g.length_m / 2, g.width_m / 2, 0.0, g.height_m, 0.0, np.zeros(3), 0.0, obstacle=False)
+
+
+class ImagingGeometry:
+    """What does not change from frame to frame for one mounted camera: pinhole rays, ground hits
+    and the homography from image pixels to the truck's ground plane. With distortion, frames are
+    rendered through the pinhole and resampled once (``distort_map``)."""
+
+    def __init__(self, mount: CameraMount, k1: float = 0.0, k2: float = 0.0, max_ground_m: float = 3000.0):
+        self.mount = mount
+        self.shape = (mount.height, mount.width)
+        self.rays = pixel_rays(mount)
+        self.origin = np.array([mount.x_m, mount.y_m, mount.z_m])
+        dz = self.rays[:, 2]
+        with np.errstate(divide="ignore"):
+            tg = np.where(dz < -1e-9, -mount.z_m / dz, np.inf)
+        tg = np.where(tg <= max_ground_m, tg, np.inf)
+        self.ground_t = tg
+        self.ground_mask = np.isfinite(tg).reshape(self.shape)
+        self.sky_idx = np.flatnonzero(~np.isfinite(tg))
+        # ground point of pixel (u, v): [X w, Y w, w] = M R K^-1 [u, v, 1] with M = [[-z,0,ox],[0,-z,oy],[0,0,1]]
+        m = np.array([[-mount.z_m, 0.0, mount.x_m], [0.0, -mount.z_m, mount.y_m], [0.0, 0.0, 1.0]])
+        self.h_img2truck = m @ rotation_camera2truck(mount) @ np.linalg.inv(intrinsic_matrix(mount))
+        self.distorted = bool(k1 or k2)
+        self.distort_map = None
+        if self.distorted:
+            v, u = np.mgrid[0 : mount.height, 0 : mount.width].astype(np.float64)
+            k = intrinsic_matrix(mount)
+            norm = cv2.undistortPoints(
+                np.stack([u.ravel(), v.ravel()], 1).reshape(-1, 1, 2), k, np.array([k1, k2, 0.0, 0.0]),
+                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10),
+            ).reshape(-1, 2)
+            mx = (norm[:, 0] * mount.fx + mount.cx).reshape(self.shape).astype(np.float32)
+            my = (norm[:, 1] * mount.fy + mount.cy).reshape(self.shape).astype(np.float32)
+            self.distort_map = (mx, my)
+
+    def rect_of(self, corners_truck: np.ndarray, margin_px: int = 3) -> tuple[int, int, int, int] | None:
+        """Pixel rectangle (r0, r1, c0, c1) covering the projection of points, None when behind."""
+        uv, z = project_truck_points(self.mount, corners_truck)
+        h, w = self.shape
+        if np.all(z <= 0.05):
+            return None
+        if np.any(z <= 0.05):
+            return 0, h, 0, w
+        c0 = int(max(0, math.floor(uv[:, 0].min()) - margin_px))
+        c1 = int(min(w, math.ceil(uv[:, 0].max()) + margin_px + 1))
+        r0 = int(max(0, math.floor(uv[:, 1].min()) - margin_px))
+        r1 = int(min(h, math.ceil(uv[:, 1].max()) + margin_px + 1))
+        if c0 >= c1 or r0 >= r1:
+            return None
+        return r0, r1, c0, c1
+
+
+def pose_matrix(pose: Pose2D) -> np.ndarray:
+    """3x3 homogeneous truck -> world transform of the ground plane."""
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    return np.array([[c, -s, pose.x_m], [s, c, pose.y_m], [0.0, 0.0, 1.0]])
+
+
+def raster_matrix(x0: float, y0: float, res: float) -> np.ndarray:
+    return np.array([[1.0 / res, 0.0, -x0 / res], [0.0, 1.0 / res, -y0 / res], [0.0, 0.0, 1.0]])
+
+
+def warp_field(field: np.ndarray, h_img2field: np.ndarray, shape: tuple[int, int], border: float, nearest: bool = False) -> np.ndarray:
+    flags = (cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR) | cv2.WARP_INVERSE_MAP
+    return cv2.warpPerspective(field, h_img2field, (shape[1], shape[0]), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+
+
+def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None):
+    """Per-pixel ground layers for one view (H, W): material id (int16), sun-lit fraction and
+    texture factor (float32). Every lookup is one perspective warp of a world raster."""
+    shape = geom.shape
+    h_world = pose_matrix(pose) @ geom.h_img2truck
+    ox, oy = world.raster_origin
+    off = warp_field(world.offset_field, raster_matrix(ox, oy, world.offset_res) @ h_world, shape, 1e3)
+    mat = world.material_from_offset(off)
+    if world.scenario.patches:
+        pid = warp_field(world.patch_field, raster_matrix(ox, oy, world.fine_res) @ h_world, shape, 0, nearest=True).astype(np.int16)
+        mat = np.where(pid > 0, pid - 1, mat)
+    lit = warp_field(world.lit_field, raster_matrix(ox, oy, world.fine_res) @ h_world, shape, 1.0)
+    dyn = dynamic_shadow_window(world, pose, moving, spec)
+    if dyn is not None:
+        lit = lit * warp_field(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck, shape, 1.0)
+    tex = world.texture_image(h_world, shape)
+    amp = cv2.LUT(mat.astype(np.uint8), world.texture_lut)
+    tex = 1.0 + amp * tex
+    return mat, lit, np.clip(tex, 0.2, 3.0)
+
+
+def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None) -> np.ndarray | None:
+    """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids."""
+    polys = []
+    if spec is not None:
+        polys.append(truck_solid(spec, pose).shadow_polygon(world.sun_dir))
+    for s in solids:
+        polys.append(s.shadow_polygon(world.sun_dir))
+    if not polys:
+        return None
+    win = None
+    for p in polys:
+        q = world_to_truck(pose, p)
+        if q[:, 0].max() < _DYN_X0 or q[:, 0].min() > _DYN_X0 + _DYN_W * _DYN_RES or q[:, 1].max() < _DYN_Y0 or q[:, 1].min() > _DYN_Y0 + _DYN_H * _DYN_RES:
+            continue
+        if win is None:
+            win = np.zeros((_DYN_H, _DYN_W), np.float32)
+        pts = np.round((q - (_DYN_X0, _DYN_Y0)) / _DYN_RES * 16).astype(np.int32)
+        cv2.fillConvexPoly(win, pts, 1.0, lineType=cv2.LINE_AA, shift=4)
+    return None if win is None else 1.0 - win
+
+
+class ColourCamera:
+    """Renders frames of one camera of one world. Keeps the auto-exposure state between frames."""
+
+    def __init__(self, world: World, mount: CameraMount | None = None, spec: VehicleSpec | None = None):
+        self.world = world
+        self.spec = spec or default_spec()
+        self.mount = mount or self.spec.sensors.camera
+        cfg = world.config.camera
+        self.cfg = cfg
+        self.geom = ImagingGeometry(self.mount, cfg.k1, cfg.k2)
+        self.gain = cfg.gain
+        self._bank: np.ndarray | None = None
+        g = self.geom
+        h, w = g.shape
+        el = np.arcsin(np.clip(g.rays[:, 2], 0.0, 1.0))
+        sky = world.scenario.sky
+        wgt = np.sqrt(np.clip(np.sin(el), 0.0, 1.0))[:, None]
+        self.sky_image = (((1 - wgt) * np.array(sky.horizon_colour) + wgt * np.array(sky.zenith_colour)) * sky.irradiance).astype(np.float32).reshape(h, w, 3)
+        self.ground_depth = np.where(g.ground_mask, g.ground_t.reshape(h, w), np.inf)
+        self._ground_f = g.ground_mask.astype(np.float32)
+        self._sky_planes = [np.ascontiguousarray(self.sky_image[..., c] * (1.0 - self._ground_f)) for c in range(3)]
+        lut = np.zeros((3, 1, 256), np.float32)
+        lut[:, 0, : len(world.material_rgb)] = world.material_rgb.T
+        self._albedo_lut = lut
+
+    def radiance(self, pose: Pose2D, t_s: float) -> tuple[np.ndarray, dict]:
+        """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
+        sky), ``lit`` (sun-lit fraction of the ground, 1 elsewhere), ``material`` (ground material id,
+        -1 off the ground), ``solid`` (index into ``solids`` or -1); and ``solids``."""
+        world, g = self.world, self.geom
+        solids = world.solids_at(t_s)
+        moving = solids[len(world.static_solids) :]
+        mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec)
+        sun = world.sun_rgb_at(t_s).astype(np.float32)
+        sun_ground = sun * np.float32(world.sun_dir[2])
+        sky = world.sky_rgb.astype(np.float32)
+        # planar arithmetic (one channel at a time) is several times faster than (H, W, 3) broadcasts
+        mat8 = mat.astype(np.uint8)
+        planes = []
+        for c in range(3):
+            albedo = cv2.LUT(mat8, self._albedo_lut[c])
+            planes.append((albedo * tex * (lit * sun_ground[c] + sky[c])) * self._ground_f + self._sky_planes[c])
+        out = cv2.merge(planes)
+        gm = g.ground_mask
+        mat = np.where(gm, mat, -1).astype(np.int16)
+        lit = np.where(gm, lit, 1.0).astype(np.float32)
+        depth = self.ground_depth.copy()
+        solid_idx = np.full(g.shape, -1, np.int32)
+        flat = out.reshape(-1, 3)
+        self._draw_solids(pose, solids, sun, sky, flat, depth.reshape(-1), solid_idx.reshape(-1), mat.reshape(-1))
+        layers = {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids}
+        if g.distorted:
+            mx, my = g.distort_map
+            out = cv2.remap(out, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            for k in ("depth_m", "lit"):
+                layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+            for k in ("material", "solid"):
+                layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
+        return out, layers
+
+    def _draw_solids(self, pose, solids, sun, sky, out, depth, solid_idx, mat_full) -> None:
+        draw_solids(self.world, self.geom, pose, solids, sun, sky, out, depth, solid_idx, mat_full, infrared=False)
+
+    def expose(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
+        cfg = self.cfg
+        h, w = self.geom.shape
+        dn = radiance * np.float32(self.gain)
+        if cfg.noise_std > 0 or cfg.shot_noise > 0:
+            if self._bank is None:
+                self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
+            oy, ox = rng.integers(0, 17, size=2)
+            noise = self._bank[oy : oy + h, ox : ox + w]
+            sigma = np.sqrt(np.float32(cfg.noise_std**2) + np.float32(cfg.shot_noise**2) * np.maximum(dn, 0.0))
+            dn = dn + sigma * noise
+        img = np.clip(dn, 0.0, 255.0).astype(np.uint8)
+        if cfg.exposure == "auto":
+            lower = radiance[h // 2 :]
+            m = float(lower.mean()) * self.gain
+            if m > 1e-6:
+                err = math.log(cfg.target_mean / m)
+                self.gain = float(np.clip(self.gain * math.exp(cfg.auto_rate * err), cfg.min_gain, cfg.max_gain))
+        return img
+
+    def settle_exposure(self, pose: Pose2D, t_s: float) -> None:
+        """Put the auto exposure where it would be after many frames at this pose."""
+        if self.cfg.exposure != "auto":
+            return
+        rad, _ = self.radiance(pose, t_s)
+        h, w = self.geom.shape
+        m = float(rad[h // 2 :].mean())
+        if m > 1e-9:
+            self.gain = float(np.clip(self.cfg.target_mean / m, self.cfg.min_gain, self.cfg.max_gain))
+
+    def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, layers: bool = False):
+        rad, lay = self.radiance(pose, t_s)
+        img = self.expose(rad, rng)
+        return (img, lay) if layers else img
+
+
+def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
+    """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
+    in the depth test (flat views of the frame: ``out`` (H·W, C), the others (H·W,))."""
+    h, w = g.shape
+    cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    max_view = world.config.world.max_view_m
+    half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
+    for k, sol in enumerate(solids):
+        dx, dy = sol.x_m - cam_w[0], sol.y_m - cam_w[1]
+        dxy = math.hypot(dx, dy)
+        r = sol.bound_radius_m
+        if dxy - r > max_view:
+            continue
+        if dxy > r + 0.5:
+            # outside the horizontal field of view (cheap cone test before any projection)
+            bearing = abs(math.remainder(math.atan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad, 2 * math.pi))
+            if bearing - math.asin(min(1.0, r / dxy)) > half_fov:
+                continue
+        corners = sol.corners_3d()
+        ct = np.concatenate([world_to_truck(pose, corners[:, :2]), corners[:, 2:3]], axis=1)
+        rect = g.rect_of(ct)
+        if rect is None:
+            continue
+        r0, r1, c0, c1 = rect
+        idx = (np.arange(r0, r1)[:, None] * w + np.arange(c0, c1)[None, :]).ravel()
+        rt = g.rays[idx]
+        dw = np.empty_like(rt)
+        dw[:, 0] = c * rt[:, 0] - s_ * rt[:, 1]
+        dw[:, 1] = s_ * rt[:, 0] + c * rt[:, 1]
+        dw[:, 2] = rt[:, 2]
+        t, nrm = intersect(sol, cam_w, dw)
+        hit = t < depth[idx]
+        if not np.any(hit):
+            continue
+        hi = idx[hit]
+        nh = nrm[hit]
+        cos_sun = np.clip(nh @ world.sun_dir, 0.0, None).astype(np.float32)
+        sky_f = (0.5 + 0.5 * nh[:, 2]).astype(np.float32)
+        albedo = np.array([sol.ir], np.float32) if infrared else sol.rgb.astype(np.float32)
+        out[hi] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
+        depth[hi] = t[hit]
+        solid_idx[hi] = k
+        mat_full[hi] = -1
+
+
+def render_camera(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, layers: bool = False, settle: bool = True):
+    """One frame of the truck's colour camera at ``pose`` (world frame) and time ``t_s``: uint8
+    (H, W, 3) RGB. The camera of a world is cached, so repeated calls cost one frame each. With
+    ``settle`` the auto exposure is first settled for this view (a still frame, not a sequence)."""
+    pose = pose if isinstance(pose, Pose2D) else Pose2D(*map(float, pose))
+    spec = spec or default_spec()
+    cam = world.renderer(("camera", id(spec)), lambda: ColourCamera(world, spec.sensors.camera, spec))
+    if settle:
+        cam.settle_exposure(pose, t_s)
+    return cam.render(pose, t_s, rng if rng is not None else np.random.default_rng(0), layers=layers)
+
+
+def preprocess_p(img: np.ndarray) -> np.ndarray:
+    """The paper's pre-processing P = B/255 + B/(R+G+B) (float, in [0, 2])."""
+    f = img.astype(np.float32)
+    s = f.sum(axis=2)
+    return f[..., 2] / 255.0 + np.where(s > 0, f[..., 2] / np.maximum(s, 1e-6), 0.0)
+
+
+def verge_in_image(world: World, pose: Pose2D | tuple, mount: CameraMount | None = None, side: str | None = None, ahead_m: float = 80.0, step_m: float = 0.05):
+    """Ground truth of the road verge in the image: for every image row, the column where the road
+    surface meets the verge (``side`` "right" or "left"; default the near side of the traffic),
+    NaN where the verge is not in view. Returns (rows (H,), cols (H,)). Occlusion by objects is
+    not considered. Undistorted pinhole model."""
+    pose = pose if isinstance(pose, Pose2D) else Pose2D(*map(float, pose))
+    mount = mount or default_spec().sensors.camera
+    side = side or world.verge_side
+    lat = -world.half_width_m if side == "right" else world.half_width_m
+    s0, _ = world.road.project(np.array([pose.x_m]), np.array([pose.y_m]))
+    s = s0[0] + np.arange(-5.0, ahead_m, step_m)
+    if not world.road.closed:
+        s = s[(s >= 0) & (s <= world.road.length_m)]
+    x, y, h = world.road.pose_at(s)
+    pts = np.stack([x - lat * np.sin(h), y + lat * np.cos(h)], axis=1)
+    pt = world_to_truck(pose, pts)
+    p3 = np.concatenate([pt, np.zeros((len(pt), 1))], axis=1)
+    uv, z = project_truck_points(mount, p3)
+    keep = z > 0.1
+    uv = uv[keep]
+    rows = np.arange(mount.height, dtype=float)
+    cols = np.full(mount.height, np.nan)
+    if len(uv) < 2:
+        return rows, cols
+    # the verge goes up the image as s grows: keep the monotone run nearest the truck
+    v = uv[:, 1]
+    order = np.argsort(-v, kind="stable")
+    vv, uu = v[order], uv[order, 0]
+    inside = (vv >= -0.5) & (vv <= mount.height - 0.5)
+    if inside.sum() < 2:
+        return rows, cols
+    vv, uu = vv[inside], uu[inside]
+    ok = (rows >= vv.min()) & (rows <= vv.max())
+    cols[ok] = np.interp(rows[ok], vv[::-1], uu[::-1])
+    return rows, cols

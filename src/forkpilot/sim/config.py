@@ -1,0 +1,178 @@
+"""The simulator's own parameters (``sim.yaml``): sensor rates, rendering, materials, sensor models.
+
+Everything lives in the shipped YAML file; nothing has a hidden default in code. A bad value is
+refused with a :class:`~forkpilot.errors.ConfigError` naming the key and the allowed range.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from forkpilot.errors import ConfigError
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+_RGB = tuple[float, float, float]
+
+
+class Rates(BaseModel):
+    model_config = _STRICT
+    camera_hz: float = Field(gt=0.0, le=100.0)
+    ir_hz: float = Field(gt=0.0, le=100.0)
+    sonar_hz: float = Field(gt=0.0, le=100.0)
+    camera: bool
+    ir: bool
+    sonar: bool
+
+
+class WorldCfg(BaseModel):
+    model_config = _STRICT
+    offset_raster_m: float = Field(gt=0.01, le=2.0)
+    shadow_raster_m: float = Field(gt=0.01, le=1.0)
+    penumbra_m: float = Field(ge=0.0, le=2.0)
+    margin_m: float = Field(ge=5.0, le=500.0)
+    max_view_m: float = Field(gt=5.0, le=2000.0)
+    texture_cell_m: float = Field(gt=0.001, le=0.5)
+    occupancy_resolution_m: float = Field(gt=0.01, le=2.0)
+
+
+class MaterialCfg(BaseModel):
+    model_config = _STRICT
+    rgb: _RGB
+    ir: float = Field(ge=0.0, le=1.0)
+    texture: float = Field(ge=0.0, le=1.0)
+
+
+class ObjectCfg(BaseModel):
+    model_config = _STRICT
+    rgb: _RGB
+    ir: float = Field(ge=0.0, le=1.0)
+
+
+class CameraCfg(BaseModel):
+    model_config = _STRICT
+    exposure: Literal["auto", "fixed"]
+    gain: float = Field(gt=0.0, le=1e5)
+    target_mean: float = Field(gt=1.0, le=250.0)
+    auto_rate: float = Field(gt=0.0, le=1.0)
+    min_gain: float = Field(gt=0.0, le=1e5)
+    max_gain: float = Field(gt=0.0, le=1e6)
+    noise_std: float = Field(ge=0.0, le=50.0)
+    shot_noise: float = Field(ge=0.0, le=5.0)
+    k1: float = Field(ge=-1.0, le=1.0)
+    k2: float = Field(ge=-1.0, le=1.0)
+
+
+class IrCfg(BaseModel):
+    model_config = _STRICT
+    laser_peak: float = Field(gt=0.0, le=1e6)
+    sheet_sigma_m: float = Field(gt=0.0, le=0.1)
+    divergence_rad: float = Field(ge=0.0, le=0.1)
+    min_sigma_px: float = Field(gt=0.1, le=10.0)
+    speckle_looks: float = Field(ge=1.0, le=1e4)
+    sun_gain: float = Field(ge=0.0, le=255.0)
+    noise_std: float = Field(ge=0.0, le=50.0)
+    background_scale: int = Field(ge=1, le=16)
+    fan_samples: int = Field(ge=16, le=100000)
+    max_range_m: float = Field(gt=0.5, le=100.0)
+
+
+class SonarCfg(BaseModel):
+    model_config = _STRICT
+    absorption_db_per_m: float = Field(ge=0.0, le=20.0)
+    reference_range_m: float = Field(gt=0.01, le=20.0)
+    wall_reflectivity: float = Field(ge=0.0, le=1.0)
+    edge_coefficient: float = Field(ge=0.0, le=1.0)
+    cylinder_coefficient: float = Field(ge=0.0, le=1.0)
+    min_reflector_height_m: float = Field(ge=0.0, le=5.0)
+    duration_s: float = Field(gt=0.001, le=0.5)
+    temperature_c: float = Field(ge=-40.0, le=60.0)
+    max_paths: int = Field(ge=1, le=1000)
+
+
+class TruckCfg(BaseModel):
+    model_config = _STRICT
+    slip_std: float = Field(ge=0.0, le=0.5)
+    slip_tau_s: float = Field(gt=0.0, le=1000.0)
+    collision_every: int = Field(ge=1, le=100)
+
+
+class SimConfig(BaseModel):
+    model_config = _STRICT
+    rates: Rates
+    world: WorldCfg
+    materials: dict[str, MaterialCfg]
+    objects: dict[str, ObjectCfg]
+    camera: CameraCfg
+    ir: IrCfg
+    sonar: SonarCfg
+    truck: TruckCfg
+
+
+def _format_error(exc: ValidationError, source: str) -> str:
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    ctx = err.get("ctx") or {}
+    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
+    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
+    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], (dict, list, tuple)) else ""
+    return f"{source}: {key}: {err['msg']}{allowed}{got}"
+
+
+def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        cfg = SimConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc, source)) from None
+    from forkpilot.sim.scenario import Material
+
+    missing = [m for m in Material.__args__ if m not in cfg.materials]
+    if missing:
+        raise ConfigError(f"{source}: materials: missing {', '.join(missing)}")
+    needed = ("box", "pallet", "vehicle", "wall", "building", "person", "post", "trunk", "canopy")
+    missing = [m for m in needed if m not in cfg.objects]
+    if missing:
+        raise ConfigError(f"{source}: objects: missing {', '.join(missing)}")
+    return cfg
+
+
+def default_config_text() -> str:
+    return resources.files("forkpilot.sim").joinpath("sim.yaml").read_text()
+
+
+@lru_cache(maxsize=1)
+def default_config() -> SimConfig:
+    return config_from_dict(yaml.safe_load(default_config_text()), "sim.yaml")
+
+
+def load_config(path: str | Path | None = None) -> SimConfig:
+    if path is None:
+        return default_config()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"sim config {p} not found (start from the shipped sim.yaml)")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return config_from_dict(data, str(p))
+
+
+def with_overrides(cfg: SimConfig, **sections: dict) -> SimConfig:
+    """A copy of ``cfg`` with some keys of some sections replaced, validated again."""
+    data = cfg.model_dump()
+    for section, values in sections.items():
+        if section not in data:
+            raise ConfigError(f"sim config: no section {section!r}")
+        if isinstance(data[section], dict):
+            data[section].update(values)
+        else:
+            data[section] = values
+    return config_from_dict(data, "sim config (overridden)")

@@ -1,0 +1,209 @@
+"""The infrared camera behind its band-pass filter, looking at the laser stripe (paper §6).
+
+The emitter fans a laser sheet in the plane of :func:`forkpilot.vehicle.mounts.laser_plane_truck`;
+``fan_samples`` rays across the fan are traced to their first hit on the ground or an obstacle (so
+an obstacle casts a laser shadow behind it), each lit point is kept when the IR camera sees it (no
+solid between, surface facing the camera) and projected. Between neighbouring fan samples that are
+continuous in the image and in space, the stripe is drawn column by column as a Gaussian profile
+across the rows.
+
+Interpretation (stripe width): the sheet has a Gaussian thickness ``sheet_sigma_m + divergence_rad
+· range``; its footprint on a surface is the distance along the surface (perpendicular to the
+stripe) that leaves the plane by one thickness, and its image is that footprint projected, never
+thinner than the optics blur ``min_sigma_px``. Peak brightness ∝ NIR albedo × cos(incidence) /
+range (a fan spreads in one dimension), with fully developed speckle (gamma-distributed, contrast
+1/√looks) per column.
+
+Interpretation (sunlight): the band-pass filter lets a little sunlight through: the background is
+NIR albedo × (sun on lit ground + faint sky), rendered at 1/``background_scale`` resolution and
+upsampled (a low-level smooth signal; the stripe itself is drawn at full resolution).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from forkpilot.bus.schema import Pose2D
+from forkpilot.sim.camera import (
+    ImagingGeometry,
+    draw_solids,
+    ground_layers_image,
+    truck_to_world,
+    world_to_truck,
+)
+from forkpilot.sim.world import World
+from forkpilot.vehicle.mounts import laser_plane_truck, project_truck_points
+from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
+
+
+def scaled_mount(mount: CameraMount, scale: int) -> CameraMount:
+    """The same camera binned by ``scale`` (pixel centres kept consistent)."""
+    return mount.model_copy(
+        update={
+            "width": mount.width // scale,
+            "height": mount.height // scale,
+            "fx": mount.fx / scale,
+            "fy": mount.fy / scale,
+            "cx": (mount.cx + 0.5) / scale - 0.5,
+            "cy": (mount.cy + 0.5) / scale - 0.5,
+        }
+    )
+
+
+class IrCamera:
+    """Renders laser-stripe frames for one world and truck."""
+
+    def __init__(self, world: World, spec: VehicleSpec | None = None):
+        self.world = world
+        self.spec = spec or default_spec()
+        self.mount = self.spec.sensors.ir_camera
+        self.cfg = world.config.ir
+        cfg = self.cfg
+        self.bg_geom = ImagingGeometry(scaled_mount(self.mount, cfg.background_scale))
+        laser = self.spec.sensors.laser
+        self.plane_n, self.plane_d = laser_plane_truck(laser)
+        self.laser_origin = np.array([laser.x_m, laser.y_m, laser.z_m])
+        p = laser.pitch_rad
+        beta = np.linspace(-laser.fan_half_angle_rad, laser.fan_half_angle_rad, cfg.fan_samples)
+        f = np.array([math.cos(p), 0.0, -math.sin(p)])
+        self.fan_truck = np.cos(beta)[:, None] * f + np.sin(beta)[:, None] * np.array([0.0, 1.0, 0.0])
+        self.cam_origin = np.array([self.mount.x_m, self.mount.y_m, self.mount.z_m])
+        self._bank: np.ndarray | None = None
+        self._ir_lut = np.zeros((1, 256), np.float32)
+        self._ir_lut[0, : len(world.material_ir)] = world.material_ir
+
+    # ------------------------------------------------------------------ stripe
+
+    def stripe(self, pose: Pose2D, t_s: float, solids=None) -> dict:
+        """Where the laser lights the scene and the IR camera sees it, per fan sample: ``u``, ``v``
+        [px], ``sigma_px``, ``peak`` (before speckle), ``points_truck`` (N, 3), ``ok`` (visible and
+        in the image), and the rasterised per-column stripe (``cols``, ``rows``, ``col_peak``,
+        ``col_sigma``, ``col_points``) — the ground truth of the stripe."""
+        world, cfg = self.world, self.cfg
+        solids = world.solids_at(t_s) if solids is None else solids
+        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        o_w = np.concatenate([truck_to_world(pose, self.laser_origin[:2]), [self.laser_origin[2]]])
+        d_w = self.fan_truck @ rot.T
+        with np.errstate(divide="ignore"):
+            t_ground = np.where(d_w[:, 2] < -1e-9, -o_w[2] / d_w[:, 2], np.inf)
+        t_max = np.minimum(t_ground, cfg.max_range_m)
+        near = [q for q in solids if math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < cfg.max_range_m + q.bound_radius_m and q.bottom_m < o_w[2] + cfg.max_range_m]
+        t_hit, idx, nrm = world.raycast(o_w, d_w, near, t_max)
+        lit_pt = np.isfinite(t_hit) & ((idx >= 0) | (t_ground <= cfg.max_range_m))
+        on_ground = idx < 0
+        nrm[on_ground] = (0.0, 0.0, 1.0)
+        t_hit = np.where(lit_pt, t_hit, 0.0)
+        pts = o_w + t_hit[:, None] * d_w
+        # camera visibility: nothing between the camera and the point, surface facing the camera
+        cam_w = np.concatenate([truck_to_world(pose, self.cam_origin[:2]), [self.cam_origin[2]]])
+        to_cam = cam_w - pts
+        facing = np.einsum("ij,ij->i", nrm, to_cam) > 0
+        t_occ, _, _ = world.raycast(pts, to_cam, near, 1.0)
+        visible = lit_pt & facing & (t_occ >= 1.0 - 1e-6)
+        pts_t = np.concatenate([world_to_truck(pose, pts[:, :2]), pts[:, 2:3]], axis=1)
+        uv, zc = project_truck_points(self.mount, pts_t)
+        w, h = self.mount.width, self.mount.height
+        ok = visible & (zc > 0.05) & (uv[:, 0] > -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < h - 0.5)
+        # brightness: albedo (ground material or solid), incidence, 1/range of a fan
+        albedo = np.zeros(len(pts))
+        if np.any(on_ground & ok):
+            gi = np.flatnonzero(on_ground & ok)
+            mat, _, tex = world.ground_layers(pts[gi, 0], pts[gi, 1])
+            albedo[gi] = world.material_ir[mat] * tex
+        for k in np.unique(idx[(idx >= 0) & ok]):
+            albedo[idx == k] = near[k].ir
+        cos_inc = np.abs(np.einsum("ij,ij->i", nrm, d_w))
+        rng_m = np.maximum(t_hit, 0.05)
+        peak = cfg.laser_peak * albedo * cos_inc / rng_m
+        # stripe width in the image
+        n_w = self.plane_n @ rot.T
+        sd = np.cross(n_w, nrm)
+        g = np.cross(nrm, sd)
+        g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+        thick = cfg.sheet_sigma_m + cfg.divergence_rad * rng_m
+        delta = thick / np.maximum(np.abs(g @ n_w), 1e-3)
+        p2 = pts + delta[:, None] * g
+        p2_t = np.concatenate([world_to_truck(pose, p2[:, :2]), p2[:, 2:3]], axis=1)
+        uv2, _ = project_truck_points(self.mount, p2_t)
+        foot = np.hypot(*(uv2 - uv).T)
+        sigma = np.sqrt(np.nan_to_num(foot, nan=0.0, posinf=0.0) ** 2 + cfg.min_sigma_px**2)
+        out = {"u": uv[:, 0], "v": uv[:, 1], "sigma_px": sigma, "peak": peak, "points_truck": pts_t, "ok": ok}
+        out.update(self._columns(uv, sigma, peak, pts_t, ok))
+        return out
+
+    def _columns(self, uv, sigma, peak, pts_t, ok) -> dict:
+        """Resample the fan samples at integer image columns between continuous neighbours."""
+        u, v = uv[:, 0], uv[:, 1]
+        a, b = np.arange(len(u) - 1), np.arange(1, len(u))
+        cont = ok[a] & ok[b] & (np.abs(u[b] - u[a]) < 4.0) & (np.abs(v[b] - v[a]) < 4.0)
+        cont &= np.linalg.norm(pts_t[b] - pts_t[a], axis=1) < 0.1
+        a, b = a[cont], b[cont]
+        lo = np.minimum(u[a], u[b])
+        hi = np.maximum(u[a], u[b])
+        first = np.floor(lo).astype(np.int64) + 1
+        count = np.floor(hi).astype(np.int64) - first + 1
+        keep = count > 0
+        a, b, first, count = a[keep], b[keep], first[keep], count[keep]
+        rep = np.repeat(np.arange(len(a)), count)
+        offs = np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)
+        cols = first[rep] + offs
+        ia, ib = a[rep], b[rep]
+        du = u[ib] - u[ia]
+        f = np.where(np.abs(du) > 1e-12, (cols - u[ia]) / np.where(np.abs(du) > 1e-12, du, 1.0), 0.0)
+        lerp = lambda x: x[ia] + f * (x[ib] - x[ia])  # noqa: E731
+        rows = lerp(v)
+        pts = pts_t[ia] + f[:, None] * (pts_t[ib] - pts_t[ia])
+        return {"cols": cols, "rows": rows, "col_peak": lerp(peak), "col_sigma": lerp(sigma), "col_points": pts}
+
+    # ------------------------------------------------------------------ frame
+
+    def background(self, pose: Pose2D, t_s: float, solids) -> np.ndarray:
+        world, g = self.world, self.bg_geom
+        moving = solids[len(world.static_solids) :]
+        mat, lit, _ = ground_layers_image(world, g, pose, moving, self.spec)
+        sun = np.float32(self.cfg.sun_gain * world.cloud_factor(t_s) * world.scenario.sun.irradiance)
+        sky = np.float32(self.cfg.sun_gain * 0.1 * world.scenario.sky.irradiance)
+        ir = cv2.LUT(mat.astype(np.uint8), self._ir_lut)
+        bg = ir * (lit * (sun * np.float32(world.sun_dir[2])) + sky) * g.ground_mask
+        flat = bg.reshape(-1, 1)
+        depth = np.where(g.ground_mask, g.ground_t.reshape(g.shape), np.inf).reshape(-1)
+        draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), flat, depth, np.full(depth.shape, -1, np.int32), np.zeros(depth.shape, np.int16), infrared=True)
+        return cv2.resize(bg, (self.mount.width, self.mount.height), interpolation=cv2.INTER_LINEAR)
+
+    def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, truth: bool = False):
+        """uint8 (H, W) frame; with ``truth`` also the stripe dictionary of :meth:`stripe`."""
+        world, cfg = self.world, self.cfg
+        h, w = self.mount.height, self.mount.width
+        solids = world.solids_at(t_s)
+        img = self.background(pose, t_s, solids)
+        st = self.stripe(pose, t_s, solids)
+        cols, rows = st["cols"], st["rows"]
+        if len(cols):
+            speck = rng.gamma(cfg.speckle_looks, 1.0 / cfg.speckle_looks, size=len(cols)) if cfg.speckle_looks < 1e4 else 1.0
+            amp = st["col_peak"] * speck
+            sig = st["col_sigma"]
+            k = int(min(12, math.ceil(4 * float(sig.max()))))
+            r = np.floor(rows).astype(np.int64)[:, None] + np.arange(-k, k + 2)[None, :]
+            val = amp[:, None] * np.exp(-0.5 * ((r - rows[:, None]) / sig[:, None]) ** 2)
+            inside = (r >= 0) & (r < h)
+            flat = (r * w + cols[:, None])[inside]
+            img = img + np.bincount(flat, weights=val[inside], minlength=h * w).reshape(h, w).astype(np.float32)
+        if cfg.noise_std > 0:
+            if self._bank is None:
+                self._bank = rng.standard_normal((h + 16, w + 16), dtype=np.float32)
+            oy, ox = rng.integers(0, 17, size=2)
+            img = img + np.float32(cfg.noise_std) * self._bank[oy : oy + h, ox : ox + w]
+        frame = np.clip(img, 0.0, 255.0).astype(np.uint8)
+        return (frame, st) if truth else frame
+
+
+def render_ir(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, truth: bool = False):
+    """One frame of the laser-stripe camera at ``pose``: uint8 (H, W). Cached per world."""
+    pose = pose if isinstance(pose, Pose2D) else Pose2D(*map(float, pose))
+    spec = spec or default_spec()
+    cam = world.renderer(("ir", id(spec)), lambda: IrCamera(world, spec))
+    return cam.render(pose, t_s, rng if rng is not None else np.random.default_rng(0), truth=truth)

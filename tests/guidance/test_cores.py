@@ -139,7 +139,7 @@ def test_tracker_node_refuses_stale_path():
     node = PathTrackingNode(SPEC, CFG)
     path = s.PathMsg(t_ns=0, xs=(0.0, 5.0), ys=(0.0, 0.0), speeds_mps=(1.0, 1.0))
     out = node.update(100 * MS, {"guidance/path": path, "vehicle/odometry": odom(100 * MS)})["guidance/proposal"]
-    assert out.valid and out.speed_mps == pytest.approx(1.0) and out.preeminence == s.Preeminence.MISSION
+    assert out.valid and out.speed_mps == pytest.approx(1.0) and out.preeminence == s.Preeminence.VISION
     late = int((CFG.tracking.path_timeout_s + 0.1) * 1e9)
     out = node.update(late, {"guidance/path": path, "vehicle/odometry": odom(late)})["guidance/proposal"]
     assert not out.valid and "stale" in out.reason

@@ -34,7 +34,7 @@ import math
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
-from forkpilot.guidance.config import CentralConfig, GuidanceConfig, default_config
+from forkpilot.guidance.config import resolve, resolve_spec, CentralConfig, GuidanceConfig, default_config
 from forkpilot.vehicle.kinematics import TractionLimiter, inverse_curvature
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -58,9 +58,9 @@ class CentralUnitNode(NodeCore):
 
     name = "central_unit"
 
-    def __init__(self, spec: VehicleSpec | None = None, config: GuidanceConfig | None = None, proposal_topics: tuple[str, ...] | None = None):
-        self.spec = spec or default_spec()
-        self.cfg: CentralConfig = (config or default_config()).central
+    def __init__(self, spec: VehicleSpec | str | None = None, config: GuidanceConfig | str | None = None, overrides: dict | None = None, proposal_topics: tuple[str, ...] | None = None):
+        self.spec = resolve_spec(spec)
+        self.cfg: CentralConfig = resolve(config, overrides).central
         self.period_s = self.cfg.period_s
         self.proposal_topics = tuple(proposal_topics) if proposal_topics is not None else self.cfg.proposal_topics
         self.inputs = {t: "latest" for t in self.proposal_topics}

@@ -68,6 +68,7 @@ class PathConfig(BaseModel):
     half_life_s: float = Field(gt=0.0, le=60.0)
     fit_back_m: float = Field(ge=0.0, le=20.0)
     fit_ahead_m: float = Field(gt=0.0, le=50.0)
+    fit_bandwidth_m: float = Field(gt=0.05, le=20.0)
     curvature_prior: float = Field(ge=0.0, le=1e6)
     horizon_m: float = Field(gt=0.5, le=50.0)
     spacing_m: float = Field(gt=0.01, le=2.0)
@@ -98,6 +99,7 @@ class PathConfig(BaseModel):
 class TrackingConfig(BaseModel):
     model_config = _STRICT
     period_s: float = Field(gt=0.0, le=1.0)
+    preeminence: Literal["mission", "vision"]
     method: Literal["pure_pursuit", "stanley"]
     lookahead_min_m: float = Field(gt=0.05, le=20.0)
     lookahead_gain_s: float = Field(ge=0.0, le=10.0)
@@ -166,3 +168,21 @@ def with_overrides(cfg: GuidanceConfig, **sections: dict) -> GuidanceConfig:
             raise ConfigError(f"guidance config has no section {section!r} (sections: {', '.join(data)})")
         data[section].update(fields)
     return config_from_dict(data, "guidance config (overridden)")
+
+
+def resolve(config: "GuidanceConfig | str | Path | None" = None, overrides: dict | None = None) -> GuidanceConfig:
+    """A node's configuration from what a graph file can carry: a file path (or nothing for the
+    shipped defaults) plus ``{section: {field: value}}`` overrides, validated together."""
+    cfg = config if isinstance(config, GuidanceConfig) else load_config(config)
+    if overrides:
+        if not isinstance(overrides, dict) or not all(isinstance(v, dict) for v in overrides.values()):
+            raise ConfigError("guidance overrides must be a mapping {section: {field: value}}")
+        cfg = with_overrides(cfg, **overrides)
+    return cfg
+
+
+def resolve_spec(spec=None):
+    """The vehicle spec from a :class:`VehicleSpec`, a YAML path, or None (the paper's truck)."""
+    from forkpilot.vehicle.spec import VehicleSpec, load_spec
+
+    return spec if isinstance(spec, VehicleSpec) else load_spec(spec)

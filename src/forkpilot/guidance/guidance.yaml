@@ -2,7 +2,7 @@
 # Every tunable lives here; forkpilot.guidance.config validates it and names the key of a bad value.
 central:
   period_s: 0.02                # 50 Hz, the rate of vehicle/actuator_command
-  proposal_topics: [ir/proposal, sonar/proposal, vision/proposal, guidance/proposal]
+  proposal_topics: [ir/proposal, sonar/proposal, guidance/proposal, vision/proposal]  # ties go to the first listed
   safety_timeout_s: 0.1         # safety/demand older than this is stale -> stop
   odometry_timeout_s: 0.1       # odometry older than this is stale -> stop
   proposal_max_age_s: 0.5       # a proposal older than this is ignored even before its expiry
@@ -31,7 +31,8 @@ path:
   half_life_s: 1.5              # weight of a verge point halves every half_life_s (smoothing over time)
   fit_back_m: 3.0               # verge points up to this far behind P take part in the fit
   fit_ahead_m: 12.0
-  curvature_prior: 1.0e-4       # ridge on the quadratic and cubic terms, x scaled by fit_ahead_m (sane fits on few points)
+  fit_bandwidth_m: 2.0          # kernel of the local quadratic fit of the road path
+  curvature_prior: 1.0e-3       # ridge on the local curvature term (sane fits on few points)
   horizon_m: 8.0                # length of the published path ahead of P
   spacing_m: 0.25
   min_path_m: 1.0               # shorter valid path than this -> stop
@@ -52,6 +53,7 @@ path:
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:
   period_s: 0.05
+  preeminence: vision           # path following from the verge is road following (see docs/guidance.md)
   method: pure_pursuit          # pure_pursuit | stanley (measured: see docs/guidance.md)
   lookahead_min_m: 1.2
   lookahead_gain_s: 0.6         # look-ahead = max(min, gain x speed)

@@ -7,9 +7,10 @@ along the verge normal towards the road (to the left of a right verge, to the ri
 Those points are put in the world frame with the odometry pose *at the camera frame's time* (a
 pose history interpolated), so that they stay where they are as the truck drives on. At every
 update the remembered points are brought into the current truck frame and a weighted ridge
-least-squares polynomial y(x) = c0 + c1·x + c2·x² + c3·x³ is fitted, each point weighted by its
-confidence and by 2^(−age/half_life) (exponential forgetting: smoothing over time), the ridge
-(``curvature_prior``) pulling the higher terms towards zero when the points are few. The camera
+local quadratic regression y(x) (:func:`local_quadratic_fit`, kernel ``fit_bandwidth_m``) gives
+the road path, each point weighted by its confidence and by 2^(−age/half_life) (exponential
+forgetting: smoothing over time), a ridge (``curvature_prior``) steadying the curvature term when the
+points are few. The camera
 sees the ground from ~3.6 m ahead of P, so the stretch from P to there comes from memory.
 
 Interpretation: the paper tracks the verge and follows it; it does not say how the path is made.
@@ -22,8 +23,10 @@ Obstacles. Outlines of the infrared virtual obstacles (truck frame at their time
 world frame and remembered for ``obstacle_memory_s`` or until they are behind the truck) and the
 occupied cells of the sonar grid (world frame, CV above ``grid_occupied_cv``). Candidate paths are
 the road path shifted sideways by d (``shift_step_m`` steps within the allowed shifts), joined to
-the current offset by a smoothstep ramp; a candidate is free when every obstacle point keeps at
-least half the width + ``clearance_m`` from P's path extended by the footprint's front overhang.
+the current offset by a smoothstep ramp (``ramp_m``, or 0.6 of it when the long one is blocked);
+a candidate is free when the footprint rectangle, placed at every path sample along the path's
+heading, keeps ``clearance_m`` from every obstacle point (if the truck is already closer than
+that, no more than its present clearance is asked, so that it can still get away).
 Choice: the road path itself when free (so the truck returns to it once an obstacle is passed);
 else the current shift while it stays free (no dithering); else the free shift nearest the road
 path, ties towards the road's interior. No free candidate: the road path cut short before the
@@ -43,15 +46,17 @@ import numpy as np
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
-from forkpilot.guidance.config import GuidanceConfig, PathConfig, default_config
+from forkpilot.guidance.config import resolve, resolve_spec, GuidanceConfig, PathConfig, default_config
 from forkpilot.guidance.geometry import (
     densify_polygon,
-    point_polyline_distance,
     polyline_lengths,
     truck_from_world,
     world_from_truck,
 )
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
+
+
+_CELL_M = 0.1  # cell of the world-frame obstacle memory
 
 
 def path_points_from_verge(verge: s.VergeEstimate, offset_m: float) -> np.ndarray:
@@ -67,25 +72,33 @@ def path_points_from_verge(verge: s.VergeEstimate, offset_m: float) -> np.ndarra
     return pts[np.isfinite(pts).all(axis=1)]
 
 
-def fit_polynomial(x: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float, scale_m: float, degree: int = 3) -> np.ndarray | None:
-    """Weighted ridge least squares y ≈ Σ c_k x^k. The fit runs on u = x / scale_m so that every
-    coefficient is in metres; the ridge (weight ``ridge`` × total weight) acts on the terms of
-    degree >= 2. Returns (c0..c_degree) in x, or None when the points cannot fix a line."""
-    if len(x) < 2 or float(np.sum(w)) <= 0 or float(np.ptp(x)) < 0.5:
-        return None
-    u = x / scale_m
-    a = np.vander(u, degree + 1, increasing=True)
-    ata = (a * w[:, None]).T @ a
-    reg = np.zeros(degree + 1)
-    reg[2:] = ridge * float(np.sum(w))
-    ata += np.diag(reg)
-    atb = (a * w[:, None]).T @ y
-    try:
-        b = np.linalg.solve(ata, atb)
-    except np.linalg.LinAlgError:
-        return None
-    c = b / scale_m ** np.arange(degree + 1)
-    return c if np.isfinite(c).all() else None
+def local_quadratic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, stations: np.ndarray, bandwidth_m: float, ridge: float) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel-weighted local quadratic regression (LOESS) of y(x), evaluated at ``stations``.
+
+    At each station x_j the points get weights w_i·exp(−½((x_i − x_j)/h)²) and
+    y ≈ a + b·(x − x_j) + c·(x − x_j)² is fitted; returns (a_j, b_j) = (y, dy/dx) at the stations.
+    A local quadratic reproduces any quadratic exactly and has no curvature bias in a bend, unlike a
+    global polynomial over a long window (an arc of 15 m radius is no cubic over 12 m). ``ridge``
+    (× the station's total weight × h⁴) pulls c towards 0 where the points are too few to fix it."""
+    dx = x[None, :] - stations[:, None]  # (J, N)
+    k = w[None, :] * np.exp(-0.5 * (dx / bandwidth_m) ** 2)
+    s0 = k.sum(axis=1)
+    s1 = (k * dx).sum(axis=1)
+    s2 = (k * dx**2).sum(axis=1)
+    s3 = (k * dx**3).sum(axis=1)
+    s4 = (k * dx**4).sum(axis=1)
+    t0 = (k * y[None, :]).sum(axis=1)
+    t1 = (k * dx * y[None, :]).sum(axis=1)
+    t2 = (k * dx**2 * y[None, :]).sum(axis=1)
+    a = np.empty((len(stations), 3, 3))
+    a[:, 0] = np.stack([s0, s1, s2], axis=1)
+    a[:, 1] = np.stack([s1, s2, s3], axis=1)
+    a[:, 2] = np.stack([s2, s3, s4], axis=1)
+    a[:, 2, 2] += ridge * np.maximum(s0, 1e-300) * bandwidth_m**4
+    a[:, 1, 1] += 1e-12 * np.maximum(s0, 1e-300)  # keeps a single-x cluster solvable (flat slope)
+    rhs = np.stack([t0, t1, t2], axis=1)
+    coef = np.linalg.solve(a, rhs[..., None])[..., 0]
+    return coef[:, 0], coef[:, 1]
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:
@@ -98,9 +111,9 @@ class PathGenerationNode(NodeCore):
 
     name = "path_generation"
 
-    def __init__(self, spec: VehicleSpec | None = None, config: GuidanceConfig | None = None, cruise_speed_mps: float | None = None, verge_side: str | None = None):
-        self.spec = spec or default_spec()
-        self.cfg: PathConfig = (config or default_config()).path
+    def __init__(self, spec: VehicleSpec | str | None = None, config: GuidanceConfig | str | None = None, overrides: dict | None = None, cruise_speed_mps: float | None = None, verge_side: str | None = None):
+        self.spec = resolve_spec(spec)
+        self.cfg: PathConfig = resolve(config, overrides).path
         self.period_s = self.cfg.period_s
         self.cruise_mps = cruise_speed_mps if cruise_speed_mps is not None else self.cfg.cruise_speed_mps
         self.verge_side = verge_side or self.cfg.verge_side
@@ -110,12 +123,12 @@ class PathGenerationNode(NodeCore):
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
         self._last_verge_ns: int | None = None
         self._last_ir_ns: int | None = None
-        self._obstacles: list[tuple[np.ndarray, int]] = []  # world points, t_ns
+        self._obstacles: dict[tuple[int, int], int] = {}  # world 0.1 m cell -> last seen [ns]
         self._offset_now = 0.0  # lateral offset of the planned path from the road path, at P
         self._target = 0.0
         self._ramp = self.cfg.ramp_m
-        self._plan_distance_m: float | None = None
-        self._plan_offset0 = 0.0
+        self._ramp_start_m: float | None = None  # odometry distance where the ramp under way began
+        self._ramp_from = 0.0
         g = self.spec.geometry
         self._half_width = g.width_m / 2.0
         self.last_status = "starting"
@@ -155,23 +168,24 @@ class PathGenerationNode(NodeCore):
             outl = [densify_polygon(p.xs, p.ys, 0.1) for p in ir.obstacles if len(p.xs) == len(p.ys) and len(p.xs)]
             outl = [p for p in outl if len(p) and np.isfinite(p).all()]
             if pose is not None and outl:
-                self._obstacles.append((world_from_truck(pose, np.concatenate(outl)), ir.t_ns))
+                w = world_from_truck(pose, np.concatenate(outl))
+                # remembered as 0.1 m cells: a box seen in 50 frames is still ~30 points, not 1,500
+                for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
+                    self._obstacles[key] = ir.t_ns
         mem_ns = int(self.cfg.memory_s * 1e9)
         self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
         obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
-        self._obstacles = [o for o in self._obstacles if t_ns - o[1] <= obs_ns]
+        self._obstacles = {k: v for k, v in self._obstacles.items() if t_ns - v <= obs_ns}
 
     def _obstacle_points_truck(self, pose, grid: s.OccupancyGrid | None) -> np.ndarray:
         parts = []
         behind = -self.spec.geometry.rear_overhang_m - self.cfg.obstacle_forget_behind_m
-        kept = []
-        for pts, t_o in self._obstacles:
-            p = truck_from_world(pose, pts)
+        if self._obstacles:
+            keys = list(self._obstacles)
+            p = truck_from_world(pose, (np.asarray(keys, dtype=float) + 0.5) * _CELL_M)
             keep = p[:, 0] >= behind
-            if keep.any():
-                kept.append((pts[keep], t_o))
-                parts.append(p[keep])
-        self._obstacles = kept
+            self._obstacles = {k: self._obstacles[k] for k, ok in zip(keys, keep) if ok}
+            parts.append(p[keep])
         if grid is not None and grid.valid:
             try:
                 cells = grid.cells.to_numpy()
@@ -194,9 +208,9 @@ class PathGenerationNode(NodeCore):
         return np.concatenate(parts) if parts else np.zeros((0, 2))
 
     # ------------------------------------------------------------------ planning
-    def road_fit(self, t_ns: int, pose) -> tuple[np.ndarray, float] | None:
-        """Polynomial coefficients of the road path in the current truck frame and the farthest
-        supported x [m]; None when memory holds too little."""
+    def road_fit(self, t_ns: int, pose, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The road path in the current truck frame at the stations ``x``: (y, dy/dx) and the
+        farthest supported x [m]; None when memory holds too little."""
         if not self._verge_pts:
             return None
         pts = np.concatenate([v[0] for v in self._verge_pts])
@@ -204,37 +218,47 @@ class PathGenerationNode(NodeCore):
         conf = np.concatenate([np.full(len(v[0]), v[2]) for v in self._verge_pts])
         p = truck_from_world(pose, pts)
         sel = (p[:, 0] >= -self.cfg.fit_back_m) & (p[:, 0] <= self.cfg.fit_ahead_m)
-        if sel.sum() < 3:
+        if sel.sum() < 3 or float(np.ptp(p[sel, 0])) < 0.5:
             return None
         w = conf[sel] * np.exp2(-ages[sel] / self.cfg.half_life_s)
-        c = fit_polynomial(p[sel, 0], p[sel, 1], w, self.cfg.curvature_prior, self.cfg.fit_ahead_m)
-        if c is None:
+        y, dy = local_quadratic_fit(p[sel, 0], p[sel, 1], w, x, self.cfg.fit_bandwidth_m, self.cfg.curvature_prior)
+        if not (np.isfinite(y).all() and np.isfinite(dy).all()):
             return None
-        return c, float(p[sel, 0].max())
+        return y, dy, float(p[sel, 0].max())
 
-    def _candidate(self, x: np.ndarray, yroad: np.ndarray, dyroad: np.ndarray, shift: float, ramp: float) -> np.ndarray:
-        o = self._offset_now + (shift - self._offset_now) * smoothstep(x / ramp)
+    def _candidate(self, x: np.ndarray, yroad: np.ndarray, dyroad: np.ndarray, shift: float, ramp: float, driven_m: float) -> np.ndarray:
+        """The road path moved sideways by the offset profile o(x) that ramps to ``shift``. The ramp
+        under way (same shift and length) keeps its start, so re-planning every period does not
+        restart it (a smoothstep restarted each time would never leave its flat start)."""
+        if self._ramp_start_m is not None and shift == self._target and ramp == self._ramp:
+            u = (driven_m - self._ramp_start_m + x) / ramp
+            o = self._ramp_from + (shift - self._ramp_from) * smoothstep(u)
+        else:
+            o = self._offset_now + (shift - self._offset_now) * smoothstep(x / ramp)
         norm = np.sqrt(1.0 + dyroad**2)
         return np.stack([x - o * dyroad / norm, yroad + o / norm], axis=1)
 
-    def _free(self, xy: np.ndarray, obst: np.ndarray, need: float) -> np.ndarray:
-        """Per path sample: True while every obstacle keeps ``need`` from the swept line so far."""
+    def body_clearance(self, xy: np.ndarray, obst: np.ndarray) -> np.ndarray:
+        """Per path sample: the distance [m] from the footprint rectangle (P at the sample, heading
+        along the path) to the nearest obstacle point; inf without obstacles."""
         if len(obst) == 0:
-            return np.ones(len(xy), dtype=bool)
-        front = self.spec.geometry.front_m
-        d = xy[-1] - xy[-2]
-        tip = xy[-1] + d / (math.hypot(*d) or 1.0) * front
-        line = np.vstack([xy, tip])
-        near = point_polyline_distance(obst, line) < need
-        if not near.any():
-            return np.ones(len(xy), dtype=bool)
-        # index of the first path sample whose body (P .. P + front) reaches a blocking point
-        bad = obst[near]
-        dist = np.hypot(xy[:, None, 0] - bad[None, :, 0], xy[:, None, 1] - bad[None, :, 1])
-        first = int(np.argmax((dist < need + front).any(axis=1)))
-        ok = np.ones(len(xy), dtype=bool)
-        ok[first:] = False
-        return ok
+            return np.full(len(xy), np.inf)
+        g = self.spec.geometry
+        d = np.gradient(xy, axis=0)
+        h = np.arctan2(d[:, 1], d[:, 0])
+        c, s_ = np.cos(h)[:, None], np.sin(h)[:, None]
+        dx = obst[None, :, 0] - xy[:, None, 0]
+        dy = obst[None, :, 1] - xy[:, None, 1]
+        lx = c * dx + s_ * dy
+        ly = -s_ * dx + c * dy
+        ex = np.maximum(np.maximum(-g.rear_overhang_m - lx, lx - g.front_m), 0.0)
+        ey = np.maximum(np.abs(ly) - g.width_m / 2.0, 0.0)
+        return np.sqrt(ex * ex + ey * ey).min(axis=1)
+
+    def _set_ramp(self, shift: float, ramp: float, driven_m: float) -> None:
+        if self._ramp_start_m is None or shift != self._target or ramp != self._ramp:
+            self._ramp_start_m, self._ramp_from = driven_m, self._offset_now
+        self._target, self._ramp = shift, ramp
 
     def update(self, t_ns, inputs):
         self._ingest(t_ns, inputs)
@@ -249,55 +273,65 @@ class PathGenerationNode(NodeCore):
             return self._no_path(t_ns, "no odometry", False)
         _, px, py, pth, dist_m = self._poses[-1]
         pose = (px, py, pth)
-        fit = self.road_fit(t_ns, pose)
+        cfg = self.cfg
+        x0 = -self.spec.geometry.rear_overhang_m
+        x = np.arange(x0, cfg.horizon_m + 1e-9, cfg.spacing_m)
+        fit = self.road_fit(t_ns, pose, x)
         if fit is None:
             return self._no_path(t_ns, "no verge in memory", False)
-        c, x_support = fit
-        cfg = self.cfg
+        yroad, dyroad, x_support = fit
         x_end = min(cfg.horizon_m, x_support + cfg.extrapolate_m)
         if x_end < cfg.min_path_m:
             return self._no_path(t_ns, "remembered road too short", False)
-        x0 = -self.spec.geometry.rear_overhang_m
-        x = np.arange(x0, x_end + 1e-9, cfg.spacing_m)
-        yroad = np.polyval(c[::-1], x)
-        dyroad = np.polyval(np.polyder(c[::-1]), x)
+        keep = x <= x_end + 1e-9
+        x, yroad, dyroad = x[keep], yroad[keep], dyroad[keep]
 
-        # offset of the previous plan at the distance driven since (the line the truck is on now)
-        if self._plan_distance_m is not None:
-            u = (dist_m - self._plan_distance_m) / self._ramp
-            self._offset_now = self._plan_offset0 + (self._target - self._plan_offset0) * float(smoothstep(np.array(u)))
+        # the planned offset where the truck is now, on the ramp under way
+        if self._ramp_start_m is not None:
+            u = (dist_m - self._ramp_start_m) / self._ramp
+            self._offset_now = self._ramp_from + (self._target - self._ramp_from) * float(smoothstep(np.array(u)))
         obst = self._obstacle_points_truck(pose, grid)
-        need = self._half_width + cfg.clearance_m
+        if len(obst):
+            # only what a candidate's body could come near matters
+            near = (obst[:, 0] > x[0] - 1.0) & (obst[:, 0] < x[-1] + self.spec.geometry.front_m + 1.0)
+            near &= np.abs(obst[:, 1] - np.interp(obst[:, 0], x, yroad)) < max(cfg.max_shift_left_m, cfg.max_shift_right_m) + self._half_width + cfg.clearance_m + 1.0
+            obst = obst[near]
+        # already closer than the wanted clearance (an obstacle that appeared late): ask no more than
+        # the truck has now, so that it may still leave; never less than a tenth of the clearance
+        now = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), obst)[0]) if len(obst) else math.inf
+        need = max(0.1 * cfg.clearance_m, min(cfg.clearance_m, now - 0.02))
         side_in = 1.0 if self.verge_side == "right" else -1.0  # +: the road's interior is to the left
         shifts = np.arange(-cfg.max_shift_right_m, cfg.max_shift_left_m + 1e-9, cfg.shift_step_m)
         shifts = shifts[np.argsort(np.abs(shifts) - 1e-6 * side_in * shifts)]  # nearest first, interior first
         chosen = None
-        order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for d in shifts for r in (cfg.ramp_m, 0.6 * cfg.ramp_m)]
+        order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for r in (cfg.ramp_m, 0.6 * cfg.ramp_m) for d in shifts]
+        clr = None
         for d, ramp in order:
-            xy = self._candidate(x, yroad, dyroad, d, ramp)
-            if self._free(xy, obst, need).all():
+            xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
+            clr = self.body_clearance(xy, obst)
+            if clr.min() >= need:
                 chosen = (d, ramp, xy)
                 break
         if chosen is None:
-            xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m)
-            ok = self._free(xy, obst, need)
-            keep = int(np.argmin(ok)) if not ok.all() else len(xy)
-            xy = xy[:keep]
+            xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m, dist_m)
+            clr = self.body_clearance(xy, obst)
+            blocked = np.nonzero(clr < need)[0]
+            xy, clr = xy[: blocked[0]], clr[: blocked[0]]
             if len(xy) < 2 or polyline_lengths(xy)[-1] - (-x0) < cfg.min_path_m:
-                self._target, self._plan_offset0, self._plan_distance_m = self._offset_now, self._offset_now, dist_m
+                self._set_ramp(self._offset_now, cfg.ramp_m, dist_m)
                 return self._no_path(t_ns, "no free path", True)
             d, ramp = self._offset_now, cfg.ramp_m
             status = "blocked: stopping short"
         else:
             d, ramp, xy = chosen
             status = "road" if d == 0.0 and abs(self._offset_now) < 1e-3 else f"skirting (shift {d:+.1f} m)"
-        self._target, self._ramp, self._plan_offset0, self._plan_distance_m = d, ramp, self._offset_now, dist_m
+        self._set_ramp(d, ramp, dist_m)
         self.last_status = status
-        speeds = self._speeds(xy, obst)
+        speeds = self._speeds(xy, clr)
         world = world_from_truck(pose, xy)
         return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds))
 
-    def _speeds(self, xy: np.ndarray, obst: np.ndarray) -> np.ndarray:
+    def _speeds(self, xy: np.ndarray, clearance: np.ndarray) -> np.ndarray:
         cfg = self.cfg
         s_cum = polyline_lengths(xy)
         v = np.full(len(xy), self.cruise_mps)
@@ -308,8 +342,8 @@ class PathGenerationNode(NodeCore):
             with np.errstate(divide="ignore"):
                 v = np.minimum(v, np.sqrt(cfg.lateral_accel_mps2 / np.maximum(kappa, 1e-9)))
         v = np.minimum(v, np.sqrt(2.0 * cfg.decel_mps2 * np.maximum(s_cum[-1] - s_cum, 0.0)))
-        if len(obst) and cfg.slow_band_m > 0:
-            gap = np.array([np.min(np.hypot(obst[:, 0] - p[0], obst[:, 1] - p[1])) for p in xy]) - self._half_width - cfg.clearance_m
+        if cfg.slow_band_m > 0 and np.isfinite(clearance).any():
+            gap = clearance - cfg.clearance_m
             f = cfg.slow_factor_min + (1.0 - cfg.slow_factor_min) * np.clip(gap / cfg.slow_band_m, 0.0, 1.0)
             v = v * f
         return v

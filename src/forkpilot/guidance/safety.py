@@ -38,7 +38,7 @@ import numpy as np
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
-from forkpilot.guidance.config import GuidanceConfig, SafetyConfig, default_config
+from forkpilot.guidance.config import resolve, resolve_spec, GuidanceConfig, SafetyConfig, default_config
 from forkpilot.guidance.geometry import arc_coordinates, densify_polygon
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -65,9 +65,9 @@ class SafetyNode(NodeCore):
 
     name = "safety"
 
-    def __init__(self, spec: VehicleSpec | None = None, config: GuidanceConfig | None = None, required_inputs: tuple[str, ...] | None = None):
-        self.spec = spec or default_spec()
-        self.cfg: SafetyConfig = (config or default_config()).safety
+    def __init__(self, spec: VehicleSpec | str | None = None, config: GuidanceConfig | str | None = None, overrides: dict | None = None, required_inputs: tuple[str, ...] | None = None):
+        self.spec = resolve_spec(spec)
+        self.cfg: SafetyConfig = resolve(config, overrides).safety
         self.period_s = self.cfg.period_s
         self.required = tuple(required_inputs) if required_inputs is not None else self.cfg.required_inputs
         for topic in self.required:

@@ -25,7 +25,7 @@ import numpy as np
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
-from forkpilot.guidance.config import GuidanceConfig, TrackingConfig, default_config
+from forkpilot.guidance.config import resolve, resolve_spec, GuidanceConfig, TrackingConfig, default_config
 from forkpilot.guidance.geometry import polyline_lengths, project_on_polyline, truck_from_world, wrap_angle
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -104,24 +104,31 @@ class PathTracker:
 
 
 class PathTrackingNode(NodeCore):
-    """``guidance/path`` + odometry -> ``guidance/proposal`` (pre-eminence MISSION)."""
+    """``guidance/path`` + odometry -> ``guidance/proposal``.
+
+    Interpretation: the proposal's pre-eminence is ``tracking.preeminence``. Following the path that
+    path generation made from the tracked verge *is* road following, so by default it ranks as
+    vision; the central unit lists ``guidance/proposal`` before ``vision/proposal``, which makes the
+    vision node's own verge-pursuit proposal the fallback when path generation has no path. ``mission``
+    ranks it below vision, for graphs where the vision node's proposal should lead."""
 
     name = "path_tracking"
 
-    def __init__(self, spec: VehicleSpec | None = None, config: GuidanceConfig | None = None, method: str | None = None):
-        self.spec = spec or default_spec()
-        self.cfg = (config or default_config()).tracking
+    def __init__(self, spec: VehicleSpec | str | None = None, config: GuidanceConfig | str | None = None, overrides: dict | None = None, method: str | None = None):
+        self.spec = resolve_spec(spec)
+        self.cfg = resolve(config, overrides).tracking
         self.period_s = self.cfg.period_s
         self.tracker = PathTracker(self.spec, self.cfg, method)
         self.inputs = {"guidance/path": "latest", "vehicle/odometry": "latest"}
         self.outputs = ("guidance/proposal",)
+        self.preeminence = int(s.Preeminence.VISION if self.cfg.preeminence == "vision" else s.Preeminence.MISSION)
 
     def update(self, t_ns, inputs):
         return {"guidance/proposal": self._proposal(t_ns, inputs)}
 
     def _invalid(self, t_ns: int, reason: str) -> s.CommandProposal:
         return s.CommandProposal(
-            t_ns=t_ns, valid=False, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+            t_ns=t_ns, valid=False, source=self.tracker.method, preeminence=self.preeminence,
             curvature_1pm=0.0, speed_mps=0.0, expiry_ns=t_ns, stop=True, reason=reason,
         )
 
@@ -140,7 +147,7 @@ class PathTrackingNode(NodeCore):
         if len(path.xs) < 2:
             # a valid but empty path is path generation saying "no way through": a stop request
             return s.CommandProposal(
-                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.preeminence,
                 curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason="path generation: no free path",
             )
         xy = np.stack([np.asarray(path.xs), np.asarray(path.ys)], axis=1)
@@ -148,7 +155,7 @@ class PathTrackingNode(NodeCore):
         pose = (odom.pose.x_m, odom.pose.y_m, odom.pose.theta_rad)
         cmd = self.tracker.command(pose, odom.speed_mps, xy, speeds)
         return s.CommandProposal(
-            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=int(s.Preeminence.MISSION),
+            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.preeminence,
             curvature_1pm=cmd.curvature_1pm, speed_mps=cmd.speed_mps, expiry_ns=expiry,
             stop=cmd.speed_mps <= 0.0, reason="" if cmd.speed_mps > 0 else "end of path",
         )

@@ -1,0 +1,169 @@
+"""Path generation against known geometry, and the guidance loop on an exact kinematic truck."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from forkpilot.bus import schema as s
+from forkpilot.guidance.config import default_config
+from forkpilot.guidance.path import PathGenerationNode, local_quadratic_fit, path_points_from_verge
+from forkpilot.vehicle.spec import default_spec
+
+from guidance_harness import MS, circle_verge, run_loop, straight_verge, verge_estimate
+
+SPEC = default_spec()
+CFG = default_config()
+
+
+def odo(t, x=0.0, y=0.0, th=0.0, dist=0.0):
+    return s.Odometry(t_ns=t, pose=s.Pose2D(x, y, th), speed_mps=1.0, yaw_rate_radps=0.0, steer_rad=0.0, distance_m=dist)
+
+
+def test_offset_line_of_a_straight_verge():
+    v = s.VergeEstimate(t_ns=0, side="right", confidence=1.0, lookahead_m=(4.0, 6.0), lateral_m=(-2.0, -2.0), heading_rad=(0.0, 0.0))
+    np.testing.assert_allclose(path_points_from_verge(v, 1.5), [[4.0, -0.5], [6.0, -0.5]])
+    # a verge turning left by 30°: the offset point moves along its normal
+    v = s.VergeEstimate(t_ns=0, side="right", confidence=1.0, lookahead_m=(4.0,), lateral_m=(-2.0,), heading_rad=(math.pi / 6,))
+    np.testing.assert_allclose(path_points_from_verge(v, 1.0), [[4.0 - 0.5, -2.0 + math.sqrt(3) / 2]])
+    left = s.VergeEstimate(t_ns=0, side="left", confidence=1.0, lookahead_m=(4.0,), lateral_m=(2.0,), heading_rad=(0.0,))
+    np.testing.assert_allclose(path_points_from_verge(left, 1.5), [[4.0, 0.5]])
+
+
+def test_local_quadratic_fit_is_exact_on_a_quadratic(rng):
+    x = rng.uniform(-2, 10, 60)
+    y = 0.3 - 0.1 * x + 0.02 * x**2
+    st = np.linspace(-1, 9, 11)
+    yy, dy = local_quadratic_fit(x, y, rng.uniform(0.2, 1.0, 60), st, 2.0, ridge=0.0)
+    np.testing.assert_allclose(yy, 0.3 - 0.1 * st + 0.02 * st**2, atol=1e-9)
+    np.testing.assert_allclose(dy, -0.1 + 0.04 * st, atol=1e-9)
+
+
+def test_path_is_the_offset_line_and_is_kept_in_the_world_frame():
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    for k in range(30):
+        t = k * 100 * MS
+        x = 0.1 * k  # the truck drives 1 m/s along +x, 0.3 m left of the path
+        pose = (x, 0.3, 0.05)
+        out = gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": [odo(t, *pose, dist=x)], "ir/obstacles": None, "sonar/grid": None})["guidance/path"]
+    ys = np.asarray(out.ys)
+    xs = np.asarray(out.xs)
+    assert out.valid and len(xs) > 20
+    np.testing.assert_allclose(ys, -2.0 + CFG.path.verge_offset_m, atol=1e-6)
+    assert xs[0] == pytest.approx(2.9 - SPEC.geometry.rear_overhang_m * math.cos(0.05), abs=0.05)
+    assert xs[-1] - xs[0] > CFG.path.horizon_m - 0.5
+    speeds = np.asarray(out.speeds_mps)
+    assert speeds[0] == pytest.approx(CFG.path.cruise_speed_mps)
+    assert speeds[-1] == pytest.approx(0.0)  # the profile stops at the end of what is known
+
+
+def test_path_on_a_bend_follows_the_offset_circle():
+    r = 15.0
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = circle_verge(r + CFG.path.verge_offset_m, centre=(0.0, r))  # a left bend; path radius r
+    for k in range(40):
+        t = k * 100 * MS
+        ang = 0.1 * k / r
+        pose = (r * math.sin(ang), r - r * math.cos(ang), ang)
+        out = gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": [odo(t, *pose, dist=0.1 * k)], "ir/obstacles": None, "sonar/grid": None})["guidance/path"]
+    radius = np.hypot(np.asarray(out.xs), np.asarray(out.ys) - r)
+    assert np.max(np.abs(radius - r)) < 0.03
+
+
+def test_lost_verge_shortens_the_path_then_stops():
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    lengths = []
+    for k in range(120):
+        t = k * 100 * MS
+        pose = (0.1 * k, 0.0, 0.0)
+        v = verge_estimate(t, pose, verge) if k < 20 else s.VergeEstimate(t_ns=t, valid=False, side="right", reason="lost")
+        out = gen.update(t, {"vision/verge": v, "vehicle/odometry": [odo(t, *pose, dist=0.1 * k)], "ir/obstacles": None, "sonar/grid": None})["guidance/path"]
+        lengths.append(len(out.xs))
+    # while the remembered verge lasts, the path ends where memory ends (it shrinks as the truck drives)
+    assert lengths[25] > lengths[45] > 0
+    assert lengths[-1] == 0
+
+
+def test_skirts_an_obstacle_with_clearance():
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    box = np.array([[6.0, -0.9], [6.8, -0.9], [6.8, -0.1], [6.0, -0.1]])  # on the road path (y = -0.5)
+    for k in range(12):
+        t = k * 100 * MS
+        pose = (0.0, 0.0, 0.0)
+        obs = s.VirtualObstacles(t_ns=t, obstacles=(s.Polygon(xs=tuple(box[:, 0]), ys=tuple(box[:, 1])),))
+        out = gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": [odo(t, *pose)], "ir/obstacles": obs, "sonar/grid": None})["guidance/path"]
+    xy = np.stack([out.xs, out.ys], axis=1)
+    from forkpilot.guidance.geometry import densify_polygon
+
+    outline = densify_polygon(tuple(box[:, 0]), tuple(box[:, 1]), 0.05)
+    assert gen.body_clearance(xy, outline).min() >= CFG.path.clearance_m - 0.05  # the memory is 0.1 m cells
+    # it went round on the road's side (left): P passes at least half a width + clearance above the box
+    assert np.max(xy[:, 1]) > -0.1 + SPEC.geometry.width_m / 2 + CFG.path.clearance_m - 0.05
+    assert gen.last_status.startswith("skirting")
+
+
+def test_blocked_road_stops_short_then_gives_no_path():
+    verge = straight_verge(-2.0)
+
+    def plan(wall_x):
+        gen = PathGenerationNode(SPEC, CFG)
+        wall = np.array([[wall_x, -3.0], [wall_x + 0.3, -3.0], [wall_x + 0.3, 4.0], [wall_x, 4.0]])  # across the road
+        obs = s.VirtualObstacles(t_ns=0, obstacles=(s.Polygon(xs=tuple(wall[:, 0]), ys=tuple(wall[:, 1])),))
+        out = gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": obs, "sonar/grid": None})["guidance/path"]
+        return gen, out
+
+    gen, out = plan(4.0)
+    assert gen.last_status == "blocked: stopping short"
+    # the path ends where the front edge would come within the clearance of the wall, at zero speed
+    front_end = out.xs[-1] + SPEC.geometry.front_m
+    assert 4.0 - CFG.path.clearance_m - CFG.path.spacing_m <= front_end <= 4.0 - CFG.path.clearance_m + 0.1
+    assert out.speeds_mps[-1] == 0.0
+    gen, out = plan(2.5)  # too close to leave min_path_m
+    assert out.valid and len(out.xs) == 0 and gen.last_status == "no free path"
+
+
+def test_occupied_sonar_cells_are_obstacles():
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    cells = np.zeros((200, 200), dtype=np.float32)  # 0.1 m cells, origin (-10, -10)
+    cells[94:99, 160:164] = 0.9  # x 6.0..6.4, y -0.6..-0.1: on the road path
+    grid = s.OccupancyGrid(t_ns=0, origin_x_m=-10.0, origin_y_m=-10.0, resolution_m=0.1, cells=s.Array.from_numpy(cells))
+    out = gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": None, "sonar/grid": grid})["guidance/path"]
+    assert gen.last_status.startswith("skirting")
+    assert max(out.ys) > 0.3
+
+
+@pytest.mark.parametrize("method", ["pure_pursuit", "stanley"])
+def test_loop_converges_on_a_straight(method):
+    verge = straight_verge(-2.0)
+    ref = straight_verge(-0.5)
+    rows, _, _ = run_loop(SPEC, CFG, verge, ref, 30.0, start=(0.0, 0.0, 0.0), method=method)
+    cross = rows[:, 4]
+    assert abs(cross[0]) == pytest.approx(0.5, abs=1e-3)
+    assert np.max(np.abs(cross[-500:])) < 0.02  # converged within the last 5 s
+    assert rows[-1, 5] == pytest.approx(CFG.path.cruise_speed_mps, abs=0.02)
+
+
+@pytest.mark.parametrize("method", ["pure_pursuit", "stanley"])
+def test_loop_on_a_bend(method):
+    r = 15.0
+    verge = circle_verge(r + CFG.path.verge_offset_m, centre=(0.0, r))
+    ref = circle_verge(r, centre=(0.0, r))
+    rows, _, _ = run_loop(SPEC, CFG, verge, ref, 40.0, method=method)
+    cross = np.abs(rows[200:, 4])
+    assert np.mean(cross) < 0.10 and np.max(cross) < 0.25
+
+
+def test_loop_skirts_an_obstacle_and_returns():
+    verge = straight_verge(-2.0)
+    ref = straight_verge(-0.5)
+    box = np.array([[15.0, -0.9], [15.8, -0.9], [15.8, -0.1], [15.0, -0.1]])
+    rows, gen, _ = run_loop(SPEC, CFG, verge, ref, 40.0, obstacles=[box])
+    assert rows[:, 6].min() >= 0.3  # footprint clearance [m]
+    assert np.max(rows[:, 4]) > 0.8  # it moved out of the way
+    assert np.max(np.abs(rows[-300:, 4])) < 0.05  # and back on the road path

@@ -14,10 +14,10 @@ class WrongTypeNode(NodeCore):
         return {}
 
 
-from forkpilot.bus.demo import DemoDeadReckoning
+from forkpilot.vehicle.nodes import DeadReckoningNode
 
 
-class NudgedDeadReckoning(DemoDeadReckoning):
+class NudgedDeadReckoning(DeadReckoningNode):
     """Dead reckoning whose x output is off by ``nudge_m``: a stand-in for a small regression."""
 
     def __init__(self, nudge_m: float = 1e-7, **kw):

@@ -42,8 +42,8 @@ def test_shipped_demo_graph_is_clean():
     rep = check_graph(g)
     assert rep.ok, rep.problems
     nodes = build_nodes(g)
-    assert [n.name for n in nodes] == ["driver", "truck", "dead_reckoning"]
-    assert [n.period_ns for n in nodes] == [20_000_000, 10_000_000, 10_000_000]
+    assert [n.name for n in nodes] == ["driver", "motor_control", "truck", "dead_reckoning"]
+    assert [n.period_ns for n in nodes] == [20_000_000, 10_000_000, 10_000_000, 10_000_000]
 
 
 def test_missing_producer_refused(tmp_path):
@@ -74,7 +74,7 @@ def test_rate_a_consumer_cannot_get_refused():
     slow = DRIVER + TRUCK.replace("params: {command_topic: vehicle/actuator_command}", "params: {command_topic: vehicle/actuator_command}\n    period_s: 0.05")
     consumer = """
   - name: dr
-    class: forkpilot.bus.demo:DemoDeadReckoning
+    class: forkpilot.vehicle.nodes:DeadReckoningNode
     inputs: {sensors/encoders: {mode: queue, min_rate_hz: 100}}
     outputs: [vehicle/odometry]
 """
@@ -125,4 +125,4 @@ def test_check_json_is_one_document(tmp_path):
     res = cli("graph", "check", "demo", "--json")
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
-    assert doc["ok"] is True and doc["nodes"] == ["driver", "truck", "dead_reckoning"]
+    assert doc["ok"] is True and doc["nodes"] == ["driver", "motor_control", "truck", "dead_reckoning"]

@@ -24,13 +24,13 @@ def demo_log(tmp_path_factory):
     return path
 
 
-@pytest.mark.parametrize("node", ["driver", "truck", "dead_reckoning"])
+@pytest.mark.parametrize("node", ["driver", "motor_control", "truck", "dead_reckoning"])
 def test_replay_reproduces_every_node(demo_log, node):
     rep = replay(demo_log, node)
     assert rep.ok, rep.to_dict()
     assert rep.compared == sum(rep.recorded_outputs.values()) > 0
     assert rep.identical == rep.compared  # byte for byte
-    assert rep.steps == {"driver": 401, "truck": 801, "dead_reckoning": 801}[node]
+    assert rep.steps == {"driver": 401, "motor_control": 801, "truck": 801, "dead_reckoning": 801}[node]
 
 
 def _graph_with(node: str, class_path: str, params: dict):
@@ -42,7 +42,7 @@ def _graph_with(node: str, class_path: str, params: dict):
 
 
 def test_small_regression_caught_and_tolerance_applies(demo_log):
-    g = _graph_with("dead_reckoning", "tests.bus.helpers:NudgedDeadReckoning", {"nudge_m": 1e-7, "period_s": 0.01})
+    g = _graph_with("dead_reckoning", "tests.bus.helpers:NudgedDeadReckoning", {"nudge_m": 1e-7})
     rep = replay(demo_log, "dead_reckoning", graph=g)
     assert not rep.ok
     assert rep.mismatch_count == 801  # every odometry message, one field each
@@ -114,7 +114,7 @@ def test_log_cut_short_is_read_up_to_the_cut(demo_log, tmp_path):
     assert 0 < part.messages < full.messages
     assert part.metadata["forkpilot.read"]["truncated"] == "true"
     rep = replay(cut, "dead_reckoning")
-    assert rep.ok and 0 < rep.compared < 801
+    assert rep.ok and rep.truncated and 0 < rep.compared < 801
     tiny = tmp_path / "tiny.mcap"
     tiny.write_bytes(data[:200])
     with pytest.raises(InputError, match="damaged"):

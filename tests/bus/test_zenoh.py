@@ -122,13 +122,13 @@ def test_bad_payloads_are_counted_and_dropped():
 
 
 def test_node_shell_paced_by_sim_clock_steps_on_schedule():
-    from forkpilot.bus.demo import DemoDeadReckoning
+    from forkpilot.vehicle.nodes import DeadReckoningNode
 
     ep = loopback_endpoint()
     drv = ZenohBus("t-clock", listen=[ep])
     nb = ZenohBus("t-clock", listen=[], connect=[ep])
     try:
-        core = DemoDeadReckoning(period_s=0.01)
+        core = DeadReckoningNode()
         shell = NodeShell(core, nb, pacing="clock")
         odo: list[s.Odometry] = []
         drv.subscribe("vehicle/odometry", odo.append)
@@ -159,23 +159,30 @@ def test_node_shell_paced_by_sim_clock_steps_on_schedule():
 
 @pytest.mark.slow
 def test_graph_nodes_as_separate_processes(tmp_path):
-    """`forkpilot node` twice: the driver and the truck of the demo graph talk over Zenoh."""
+    """`forkpilot node` three times: the demo graph's driver, motor control and truck, one process
+    each, talk over Zenoh; the truck moves on the driver's script."""
     from forkpilot.bus.logread import iter_raw
 
     ep = loopback_endpoint()
     log = tmp_path / "truck.mcap"
     base = [sys.executable, "-m", "forkpilot", "node"]
-    driver = subprocess.Popen(base + ["driver", "--graph", "demo", "--bus", "zenoh", "--listen", ep, "--duration", "4", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)
-    truck = subprocess.Popen(base + ["truck", "--graph", "demo", "--bus", "zenoh", "--listen", loopback_endpoint(), "--connect", ep, "--duration", "2", "--log", str(log), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t_out, t_err = truck.communicate(timeout=60)
-    d_out, d_err = driver.communicate(timeout=60)
-    assert truck.returncode == 0, t_err
-    assert driver.returncode == 0, d_err
-    t_sum, d_sum = json.loads(t_out), json.loads(d_out)
-    assert d_sum["published"] >= 150  # 50 Hz for 4 s, less a few overruns on a busy machine
-    assert t_sum["received"] > 50 and t_sum["rejected"] == 0
-    cmds = [r.decode() for r in iter_raw(log, {"vehicle/actuator_command"})]
+    common = ["--graph", "demo", "--bus", "zenoh", "--json"]
+
+    def start(name, *extra):
+        return subprocess.Popen(base + [name, *common, *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    driver = start("driver", "--listen", ep, "--duration", "5")
+    motor = start("motor_control", "--listen", loopback_endpoint(), "--connect", ep, "--duration", "4")
+    truck = start("truck", "--listen", loopback_endpoint(), "--connect", ep, "--duration", "3", "--log", str(log))
+    outs = {}
+    for name, proc in (("truck", truck), ("motor", motor), ("driver", driver)):
+        out, err = proc.communicate(timeout=90)
+        assert proc.returncode == 0, f"{name}: {err}"
+        outs[name] = json.loads(out)
+    assert outs["driver"]["published"] >= 150  # 50 Hz for 5 s, less overruns on a busy machine
+    assert outs["motor"]["received"] > 50 and outs["motor"]["rejected"] == 0
+    assert outs["truck"]["received"] > 50 and outs["truck"]["rejected"] == 0
+    cmds = [r.decode() for r in iter_raw(log, {"vehicle/drive_command"})]
     truth = [r.decode() for r in iter_raw(log, {"sim/truth"})]
-    assert cmds and all(c.source == "script" for c in cmds)
+    assert cmds and max(c.wheel_radps for c in cmds) > 1.0
     assert truth[-1].pose.x_m > 0.3  # the truck moved forward on the driver's commands

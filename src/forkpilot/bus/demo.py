@@ -1,7 +1,8 @@
-"""Nodes of the bus demo: a scripted driver, a truck plant with encoders, and a small dead reckoning.
+"""Nodes of the bus demo: a scripted driver and a truck plant with encoders.
 
-They exist so that the bus, the recorder and replay can be exercised end to end on their own; the
-vehicle room's nodes (motor control, dead reckoning) plug into the same topics.
+With the vehicle room's motor control and dead reckoning (``forkpilot.vehicle.nodes``) they make the
+demo graph (``graphs/demo.yaml``): driver -> actuator command -> motor control -> drive command ->
+truck -> encoder ticks -> dead reckoning -> odometry.
 
 Interpretation (plant): the front wheel's steering follows its command through a first-order lag
 (``steering.lag_s``) capped at ``steering.max_rate_radps``; the wheel speed follows through
@@ -19,6 +20,7 @@ import numpy as np
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
 from forkpilot.errors import ConfigError
+from forkpilot.vehicle.odometry import arc_step
 from forkpilot.vehicle.spec import VehicleSpec, default_spec, load_spec
 
 
@@ -28,17 +30,6 @@ def _spec(spec: VehicleSpec | str | None) -> VehicleSpec:
     if isinstance(spec, VehicleSpec):
         return spec
     return load_spec(spec)
-
-
-def arc_step(x: float, y: float, theta: float, ds: float, dtheta: float) -> tuple[float, float, float]:
-    """Move (x, y, θ) by arc length ``ds`` [m] turning by ``dtheta`` [rad], exactly along the arc."""
-    if abs(dtheta) < 1e-9:
-        # second-order expansion of the arc: exact to ~1e-18 m at these angles
-        mid = theta + 0.5 * dtheta
-        return x + ds * math.cos(mid), y + ds * math.sin(mid), theta + dtheta
-    r = ds / dtheta
-    t1 = theta + dtheta
-    return x + r * (math.sin(t1) - math.sin(theta)), y - r * (math.cos(t1) - math.cos(theta)), t1
 
 
 class ScriptedDriver(NodeCore):
@@ -151,54 +142,4 @@ class TruckPlant(NodeCore):
             "sensors/encoders": s.EncoderTicks(t_ns=t_ns, drive_count=drive_count, steer_count=steer_count, seq=self.seq),
             "vehicle/wheel_state": s.WheelState(t_ns=t_ns, steer_rad=self.steer, wheel_radps=self.wheel_radps),
             "sim/truth": s.GroundTruth(t_ns=t_ns, pose=pose, speed_mps=speed, cross_track_m=0.0, route_s_m=self.distance),
-        }
-
-
-class DemoDeadReckoning(NodeCore):
-    """Encoder ticks -> odometry of P, integrated exactly along arcs (paper §2 c: every 10 ms).
-
-    Between two readings the steering angle is taken as the mean of both readings. Odometry is
-    published with ``valid=False`` when no reading arrived for ``stale_periods`` periods."""
-
-    name = "dead_reckoning"
-    inputs = {"sensors/encoders": "queue"}
-    outputs = ("vehicle/odometry",)
-
-    def __init__(self, period_s: float = 0.01, stale_periods: int = 3, spec: str | None = None):
-        self.spec = _spec(spec)
-        self.period_s = period_s
-        self.stale_ns = int(round(stale_periods * period_s * 1e9))
-        self.x = self.y = self.theta = 0.0
-        self.distance = 0.0
-        self.speed = self.yaw_rate = self.steer = 0.0
-        self._prev: s.EncoderTicks | None = None
-
-    def update(self, t_ns, inputs):
-        sp = self.spec
-        for tick in inputs.get("sensors/encoders") or []:
-            if not tick.valid:
-                continue
-            phi = tick.steer_count * sp.steer_rad_per_count
-            if self._prev is not None and tick.t_ns > self._prev.t_ns:
-                phi_mid = 0.5 * (phi + self._prev.steer_count * sp.steer_rad_per_count)
-                ds_front = (tick.drive_count - self._prev.drive_count) * sp.drive_rad_per_count * sp.geometry.wheel_radius_m
-                ds = ds_front * math.cos(phi_mid)
-                dth = ds_front * math.sin(phi_mid) / sp.geometry.wheelbase_m
-                self.x, self.y, self.theta = arc_step(self.x, self.y, self.theta, ds, dth)
-                dt = (tick.t_ns - self._prev.t_ns) * 1e-9
-                self.speed, self.yaw_rate = ds / dt, dth / dt
-                self.distance += abs(ds)
-            self.steer = phi
-            self._prev = tick
-        fresh = self._prev is not None and t_ns - self._prev.t_ns <= self.stale_ns
-        return {
-            "vehicle/odometry": s.Odometry(
-                t_ns=t_ns,
-                valid=fresh,
-                pose=s.Pose2D(self.x, self.y, self.theta),
-                speed_mps=self.speed,
-                yaw_rate_radps=self.yaw_rate,
-                steer_rad=self.steer,
-                distance_m=self.distance,
-            )
         }

@@ -147,7 +147,7 @@ def _metadata(path: str | Path) -> dict[str, dict[str, str]]:
             for rec in StreamReader(f, skip_magic=False).records:
                 if isinstance(rec, Metadata):
                     out[rec.name] = dict(rec.metadata)
-        except (McapError, EOFError, ValueError, OSError):
+        except (McapError, EOFError, ValueError, OSError, struct.error, IndexError):
             pass  # a log cut short still yields the metadata read so far
     return out
 

@@ -64,6 +64,7 @@ class ReplayReport:
     mismatch_count: int = 0
     undecodable: int = 0
     unlogged_inputs: list[str] = field(default_factory=list)
+    truncated: bool = False  # the log was cut short; its last instant was left out
 
     @property
     def ok(self) -> bool:
@@ -83,6 +84,7 @@ class ReplayReport:
             "mismatches": [m.to_dict() for m in self.mismatches],
             "undecodable": self.undecodable,
             "unlogged_inputs": self.unlogged_inputs,
+            "truncated": self.truncated,
         }
 
 
@@ -179,7 +181,12 @@ def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: 
     logged = {r.topic for r in records}
     report.unlogged_inputs = sorted(in_topics - logged)
     first_node_at_start = min((r.index for r in records if r.log_time_ns == start_ns and r.topic in producer_rank), default=math.inf)
-    end_ns = int(meta["forkpilot.end"]["end_ns"]) if "forkpilot.end" in meta else max((r.log_time_ns for r in records), default=start_ns)
+    if "forkpilot.end" in meta:
+        end_ns = int(meta["forkpilot.end"]["end_ns"])
+    else:
+        # a log cut short: its last instant may hold only part of what was published then
+        end_ns = max((r.log_time_ns for r in records), default=start_ns) - 1
+        report.truncated = True
 
     feed: list[tuple[tuple[int, float], int, str, Message]] = []
     recorded: dict[str, list[tuple[bytes, Message]]] = {t: [] for t in out_topics}
@@ -191,7 +198,7 @@ def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: 
         except DecodeError:
             report.undecodable += 1
             continue
-        if r.topic in out_topics:
+        if r.topic in out_topics and r.log_time_ns <= end_ns:
             recorded[r.topic].append((r.data, msg))
         if r.topic in in_topics:
             pr = producer_rank.get(r.topic)

@@ -31,6 +31,7 @@ class MethodConfig(BaseModel):
     fill_holes: bool
     seed_gate: float = Field(ge=0.0, le=1e6)
     road_bias: float = Field(ge=-50.0, le=50.0)
+    edge_snap_px: int = Field(ge=0, le=100)
 
     @field_validator("features")
     @classmethod
@@ -64,6 +65,7 @@ class TrackerConfig(BaseModel):
     margin_px: float = Field(gt=0.0, le=320.0)
     min_points: int = Field(ge=3, le=12)
     max_rms_px: float = Field(gt=0.0, le=320.0)
+    inlier_px: float = Field(gt=0.0, le=320.0)
     max_abs_curvature: float = Field(gt=0.0, le=1.0)
     max_outside_px: float = Field(ge=0.0, le=2000.0)
     min_contrast: float = Field(ge=0.0, le=100.0)

@@ -228,6 +228,18 @@ def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.
     return comp
 
 
+_TRIPLES: dict[int, np.ndarray] = {}
+
+
+def _triples(n: int) -> np.ndarray:
+    """All index triples of n points, (C(n, 3), 3)."""
+    if n not in _TRIPLES:
+        from itertools import combinations
+
+        _TRIPLES[n] = np.array(list(combinations(range(n), 3)), dtype=np.intp)
+    return _TRIPLES[n]
+
+
 class VergeTracker:
     """One verge track over a sequence of frames. ``process`` takes a 320x240 RGB uint8 frame."""
 
@@ -338,29 +350,31 @@ class VergeTracker:
             span = np.clip((WIN * jj - WIN)[:, None] + np.arange(2 * WIN)[None, :], 0, WIDTH - 1)
             nonroad = band_score(rows, span) <= 0
             x = (WIN * jj - WIN).astype(float) + nonroad.sum(axis=1) - 0.5
+        if self.method.edge_snap_px > 0 and band_score is not None and len(rows):
+            x = self._edge_snap(rows, x)
         p = 1.0 / (1.0 + np.exp(-np.clip(score, -30, 30)))
         w = np.clip(np.abs(p[rows, jj] - p[rows, jj - 1]), 0.1, 1.0)
         return ROW_CENTRES[rows], x, w
 
-    @staticmethod
-    def _trimmed_fit(y: np.ndarray, x: np.ndarray, w: np.ndarray, min_points: int) -> np.ndarray:
-        """Indices of the points kept by an iteratively trimmed weighted quadratic fit."""
-        keep = np.arange(len(y))
-        for _ in range(3):
-            if len(keep) < min_points:
-                break
-            phi = regressor(y[keep]).T
-            sw = np.sqrt(w[keep])
-            th = np.linalg.lstsq(phi * sw[:, None], x[keep] * sw, rcond=None)[0]
-            r = np.abs(regressor(y).T @ th - x)
-            tol = max(3.0 * float(np.median(r[keep])), 6.0)
-            new = np.nonzero(r <= tol)[0]
-            if len(new) == len(keep) and np.array_equal(new, keep):
-                break
-            if len(new) < min_points:
-                break
-            keep = new
-        return keep
+    def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Indices of the points that agree with the best quadratic through any three of them
+        (exhaustive RANSAC: at most C(12, 3) = 220 hypotheses, solved at once); hypotheses with an
+        implausible curvature are not considered."""
+        n = len(y)
+        if n <= 3:
+            return np.arange(n)
+        idx = _triples(n)
+        phi = regressor(y).T  # (n, 3)
+        with np.errstate(all="ignore"):
+            theta = np.linalg.solve(phi[idx], x[idx][..., None])[..., 0]  # (m, 3)
+        ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= self.config.tracker.max_abs_curvature * 3600.0)
+        if not ok.any():
+            return np.arange(n)
+        theta = theta[ok]
+        res = np.abs(phi @ theta.T - x[:, None])  # (n, m)
+        inl = res <= self.config.tracker.inlier_px
+        score = (w[:, None] * inl).sum(axis=0) - 1e-3 * np.where(inl, res, 0.0).sum(axis=0)
+        return np.nonzero(inl[:, int(score.argmax())])[0]
 
     def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:
         t = self.config.tracker
@@ -398,12 +412,14 @@ class VergeTracker:
         if tracking:
             predicted = self.rls.predict(ROW_CENTRES)
             y, x, w = self._candidates(comp, score, band_score, predicted)
+            keep = self._consensus(y, x, w)
+            y, x, w = y[keep], x[keep], w[keep]
             if len(y) >= t.min_points:
                 self.rls.update(y, x, w)
         else:
             y, x, w = self._candidates(comp, score, band_score, None)
             if len(y) >= t.min_points:
-                keep = self._trimmed_fit(y, x, w, t.min_points)
+                keep = self._consensus(y, x, w)
                 y, x, w = y[keep], x[keep], w[keep]
                 self.rls.reset()
                 self.rls.update(y, x, w, forgetting=1.0)
@@ -429,6 +445,7 @@ class VergeTracker:
         if mirrored:
             feats = feats[:, ::-1]
         band = zf if self.method.refine_subwindow else None
+        self._zf = zf
         self._mirrored = mirrored
 
         self._seed_d2 = self._seed_distance(feats)
@@ -472,6 +489,30 @@ class VergeTracker:
         rows = (int(ZONE_TOP + WIN * i.min()), int(ZONE_TOP + WIN * i.max() + WIN - 1))
         verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)
         return FrameResult(verge, windows.copy(), None, reinit)
+
+    def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Move each verge point to the strongest colour step of its 10-row band within
+        ``edge_snap_px`` on the non-road side (a kerb or verge edge the windows straddle)."""
+        s = int(self.method.edge_snap_px)
+        h = 3  # half width of the step detector [px]
+        start = np.round(x + 0.5).astype(int) - s  # first road column minus the span
+        offs = np.arange(-h, s + 4 + h)
+        cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
+        prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
+        c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
+        # step at boundary b (between column b-1 and b): mean of [b, b+h) minus mean of [b-h, b)
+        b = np.arange(h, len(offs) - h + 1)
+        right = (c[:, b + h] - c[:, b]) / h
+        left = (c[:, b] - c[:, b - h]) / h
+        mag = np.abs(right - left).sum(axis=-1)
+        k = mag.argmax(axis=1)
+        return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
+
+    def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        zf = self._zf
+        c = (WIDTH - 1) - cols if self._mirrored else cols
+        r = WIN * rows[:, None, None] + np.arange(WIN)[None, :, None]
+        return zf._f[r, c[:, None, :]].mean(axis=1)
 
     def _band(self, zf: "ZoneFeatures", rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return zf.band(rows, (WIDTH - 1) - cols if self._mirrored else cols)

@@ -10,6 +10,7 @@ methods:
     fill_holes: false
     seed_gate: 0.0            # off
     road_bias: 0.0            # log-odds added to the road discriminant
+    edge_snap_px: 0           # off
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, g, b, p, std]
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
@@ -17,6 +18,7 @@ methods:
     refine_subwindow: true    # place each verge point inside its window from a 10-row band profile
     fill_holes: true          # lane paint and small blobs enclosed by road are road
     road_bias: 0.0            # log-odds added to the road discriminant before the decision
+    edge_snap_px: 20          # snap each point to the strongest colour step this far on the non-road side (0 = off)
     seed_gate: 0.0            # road also needs squared Mahalanobis to the frame's road seed <= gate x D (0 = off)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
@@ -32,8 +34,9 @@ tracker:
   margin_px: 40.0             # search margin around the predicted verge [px]
   min_points: 3               # fewer verge points -> lost
   max_rms_px: 15.0            # residual RMS of the points about the fit above this -> lost
+  inlier_px: 8.0              # a point within this of the consensus quadratic is an inlier [px]
   max_abs_curvature: 0.02     # |a| [1/px] above this is implausible -> lost
-  max_outside_px: 160.0       # verge farther than this outside the image at the bottom row -> lost
+  max_outside_px: 320.0       # verge farther than this outside the image at the bottom row -> lost
   min_contrast: 0.2           # class separation (Bhattacharyya) below this: no road in view -> lost (real frames >= 0.5)
 node:
   side: right                 # the paper follows the right verge; left for left-hand traffic

@@ -1,0 +1,438 @@
+"""``forkpilot launch``: one process per node over Zenoh on loopback, supervised.
+
+Every node is a child process (:mod:`forkpilot.deploy.worker`); the processes (and the launcher
+itself) are Zenoh peers in a full mesh on loopback: each listens on its own free port and connects
+to every other one, with scouting off. The launcher:
+
+1. loads the graph (default: the shipped truck graph) and, with ``--secure`` (default ``usrpwd``),
+   makes the locked-down bus of :mod:`forkpilot.deploy.acl` for it: each process authenticates and
+   may put only the topics the graph says it produces;
+2. starts every node; the clock source (the simulator, i.e. the node producing ``sim/clock``, or a
+   clock process the launcher adds when the graph has none) waits for every liveliness token, then
+   runs simulated time ``--time-scale`` times faster than real time; every other node steps on
+   the simulated clock;
+3. watches health (liveliness tokens, ``system/status`` heartbeats, process exits) with
+   :class:`~forkpilot.deploy.health.HealthMonitor`, restarts a node that dies (at most
+   ``launch.max_restarts`` times, after ``launch.restart_backoff_s``), and can kill a node mid-run
+   (``--kill NODE@SECONDS``) to exercise exactly that;
+4. records ``sim/truth``, ``vehicle/actuator_command`` and ``safety/demand`` and prints a summary.
+
+The summary's keys are those of ``forkpilot run`` (:func:`forkpilot.deploy.summary.summarise`) plus a
+``launch`` section (processes, restarts, health events, reaction to killed nodes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import typer
+
+#: heartbeat period of every launched process [s]: the registry's rate of system/status (1 Hz)
+HEARTBEAT_S = 1.0
+
+
+@dataclass
+class Child:
+    name: str
+    spec_path: Path
+    log_path: Path
+    period_s: float
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    exits: list[int] = field(default_factory=list)
+    restart_at: float | None = None
+    killed_at_sim_ns: list[int] = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+
+
+def default_graph_path() -> Path:
+    from importlib import resources
+
+    from forkpilot.errors import InputError
+
+    p = Path(str(resources.files("forkpilot.graphs").joinpath("truck.yaml")))
+    if not p.is_file():
+        raise InputError(f"the default truck graph {p} is not shipped in this build; pass a GRAPH file")
+    return p
+
+
+def _constructor_params(class_path: str) -> set[str]:
+    import inspect
+
+    from forkpilot.bus.graph import import_class
+
+    try:
+        return set(inspect.signature(import_class(class_path).__init__).parameters)
+    except (TypeError, ValueError):
+        return set()
+
+
+def _parse_kills(kills: list[str], names: list[str]) -> list[tuple[str, float]]:
+    from forkpilot.errors import InputError
+
+    out = []
+    for k in kills:
+        node, sep, t = k.partition("@")
+        if not sep or node not in names:
+            raise InputError(f"--kill {k!r}: expected NODE@SECONDS with NODE one of {', '.join(names)}")
+        try:
+            ts = float(t)
+        except ValueError:
+            raise InputError(f"--kill {k!r}: {t!r} is not a time in seconds") from None
+        if not ts >= 0:
+            raise InputError(f"--kill {k!r}: the time must be >= 0")
+        out.append((node, ts))
+    return out
+
+
+class Supervisor:
+    def __init__(self, graph_path: Path, *, sim: str | None, seed: int, duration_s: float, time_scale: float, secure: str, kills: list[tuple[str, float]], restart: bool, run_dir: Path, config=None):
+        from forkpilot.bus.graph import load_graph
+        from forkpilot.deploy.config import default_config
+
+        self.cfg = config or default_config()
+        self.graph_path = graph_path
+        self.graph = load_graph(graph_path)
+        self.vehicle = self.graph.vehicle
+        self.sim, self.seed = sim, seed
+        self.duration_s, self.time_scale = duration_s, time_scale
+        self.secure = secure
+        self.kills = sorted(kills, key=lambda k: k[1])
+        self.restart = restart
+        self.run_dir = run_dir
+        self.children: dict[str, Child] = {}
+        self.lock = threading.Lock()
+        self.truth: list = []
+        self.commands: list = []
+        self.demands: list = []
+        self.drive_commands: list = []
+        self.clock_ns = 0
+        self.wall_start = None
+
+    # ------------------------------------------------------------------ setup
+    def _node_params(self, node) -> dict:
+        params = {}
+        accepted = _constructor_params(node.class_path)
+        if self.sim is not None and "scenario" in accepted:
+            params["scenario"] = self.sim
+        if "seed" in accepted:
+            params["seed"] = self.seed
+        return params
+
+    def prepare(self) -> None:
+        from forkpilot.bus.graph import build_node
+        from forkpilot.bus.zenoh_bus import free_port
+        from forkpilot.deploy.acl import make_bundle, producers_of
+        from forkpilot.deploy.worker import plain_config
+
+        names = [n.name for n in self.graph.nodes]
+        producers = producers_of(self.graph)
+        self.clock_node = next((n.name for n in self.graph.nodes if "sim/clock" in n.outputs), None)
+        periods = {}
+        for n in self.graph.nodes:
+            core = build_node(n)  # validates the node builds here, before any process starts
+            periods[n.name] = float(core.period_s)
+        if self.clock_node is None:
+            names.append("clock")
+            periods["clock"] = min(periods.values())
+            producers.setdefault("sim/clock", []).append("clock")
+        producers.setdefault("system/status", [])
+        for n in names:
+            if n not in producers["system/status"]:
+                producers["system/status"].append(n)
+        self.periods = periods
+        # a full mesh of peers on loopback: each process listens on its own port and connects to
+        # every other one (explicit endpoints, no scouting), so messages take one hop and every
+        # receiver enforces the access control itself
+        self.bundle = None
+        if self.secure != "none":
+            self.bundle = make_bundle(self.run_dir / "security", self.vehicle, producers, extra=["launcher"], mode=self.secure)
+        scheme = self.bundle.scheme if self.bundle is not None else "tcp"
+        self.endpoints = {n: f"{scheme}/127.0.0.1:{free_port()}" for n in [*names, "launcher"]}
+        self.hub = self.endpoints["launcher"]
+        for name in names:
+            listen = [self.endpoints[name]]
+            connect = [e for n, e in self.endpoints.items() if n != name]
+            if self.bundle is not None:
+                conf = self.bundle.session_config(name, listen=listen, connect=connect)
+            else:
+                conf = plain_config(listen, connect)
+            conf_path = self.run_dir / f"{name}.zenoh.json"
+            conf_path.write_text(json.dumps(conf))
+            os.chmod(conf_path, 0o600)
+            spec = {
+                "graph": str(self.graph_path),
+                "node": name,
+                "vehicle": self.vehicle,
+                "connect": connect,
+                "zenoh_config": str(conf_path),
+                "params": self._node_params(self.graph.node(name)) if name != "clock" else {},
+                "clock_source": name == (self.clock_node or "clock"),
+                "clock_period_s": periods.get("clock", 0.01),
+                "time_scale": self.time_scale,
+                "duration_s": self.duration_s,
+                "startup_timeout_s": self.cfg.launch.startup_timeout_s,
+                "heartbeat_s": HEARTBEAT_S,
+                "all_nodes": names,
+            }
+            spec_path = self.run_dir / f"{name}.spec.json"
+            spec_path.write_text(json.dumps(spec))
+            self.children[name] = Child(name, spec_path, self.run_dir / f"{name}.log", periods[name])
+
+    def _open_hub(self):
+        import zenoh
+
+        from forkpilot.deploy.worker import plain_config
+
+        connect = [e for n, e in self.endpoints.items() if n != "launcher"]
+        if self.bundle is not None:
+            conf = self.bundle.session_config("launcher", listen=[self.hub], connect=connect)
+        else:
+            conf = plain_config([self.hub], connect)
+        return zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+
+    def _spawn(self, child: Child) -> None:
+        env = dict(os.environ)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        log = open(child.log_path, "ab")
+        child.proc = subprocess.Popen([sys.executable, "-m", "forkpilot.deploy.worker", str(child.spec_path)], stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        log.close()
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> dict:
+        from forkpilot.bus import codec
+        from forkpilot.bus import schema as s
+        from forkpilot.bus.zenoh_bus import alive_key, topic_key
+        from forkpilot.deploy.events import EventLog
+        from forkpilot.deploy.health import HealthMonitor
+
+        self.prepare()
+        log = EventLog("launch")
+        # heartbeats come once per heartbeat_s; a node is stale after stale_periods of the slower of
+        # its own period and the heartbeat period (a vanished process is seen at once by its token)
+        health = HealthMonitor({n: max(p, HEARTBEAT_S) for n, p in self.periods.items()}, self.cfg.health.stale_periods, log)
+        session = self._open_hub()
+        subs = []
+
+        def on_sample(topic, store):
+            from forkpilot.bus.registry import TOPICS
+
+            typ = TOPICS[topic].type
+
+            def cb(sample):
+                try:
+                    msg = codec.decode(sample.payload.to_bytes(), typ)
+                except codec.DecodeError:
+                    return
+                with self.lock:
+                    if topic == "sim/clock":
+                        self.clock_ns = max(self.clock_ns, msg.t_ns)
+                    elif topic == "system/status":
+                        health.heard(self.clock_ns, msg.node, msg)
+                    else:
+                        store.append(msg)
+
+            return cb
+
+        for topic, store in (("sim/truth", self.truth), ("vehicle/actuator_command", self.commands), ("safety/demand", self.demands), ("vehicle/drive_command", self.drive_commands), ("sim/clock", None), ("system/status", None)):
+            subs.append(session.declare_subscriber(topic_key(self.vehicle, topic), on_sample(topic, store)))
+        prefix = alive_key(self.vehicle, "")
+
+        def on_token(sample):
+            name = str(sample.key_expr)[len(prefix):]
+            with self.lock:
+                health.liveliness(self.clock_ns, name, sample.kind == __import__("zenoh").SampleKind.PUT)
+
+        subs.append(session.liveliness().declare_subscriber(prefix + "*", on_token, history=True))
+        for c in self.children.values():
+            self._spawn(c)
+        wall_limit = time.monotonic() + self.cfg.launch.startup_timeout_s + self.duration_s / self.time_scale * 3 + 30
+        pending_kills = list(self.kills)
+        clock_name = self.clock_node or "clock"
+        end_ns = int(self.duration_s * 1e9)
+        interrupted = False
+        try:
+            while time.monotonic() < wall_limit:
+                time.sleep(0.02)
+                with self.lock:
+                    now_ns = self.clock_ns
+                    health.check(now_ns)
+                while pending_kills and now_ns >= pending_kills[0][1] * 1e9 and now_ns > 0:
+                    node, _ = pending_kills.pop(0)
+                    c = self.children[node]
+                    if c.proc is not None and c.proc.poll() is None:
+                        os.killpg(c.proc.pid, signal.SIGKILL)
+                        c.killed_at_sim_ns.append(now_ns)
+                        log.record(now_ns, "node_killed", f"{node} killed (SIGKILL) by --kill")
+                for c in self.children.values():
+                    if c.proc is not None and c.proc.poll() is not None:
+                        code = c.proc.returncode
+                        c.exits.append(code)
+                        c.proc = None
+                        if c.name == clock_name and code == 0:
+                            continue  # the clock source ends the run
+                        log.record(now_ns, "process_exit", f"{c.name} exited with code {code}")
+                        if self.restart and c.restarts < self.cfg.launch.max_restarts and c.name != clock_name:
+                            c.restart_at = time.monotonic() + self.cfg.launch.restart_backoff_s
+                        else:
+                            log.record(now_ns, "node_left_down", f"{c.name}: restart policy exhausted or disabled")
+                    if c.proc is None and c.restart_at is not None and time.monotonic() >= c.restart_at:
+                        c.restart_at = None
+                        c.restarts += 1
+                        self._spawn(c)
+                        log.record(now_ns, "node_restarted", f"{c.name} restart {c.restarts}/{self.cfg.launch.max_restarts}")
+                clock_child = self.children[clock_name]
+                if now_ns >= end_ns or (clock_child.proc is None and clock_child.exits and clock_child.restart_at is None):
+                    break
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            with self.lock:
+                self.health_at_end = dict(health.check(self.clock_ns))
+            log.record(self.clock_ns, "shutdown", "stopping every process", level=20)
+            self._stop_all()
+            for sub in subs:
+                try:
+                    sub.undeclare()
+                except Exception:
+                    pass
+            session.close()
+        for c in self.children.values():
+            c.stats = _read_stats(c.log_path)
+        return self._summary(log, health, interrupted, end_ns)
+
+    def _stop_all(self) -> None:
+        procs = [c.proc for c in self.children.values() if c.proc is not None and c.proc.poll() is None]
+        for p in procs:
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + 5.0
+        for p in procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        for c in self.children.values():
+            if c.proc is not None:
+                c.exits.append(c.proc.returncode)
+                c.proc = None
+
+    def _summary(self, log, health, interrupted: bool, end_ns: int) -> dict:
+        from forkpilot.deploy.health import reaction_periods
+        from forkpilot.deploy.summary import summarise
+
+        with self.lock:
+            truth = sorted(self.truth, key=lambda m: m.t_ns)
+            commands = sorted(self.commands, key=lambda m: m.t_ns)
+            clock_ns = self.clock_ns
+        summary = summarise(truth, commands, self.duration_s)
+        with self.lock:
+            drive = sorted(self.drive_commands, key=lambda m: m.t_ns)
+        markers = ("safety_", "odometry_", "no_proposal", "proposal_stop", "stale", "no-command", "refused")
+        reactions = []
+        for c in self.children.values():
+            for t_kill in c.killed_at_sim_ns:
+                cands = [x for x in (reaction_periods(t_kill, c.period_s, commands, markers), reaction_periods(t_kill, c.period_s, drive, markers)) if x is not None]
+                n = min(cands) if cands else None
+                stopped = next((m.t_ns for m in truth if m.t_ns >= t_kill and abs(m.speed_mps) <= 0.02), None)
+                reactions.append({
+                    "node": c.name,
+                    "killed_at_s": t_kill / 1e9,
+                    "reaction_periods": n,
+                    "reaction_s": None if n is None else n * c.period_s,
+                    "within_three_periods": n is not None and n <= 3.0,
+                    "stopped_after_s": None if stopped is None else (stopped - t_kill) / 1e9,
+                })
+        summary["launch"] = {
+            "graph": str(self.graph_path),
+            "bus": "zenoh",
+            "hub": self.hub,
+            "secure": self.secure,
+            "time_scale": self.time_scale,
+            "simulated_s": clock_ns / 1e9,
+            "completed": clock_ns >= end_ns and not interrupted,
+            "processes": {c.name: {"restarts": c.restarts, "exit_codes": c.exits, **c.stats} for c in self.children.values()},
+            "health": self.health_at_end,
+            "kill_reactions": reactions,
+            "events": [e.__dict__ for e in log.events],
+            "run_dir": str(self.run_dir),
+        }
+        return summary
+
+
+def _read_stats(path: Path) -> dict:
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return {}
+    stats: dict = {}
+    for line in lines:
+        if line.startswith('{"worker_stats"'):
+            try:
+                stats = json.loads(line)["worker_stats"]
+            except (ValueError, KeyError):
+                pass
+    stats.pop("node", None)
+    return stats
+
+
+def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float = 30.0, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None) -> dict:
+    """Run a graph distributed and return the summary (see the module docstring)."""
+    from forkpilot.errors import InputError
+
+    if not (0 < duration_s <= 24 * 3600):
+        raise InputError(f"--duration must be in (0, 86400] s, got {duration_s}")
+    if not (0 < time_scale <= 1000):
+        raise InputError(f"--time-scale must be in (0, 1000], got {time_scale}")
+    if secure not in ("none", "usrpwd", "tls"):
+        raise InputError(f"--secure must be none, usrpwd or tls, got {secure!r}")
+    gpath = Path(graph) if graph is not None else default_graph_path()
+    if not gpath.is_file():
+        raise InputError(f"graph file {gpath} not found")
+    rd = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix="forkpilot-launch-"))
+    rd.mkdir(parents=True, exist_ok=True)
+    sup = Supervisor(gpath, sim=sim, seed=seed, duration_s=duration_s, time_scale=time_scale, secure=secure, kills=[], restart=restart, run_dir=rd)
+    sup.kills = _parse_kills(list(kills), [n.name for n in sup.graph.nodes])
+    return sup.run()
+
+
+def launch_command(
+    graph: Path = typer.Argument(None, help="Graph YAML (default: the shipped truck graph)."),
+    sim: str = typer.Option(None, "--sim", help="Simulator scenario (e.g. campus), passed to the simulator node."),
+    seed: int = typer.Option(0, "--seed", help="Seed passed to every node that takes one."),
+    duration: float = typer.Option(30.0, "--duration", help="Simulated time to run [s]."),
+    time_scale: float = typer.Option(1.0, "--time-scale", help="Run K times faster than real time (when the machine keeps up)."),
+    secure: str = typer.Option("usrpwd", "--secure", help="Locked-down bus: usrpwd, tls (needs openssl) or none."),
+    kill: list[str] = typer.Option([], "--kill", help="Kill NODE at simulated SECONDS (NODE@SECONDS, repeatable)."),
+    no_restart: bool = typer.Option(False, "--no-restart", help="Leave a dead node down instead of restarting it."),
+    run_dir: Path = typer.Option(None, "--run-dir", help="Where process logs and configs go (default: a new temp dir)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
+) -> None:
+    """Run the graph with one process per node over Zenoh on loopback, supervised, and summarise."""
+    summary = launch(graph, sim=sim, seed=seed, duration_s=duration, time_scale=time_scale, secure=secure, kills=kill, restart=not no_restart, run_dir=run_dir)
+    if as_json:
+        from forkpilot.deploy.cli import _clean
+
+        typer.echo(json.dumps(_clean(summary), default=str, allow_nan=False))
+        return
+    la = summary["launch"]
+    typer.echo(f"launch {'completed' if la['completed'] else 'INCOMPLETE'}: {la['simulated_s']:.1f} s simulated, secure={la['secure']}, logs in {la['run_dir']}")
+    for k, v in summary.items():
+        if k != "launch":
+            typer.echo(f"  {k}: {v}")
+    for name, p in la["processes"].items():
+        typer.echo(f"  process {name}: restarts {p['restarts']}, exits {p['exit_codes']}, steps {p.get('steps', '-')}, overruns {p.get('overruns', '-')}")
+    for r in la["kill_reactions"]:
+        typer.echo(f"  killed {r['node']} at {r['killed_at_s']:.2f} s: reaction after {r['reaction_periods']} of its periods")

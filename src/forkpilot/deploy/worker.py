@@ -1,0 +1,167 @@
+"""One launched process: one node of a graph on the Zenoh bus (``python -m forkpilot.deploy.worker SPEC``).
+
+The launcher writes a JSON spec per process (graph file, node name, endpoints, security config,
+pacing). The worker:
+
+- opens a Zenoh session with the given config (locked-down when the launcher made one);
+- runs the node core in a :class:`forkpilot.bus.zenoh_bus.NodeShell`;
+- publishes a heartbeat (:class:`NodeStatus` on ``system/status``) once per ``heartbeat_s`` of
+  simulated time, so health is seen even for nodes with rare outputs;
+- as the *clock source* (the simulator, or the launcher's own clock process when the graph has no
+  simulator) it waits until every node of the graph holds its liveliness token, then steps at
+  simulated instants k·period paced by the wall clock ``time_scale`` times faster than real time,
+  publishing ``sim/clock`` if the node does not do it itself;
+- exits 0 at the end of ``duration_s`` of simulated time, or on SIGTERM.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from forkpilot.bus.zenoh_bus import NodeShell, ZenohBus
+
+
+class ConfiguredZenohBus(ZenohBus):
+    """A :class:`ZenohBus` opened with a full Zenoh config (access control, authentication, TLS)
+    instead of the plain loopback config of the bus room."""
+
+    def __init__(self, vehicle: str, config: dict) -> None:
+        import zenoh
+
+        self.vehicle = vehicle
+        self.listen = list(config.get("listen", {}).get("endpoints", []))
+        self.connect = list(config.get("connect", {}).get("endpoints", []))
+        try:
+            self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(config)))
+        except zenoh.ZError as exc:
+            from forkpilot.errors import ConfigError
+
+            raise ConfigError(f"cannot open a zenoh session with the launch config: {exc}") from None
+        self._zenoh = zenoh
+        self._keep = []
+        self.rejected = 0
+
+
+def plain_config(listen: list[str], connect: list[str]) -> dict:
+    return {
+        "mode": "peer",
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "listen": {"endpoints": list(listen)},
+        "connect": {"endpoints": list(connect)},
+    }
+
+
+class ClockNode:
+    """The launcher's clock when the graph has no simulator: publishes ``sim/clock`` only."""
+
+    name = "clock"
+    inputs: dict = {}
+    outputs = ("sim/clock",)
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+
+    @property
+    def period_ns(self) -> int:
+        return int(round(self.period_s * 1e9))
+
+    def update(self, t_ns, inputs):
+        from forkpilot.bus import schema as s
+
+        return {"sim/clock": s.Clock(t_ns=t_ns)}
+
+
+def _wait_for_tokens(bus: ZenohBus, names: list[str], timeout_s: float, stop: threading.Event) -> bool:
+    deadline = time.monotonic() + timeout_s
+    want = set(names)
+    while time.monotonic() < deadline and not stop.is_set():
+        if want <= set(bus.alive_nodes(timeout_s=0.5)):
+            return True
+        stop.wait(0.1)
+    return False
+
+
+def run_clock_source(shell: NodeShell, bus: ZenohBus, spec: dict, stop: threading.Event) -> None:
+    from forkpilot.bus import schema as s
+
+    node = shell.node
+    period = node.period_ns
+    publishes_clock = "sim/clock" in node.outputs
+    clock_pub = None if publishes_clock else bus.publisher("sim/clock")
+    scale = float(spec["time_scale"])
+    duration_ns = int(spec["duration_s"] * 1e9)
+    t_start_ns = int(spec.get("start_ns", 0))
+    if not _wait_for_tokens(bus, spec["all_nodes"], spec["startup_timeout_s"], stop):
+        print(f"worker {spec['node']}: not every node came up within {spec['startup_timeout_s']} s; starting anyway", file=sys.stderr)
+    # the resumed clock: a restarted simulator continues where the last clock left off is not
+    # possible (its state is gone), so a clock source always starts at t_start
+    wall0 = time.monotonic_ns()
+    k = 0
+    while not stop.is_set():
+        t_sim = t_start_ns + k * period
+        if t_sim - t_start_ns > duration_ns:
+            break
+        target = wall0 + int((t_sim - t_start_ns) / scale)
+        now = time.monotonic_ns()
+        if target > now and stop.wait((target - now) / 1e9):
+            break
+        shell.step(t_sim)
+        if clock_pub is not None:
+            clock_pub.put(s.Clock(t_ns=t_sim))
+        k += 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    spec = json.loads(Path(argv[0]).read_text())
+    from forkpilot.bus import schema as s
+    from forkpilot.bus.graph import build_node, load_graph
+    from forkpilot.bus.zenoh_bus import tune_malloc_for_large_messages
+
+    tune_malloc_for_large_messages()
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    config = json.loads(Path(spec["zenoh_config"]).read_text()) if spec.get("zenoh_config") else plain_config([], spec["connect"])
+    bus = ConfiguredZenohBus(spec["vehicle"], config)
+    if spec["node"] == "clock":
+        core = ClockNode(spec["clock_period_s"])
+    else:
+        g = load_graph(spec["graph"])
+        node_spec = g.node(spec["node"])
+        if spec.get("params"):
+            node_spec = node_spec.model_copy(update={"params": {**node_spec.params, **spec["params"]}})
+        core = build_node(node_spec)
+    shell = NodeShell(core, bus, pacing="clock")
+    status_pub = bus.publisher("system/status")
+    beat = {"n": 0, "last_ns": None}
+    heartbeat_ns = int(spec["heartbeat_s"] * 1e9)
+    original_step = shell.step
+
+    def step_with_heartbeat(t_ns: int) -> None:
+        original_step(t_ns)
+        if beat["last_ns"] is None or t_ns - beat["last_ns"] >= heartbeat_ns:
+            beat["n"] += 1
+            beat["last_ns"] = t_ns
+            status_pub.put(s.NodeStatus(t_ns=t_ns, node=spec["node"], state="ok", heartbeat=beat["n"], detail=f"steps={shell.steps} overruns={shell.overruns} rejected={bus.rejected}"))
+
+    shell.step = step_with_heartbeat
+    try:
+        if spec["clock_source"]:
+            run_clock_source(shell, bus, spec, stop)
+        else:
+            shell.run(duration_s=spec["duration_s"] + 1.0, stop=stop)
+    finally:
+        stats = {"node": spec["node"], "steps": shell.steps, "published": shell.published, "received": shell.received, "rejected": bus.rejected, "overruns": shell.overruns}
+        print(json.dumps({"worker_stats": stats}), flush=True)
+        bus.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -19,36 +19,18 @@ from forkpilot.infrared.calibration import (
     save_json,
 )
 from forkpilot.infrared.config import default_config
-from forkpilot.infrared.triangulate import CameraModel, plane_from_normal_offset, plane_normal_offset
-from tests.infrared.synth import render_board
+from forkpilot.infrared.triangulate import plane_normal_offset
+from tests.infrared.conftest import RIG_BOARD, RIG_CAMERA, RIG_PLANE
 
 CFG = default_config()
-CAM = CameraModel(600.0, 600.0, 320.0, 240.0, (-0.12, 0.03, 0.0005, -0.0003, 0.0), (640, 480))
-BOARD = BoardSpec.parse("chessboard:9x6:0.03")
-# the emitter 0.15 m right of the camera, its plane crossing the optical axis at 0.65 m
-_N = np.array([0.65, 0.03, 0.15])
-_N /= np.linalg.norm(_N)
-TRUE_N = _N
-TRUE_D = float(-_N @ np.array([0.15, 0.0, 0.0]))
-TRUE_PLANE = plane_from_normal_offset(TRUE_N, TRUE_D)
-
-
-def _poses(rng, n):
-    out = []
-    for _ in range(n):
-        rvec = np.array([rng.uniform(-0.45, 0.45), rng.uniform(-0.45, 0.45), rng.uniform(-0.15, 0.15)])
-        tvec = np.array([-0.12 + rng.uniform(-0.03, 0.03), -0.075 + rng.uniform(-0.03, 0.03), rng.uniform(0.5, 0.8)])
-        out.append((rvec, tvec))
-    return out
+CAM = RIG_CAMERA
+BOARD = RIG_BOARD
+TRUE_PLANE = RIG_PLANE
 
 
 @pytest.fixture(scope="module")
-def rendered():
-    rng = np.random.default_rng(2024)
-    boards, lasers = [], []
-    for i, (rvec, tvec) in enumerate(_poses(rng, 6)):
-        boards.append((f"board{i}.png", render_board(CAM, rvec, tvec, 9, 6, 0.03, rng=rng)))
-        lasers.append((f"laser{i}.png", render_board(CAM, rvec, tvec, 9, 6, 0.03, laser_plane=TRUE_PLANE, ambient=0.3, rng=rng)))
+def rendered(rendered_rig):
+    boards, lasers, _ = rendered_rig
     return boards, lasers
 
 
@@ -70,10 +52,8 @@ def test_board_spec_parsing():
             BoardSpec.parse(bad)
 
 
-def test_camera_calibration_recovers_the_rendering_camera(rendered):
-    boards, _ = rendered
-    rng = np.random.default_rng(7)
-    more = [(f"extra{i}.png", render_board(CAM, r, t, 9, 6, 0.03, rng=rng)) for i, (r, t) in enumerate(_poses(rng, 4))]
+def test_camera_calibration_recovers_the_rendering_camera(rendered_rig):
+    boards, _, more = rendered_rig
     cal = calibrate_camera(boards + more, BOARD)
     assert cal.fx == pytest.approx(CAM.fx, rel=3e-3)
     assert cal.fy == pytest.approx(CAM.fy, rel=3e-3)

@@ -136,7 +136,9 @@ class Supervisor:
 
         names = [n.name for n in self.graph.nodes]
         producers = producers_of(self.graph)
-        self.clock_node = next((n.name for n in self.graph.nodes if "sim/clock" in n.outputs), None)
+        # the simulator publishes the clock: the node that produces sim/clock, else the one that
+        # produces sim/truth; a graph without a simulator gets a clock process of its own
+        self.clock_node = next((n.name for n in self.graph.nodes if "sim/clock" in n.outputs), None) or next((n.name for n in self.graph.nodes if "sim/truth" in n.outputs), None)
         periods = {}
         for n in self.graph.nodes:
             core = build_node(n)  # validates the node builds here, before any process starts
@@ -144,7 +146,9 @@ class Supervisor:
         if self.clock_node is None:
             names.append("clock")
             periods["clock"] = min(periods.values())
-            producers.setdefault("sim/clock", []).append("clock")
+        clock_name = self.clock_node or "clock"
+        if clock_name not in producers.setdefault("sim/clock", []):
+            producers["sim/clock"].append(clock_name)
         producers.setdefault("system/status", [])
         for n in names:
             if n not in producers["system/status"]:
@@ -260,6 +264,7 @@ class Supervisor:
         clock_name = self.clock_node or "clock"
         end_ns = int(self.duration_s * 1e9)
         interrupted = False
+        end_wall = None
         try:
             while time.monotonic() < wall_limit:
                 time.sleep(0.02)
@@ -291,8 +296,13 @@ class Supervisor:
                         self._spawn(c)
                         log.record(now_ns, "node_restarted", f"{c.name} restart {c.restarts}/{self.cfg.launch.max_restarts}")
                 clock_child = self.children[clock_name]
-                if now_ns >= end_ns or (clock_child.proc is None and clock_child.exits and clock_child.restart_at is None):
-                    break
+                if clock_child.proc is None and clock_child.exits and clock_child.restart_at is None:
+                    break  # the clock source finished (or died for good): the run is over
+                if now_ns >= end_ns:
+                    if end_wall is None:
+                        end_wall = time.monotonic() + 2.0  # let the clock source finish by itself
+                    elif time.monotonic() > end_wall:
+                        break
         except KeyboardInterrupt:
             interrupted = True
         finally:

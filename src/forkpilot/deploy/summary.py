@@ -35,6 +35,7 @@ def summarise(truth: list[s.GroundTruth], commands: list[s.ActuatorCommand], dur
         "cross_track_max_m": float(ct.max()) if ct.size else None,
         "distance_m": float(route_s[-1] - route_s[0]) if len(route_s) > 1 else 0.0,
         "mean_speed_mps": float(speed.mean()) if speed.size else None,
+        "final_speed_mps": float(speed[-1]) if speed.size else None,
         "collisions": int(collisions),
         "min_clearance_m": float(min(clear)) if clear else None,
         "commands": int(len(commands)),

@@ -1,0 +1,52 @@
+"""forkpilot launch on the actuation loop: one process per node over Zenoh, locked down, on loopback."""
+
+from __future__ import annotations
+
+import pytest
+
+from forkpilot.bus.graph import build_nodes, load_graph
+from forkpilot.bus.local import LocalBus
+from forkpilot.deploy.launch import launch
+from forkpilot.deploy.scenarios import get_scenario, graph_path
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
+
+
+def _in_process_distance(duration_s: float) -> float:
+    truth = []
+    bus = LocalBus(build_nodes(load_graph(graph_path("drive-loop"))), observers=[lambda tp, m, t: truth.append(m) if tp == "sim/truth" else None])
+    bus.run(int(duration_s * 1e9))
+    return truth[-1].route_s_m - truth[0].route_s_m
+
+
+def test_distributed_run_matches_the_in_process_run(tmp_path):
+    res = launch(graph_path("drive-loop"), duration_s=3.0, time_scale=2.0, secure="usrpwd", run_dir=tmp_path)
+    la = res["launch"]
+    assert la["completed"], la["events"]
+    assert la["secure"] == "usrpwd"
+    for name, p in la["processes"].items():
+        assert p["exit_codes"] == [0], (name, p)  # every process ended cleanly at the end of the run
+        assert p["restarts"] == 0
+    # the same nodes in one process: the distributed truck drives the same distance (a few clock
+    # periods of start-up phase apart)
+    ref = _in_process_distance(3.0)
+    assert res["distance_m"] == pytest.approx(ref, rel=0.05, abs=0.05)
+    assert res["collisions"] == 0
+    assert la["health"]["central_unit"] == "up" and la["health"]["motor_control"] == "up"
+
+
+def test_killed_node_stops_the_truck_is_restarted_and_the_truck_resumes(tmp_path):
+    res = launch(graph_path("drive-loop"), duration_s=6.0, time_scale=1.0, secure="usrpwd", kills=["central_unit@2.0"], run_dir=tmp_path)
+    la = res["launch"]
+    p = la["processes"]["central_unit"]
+    assert p["restarts"] == 1 and p["exit_codes"][0] == -9
+    kinds = [e["kind"] for e in la["events"]]
+    for k in ("node_killed", "node_down", "process_exit", "node_restarted"):
+        assert k in kinds
+    (r,) = la["kill_reactions"]
+    # motor control refuses stale commands after its 0.2 s timeout (10 of the central unit's 20 ms periods)
+    assert r["reaction_s"] is not None and r["reaction_s"] <= 0.2 + 0.05
+    # and the truck stands still within the bound the kill-central-unit scenario asserts in simulation
+    assert r["stopped_after_s"] is not None and r["stopped_after_s"] <= get_scenario("kill-central-unit").expect.stop_within_s
+    assert la["health"]["central_unit"] == "up"  # it came back ...
+    assert res["final_speed_mps"] > 0.9  # ... and the truck drove at its 1 m/s again

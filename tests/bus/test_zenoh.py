@@ -137,7 +137,8 @@ def test_node_shell_paced_by_sim_clock_steps_on_schedule():
         stop = threading.Event()
         th = threading.Thread(target=shell.run, kwargs={"duration_s": 0.05, "stop": stop}, daemon=True)
         th.start()
-        time.sleep(0.5)  # routes
+        assert clock.wait_for_subscribers() and ticks.wait_for_subscribers()
+        assert shell._pubs["vehicle/odometry"].wait_for_subscribers()
         for k in range(7):
             t = 1_000_000_000 + k * 10_000_000
             ticks.put(s.EncoderTicks(t_ns=t, drive_count=100 * k, steer_count=0, seq=k))
@@ -186,3 +187,26 @@ def test_graph_nodes_as_separate_processes(tmp_path):
     truth = [r.decode() for r in iter_raw(log, {"sim/truth"})]
     assert cmds and max(c.wheel_radps for c in cmds) > 1.0
     assert truth[-1].pose.x_m > 0.3  # the truck moved forward on the driver's commands
+
+
+def test_node_process_visible_by_liveliness_and_stops_cleanly_on_sigterm(tmp_path):
+    import signal
+
+    ep = loopback_endpoint()
+    log = tmp_path / "driver.mcap"
+    node = subprocess.Popen([sys.executable, "-m", "forkpilot", "node", "driver", "--graph", "demo", "--listen", ep, "--log", str(log), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        alive = subprocess.run([sys.executable, "-m", "forkpilot", "bus", "alive", "--connect", ep, "--vehicle", "demo", "--wait", "20", "--json"], capture_output=True, text=True, timeout=60)
+        assert alive.returncode == 0, alive.stderr
+        assert json.loads(alive.stdout)["alive"] == ["driver"]
+    finally:
+        node.send_signal(signal.SIGTERM)
+        out, err = node.communicate(timeout=30)
+    assert node.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["published"] > 0 and summary["errors"] == 0
+    from forkpilot.bus.logread import log_info
+
+    info = log_info(log)  # closed properly: complete summary, nothing cut
+    assert "forkpilot.read" not in info.metadata
+    assert {c.topic: c.count for c in info.channels}["vehicle/actuator_command"] == summary["published"]

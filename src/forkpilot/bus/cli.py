@@ -108,20 +108,30 @@ def node_command(
     else:
         from forkpilot.bus.zenoh_bus import NodeShell, ZenohBus, tune_malloc_for_large_messages
 
+        import signal
+        import threading
+
         tune_malloc_for_large_messages()
         rec = Recorder(log, graph_text=g.text, node_order=[name]) if log else None
         zb = ZenohBus(g.vehicle, listen=listen or None, connect=connect)
+        stop = threading.Event()
+        # a launcher stops nodes with SIGTERM: finish the step, close the log, drop the token
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
         shell = None
         try:
             shell = NodeShell(core, zb, pacing=pacing, recorder=rec)
             if not as_json:
                 typer.echo(f"node {name} up: key forkpilot/{g.vehicle}/..., listening on {', '.join(zb.listen) or '-'}, connected to {', '.join(zb.connect) or '-'}", err=True)
-            shell.run(duration_s=duration)
+            try:
+                shell.run(duration_s=duration, stop=stop)
+            except KeyboardInterrupt:
+                pass
         finally:
+            signal.signal(signal.SIGTERM, previous)
             zb.close()
             if rec is not None:
                 rec.close()
-        summary = {"node": name, "bus": "zenoh", "listen": zb.listen, "connect": zb.connect, "steps": shell.steps, "published": shell.published, "received": shell.received, "rejected": zb.rejected, "overruns": shell.overruns, "log": log}
+        summary = {"node": name, "bus": "zenoh", "listen": zb.listen, "connect": zb.connect, "steps": shell.steps, "published": shell.published, "received": shell.received, "rejected": zb.rejected, "overruns": shell.overruns, "errors": shell.errors, "last_error": shell.last_error, "log": log}
     if as_json:
         _echo_json(summary)
     else:
@@ -301,6 +311,31 @@ def bus_ping(
         p50 = f"{r['p50_s'] * 1e6:.0f} µs" if r["p50_s"] is not None else "-"
         p99 = f"{r['p99_s'] * 1e6:.0f} µs" if r["p99_s"] is not None else "-"
         typer.echo(f"{r['mode']}: {count} round trips of {size} B over {r['endpoint']}: p50 {p50}, p99 {p99}, lost {r['lost']} ({100 * r['loss']:.2f} %)")
+
+
+@bus_app.command("alive")
+def bus_alive(
+    connect: list[str] = typer.Option(..., "--connect", help="Zenoh endpoint of a running node (repeatable)."),
+    vehicle: str = typer.Option("demo", "--vehicle", help="Vehicle key segment (the graph's 'vehicle')."),
+    wait: float = typer.Option(1.0, "--wait", help="Seconds to wait for replies."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
+) -> None:
+    """List the nodes whose liveliness token is visible (forkpilot/<vehicle>/alive/<node>)."""
+    import time
+
+    from forkpilot.bus.zenoh_bus import ZenohBus
+
+    if not (0 < wait <= 60):
+        raise ConfigError(f"--wait must be in (0, 60] s, got {wait}")
+    with ZenohBus(vehicle, listen=[], connect=connect) as zb:
+        deadline = time.monotonic() + wait
+        nodes: list[str] = []
+        while time.monotonic() < deadline and not nodes:
+            nodes = zb.alive_nodes(timeout_s=min(0.5, wait))
+    if as_json:
+        _echo_json({"vehicle": vehicle, "alive": nodes})
+    else:
+        typer.echo("\n".join(nodes) if nodes else f"no node of vehicle {vehicle!r} answered")
 
 
 @bus_app.command("topics")

@@ -11,14 +11,17 @@
   raised into the node.
 
 :class:`NodeShell` runs one :class:`NodeCore` at its period, paced by the wall clock (``t_ns`` is
-``time.time_ns()`` at the step, shared by every process of the machine) or by the ``sim/clock``
-topic (the node steps at its scheduled simulated instants as the clock passes them).
+the scheduled instant on ``time.time_ns()``, shared by every process of the machine) or by the
+``sim/clock`` topic (the node steps at its scheduled simulated instants as the clock passes them).
+Unlike the local bus, which stops at a node's exception (a simulation must fail loudly), the shell
+counts the exception, skips that step and keeps the node's process, token and other steps alive.
 """
 
 from __future__ import annotations
 
 import json
 import socket
+import sys
 import threading
 import time
 from typing import Callable, Iterable
@@ -152,6 +155,16 @@ class ZenohPublisher:
         self._type = TOPICS[topic].type
         self._buf = bytearray()
 
+    def wait_for_subscribers(self, timeout_s: float = 10.0) -> bool:
+        """Block until some subscriber matches this topic (routes are up) or ``timeout_s`` passes."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            status = self._pub.matching_status
+            if (status.matching if hasattr(status, "matching") else bool(status)):
+                return True
+            time.sleep(0.01)
+        return False
+
     def put(self, msg: Message) -> bytearray:
         """Encode into this publisher's reusable buffer and send it. Returns the buffer, valid until
         the next ``put`` (copy it to keep it)."""
@@ -190,6 +203,8 @@ class NodeShell:
         self.published = 0
         self.steps = 0
         self.overruns = 0
+        self.errors = 0  # updates that raised (skipped; the first is printed on stderr)
+        self.last_error: str | None = None
         self._pubs = {t: bus.publisher(t) for t in node.outputs}
         for topic in node.inputs:
             bus.subscribe(topic, self._make_cb(topic))
@@ -226,7 +241,14 @@ class NodeShell:
                 else:
                     inputs[topic] = self._queues[topic]
                     self._queues[topic] = []
-        out = self.node.update(t_ns, inputs) or {}
+        try:
+            out = self.node.update(t_ns, inputs) or {}
+        except Exception as exc:  # a node's bug must not take its process (and its token) down
+            self.errors += 1
+            if self.last_error is None:
+                print(f"node {self.name}: update raised at t={t_ns} ns: {type(exc).__name__}: {exc}", file=sys.stderr)
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return
         self.steps += 1
         for topic, value in out.items():
             pub = self._pubs.get(topic)

@@ -36,6 +36,15 @@ class SonarSignalConfig(BaseModel):
     clip_level: float | None = Field(default=None, gt=0.0)
     noise_rms: float = Field(ge=0.0, le=1e6)
     emitter_slots: tuple[int, ...] = Field(min_length=1, max_length=4)
+    emitter_delays_s: tuple[float, ...] = Field(min_length=1, max_length=4)
+
+    @model_validator(mode="after")
+    def _delays(self) -> "SonarSignalConfig":
+        if len(self.emitter_delays_s) != len(self.emitter_slots):
+            raise ValueError(f"signal.emitter_delays_s needs one delay per emitter slot ({len(self.emitter_slots)}), got {len(self.emitter_delays_s)}")
+        if any(d < 0 or d > 0.05 for d in self.emitter_delays_s):
+            raise ValueError(f"signal.emitter_delays_s = {list(self.emitter_delays_s)} must lie in 0..0.05 s")
+        return self
 
     @field_validator("emitter_slots")
     @classmethod
@@ -75,6 +84,7 @@ class ProcessingConfig(BaseModel):
     min_separation_s: float = Field(ge=0.0, le=0.05)
     blind_margin_s: float = Field(ge=0.0, le=0.05)
     leakage_margin: float = Field(ge=1.0, le=3.0)
+    leakage_noise_sigmas: float = Field(ge=0.0, le=10.0)
     sidelobe_ratio: float = Field(ge=0.0, lt=1.0)
 
 
@@ -98,7 +108,24 @@ class HamConfig(BaseModel):
     sigma_vacant_deg: float = Field(gt=0.0, le=90.0)
     full_thickness_m: float = Field(gt=0.0, le=1.0)
     angles_deg: tuple[float, ...] = Field(min_length=1, max_length=64)
+    heading_step_deg: float = Field(gt=0.05, le=15.0)
+    unconfirmed_certainty: float = Field(gt=0.0, le=1.0)
     occupied_threshold: float = Field(ge=0.0, lt=1.0)
+
+    @field_validator("angles_deg")
+    @classmethod
+    def _symmetric(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(b <= a for a, b in zip(v, v[1:])) or any(abs(a + b) > 1e-9 for a, b in zip(v, reversed(v))):
+            raise ValueError(f"ham.angles_deg = {list(v)} must be increasing and symmetric about 0 (the octant symmetry mirrors them)")
+        return v
+
+    @field_validator("heading_step_deg")
+    @classmethod
+    def _step(cls, v: float) -> float:
+        n = 45.0 / v
+        if abs(n - round(n)) > 1e-9:
+            raise ValueError(f"ham.heading_step_deg = {v} must divide 45° exactly")
+        return v
 
     @model_validator(mode="after")
     def _size(self) -> "HamConfig":

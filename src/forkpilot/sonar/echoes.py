@@ -8,8 +8,8 @@ carrier phase) already decimated, in one pass. DC offsets and out-of-band interf
 belongs to the code whose filter answers strongest there, so echoes of other emitters' codes are
 rejected.
 
-Detection: cell-averaging CFAR on the filter output power (leading and lagging reference windows
-beyond guard cells), an absolute SNR floor from a robust (median) noise estimate, local maxima,
+Detection: smallest-of cell-averaging CFAR on the filter output power (leading and lagging
+reference windows beyond guard cells), an absolute SNR floor from a robust (median) noise estimate, local maxima,
 range-sidelobe suppression around strong echoes, the blind zone (ringing / saturation after the
 emission, measured on the raw signal's envelope, and a minimum time of flight), the first
 ``max_echoes`` per transducer and code.
@@ -35,7 +35,7 @@ import numpy as np
 import scipy.fft as sfft
 
 from forkpilot.sonar.config import ProcessingConfig, SonarSignalConfig
-from forkpilot.sonar.signal import analytic_envelope, echo_template
+from forkpilot.sonar.signal import analytic_envelope, code_delays_s, echo_template
 
 _INTERP_HALF = 10  # windowed-sinc half length on the baseband (oversampled ~3x: error < 1e-4)
 
@@ -46,7 +46,7 @@ class DetectedEchoes:
 
     channel: np.ndarray  # int
     code: np.ndarray  # int, index in the signal config's codes
-    tof_s: np.ndarray  # float64 [s] from emission to the arrival of the code's start
+    tof_s: np.ndarray  # float64 [s] from the firing of the code's emitter to the arrival of the code's start
     amplitude: np.ndarray  # float64 peak envelope estimate (input units)
     snr_db: np.ndarray  # float64 post-filter SNR estimate
     blind_s: np.ndarray  # float64 (n_channels,) end of the blind zone of each channel [s]
@@ -97,7 +97,6 @@ class EchoProcessor:
                     cc = np.correlate(np.concatenate([tj, np.zeros(len(ti))]), ti, "full")
                     leak[j, i] = _envelope(cc).max() / energy[j]
         self.leak = leak
-        self.leak2 = (processing.leakage_margin * leak) ** 2
         freqs = (k_lo + np.arange(self.n_bins)) * fs / self.nfft
         w = np.abs(spectra) ** 2
         self.f_centroid = (w @ freqs) / w.sum(axis=1)  # per code
@@ -111,7 +110,10 @@ class EchoProcessor:
         self.window = max(1, int(math.ceil(processing.cfar_window_s / self.dt_s)))
         self.sep = max(1, int(round(processing.min_separation_s / self.dt_s)))
         self.sidelobe_span = int(math.ceil(self.template_len / fs / self.dt_s))
-        self.drive_len = int(math.ceil(len(signal.codes[0]) * signal.cycles_per_bit / fc / self.dt_s))
+        delays = code_delays_s(signal)
+        self.delay_s = np.array([delays.get(c, 0.0) for c in self.codes])  # firing delay of each code's emitter
+        # the emissions (every emitter's drive) end here; ringing is looked for after that
+        self.drive_len = int(math.ceil((len(signal.codes[0]) * signal.cycles_per_bit / fc + float(self.delay_s.max())) / self.dt_s))
         self.margin = int(math.ceil(processing.blind_margin_s / self.dt_s))
         self.n_out = int(math.ceil(self.n_samples / (self.dt_s * fs)))
 
@@ -164,7 +166,7 @@ class EchoProcessor:
         y = self.filter_bank(band)
         power = y.real**2 + y.imag**2
         env = self.raw_envelope(band)
-        blind = np.maximum(self.blind_index(env), int(math.ceil(min_tof_s / self.dt_s)))
+        blind = self.blind_index(env)
         blind[~finite] = self.n_out
         n_ch, n_codes, n = power.shape
         code_pos = {c: i for i, c in enumerate(self.codes)}
@@ -187,17 +189,24 @@ class EchoProcessor:
         peak = np.zeros(pw.shape, dtype=bool)
         peak[:, 1:-1] = (pw[:, 1:-1] >= pw[:, :-2]) & (pw[:, 1:-1] > pw[:, 2:])
         peak &= pw > floor[:, None]
-        peak &= idx[None, :] >= blind[rows // n_codes][:, None]
+        # blind zone (ringing, saturation) and the minimum time of flight counted from each code's firing
+        start = np.maximum(blind[rows // n_codes], np.ceil((min_tof_s + self.delay_s[rows % n_codes]) / self.dt_s).astype(int))
+        peak &= idx[None, :] >= start[:, None]
         r_idx, m_idx = np.nonzero(peak)
         if r_idx.size:
-            # CA-CFAR at the candidates only: mean power of the leading and lagging reference
-            # windows beyond the guard cells (cells outside the record are left out of the mean)
+            # SO-CFAR at the candidates only: the smaller of the mean powers of the leading and the
+            # lagging reference window beyond the guard cells, so that another echo in one window
+            # (the other emitter's, 0.8 ms away) does not mask this one
             g, w = self.guard, self.window
-            offs_ref = np.concatenate([np.arange(-g - w, -g), np.arange(g + 1, g + 1 + w)])
-            pos = m_idx[:, None] + offs_ref[None, :]
-            inside = (pos >= 0) & (pos < n)
-            ref = np.where(inside, pw[r_idx[:, None], np.clip(pos, 0, n - 1)], 0.0)
-            local = ref.sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
+            means = []
+            for offs_ref in (np.arange(-g - w, -g), np.arange(g + 1, g + 1 + w)):
+                pos = m_idx[:, None] + offs_ref[None, :]
+                inside = (pos >= 0) & (pos < n)
+                ref = np.where(inside, pw[r_idx[:, None], np.clip(pos, 0, n - 1)], 0.0)
+                cnt = inside.sum(axis=1)
+                means.append(np.where(cnt > w // 4, ref.sum(axis=1) / np.maximum(cnt, 1), np.inf))
+            local = np.minimum(means[0], means[1])
+            local = np.where(np.isfinite(local), local, noise[r_idx])
             ok = pw[r_idx, m_idx] > self.processing.cfar_factor**2 * local
             r_idx, m_idx = r_idx[ok], m_idx[ok]
 
@@ -219,9 +228,12 @@ class EchoProcessor:
             # range sidelobes: weaker than sidelobe_ratio of the strongest echo of our code nearby
             keep = p >= self.processing.sidelobe_ratio**2 * near_all[np.arange(p.size), ci_c]
             # another emitter's echo leaks into our filter at most leak[j, ci] of its amplitude: a
-            # peak no stronger than (margin · leak)² × that code's nearby power is that echo's leakage
+            # peak whose amplitude that leakage (with margin) plus a few noise sigmas explains is
+            # that echo's leakage, not an echo of ours
             if n_codes > 1:
-                keep &= p > (near_all * self.leak2[:, ci_c].T).max(axis=1)
+                sigma = np.sqrt(0.5 * noise[r_idx])
+                explained = np.sqrt(near_all) * (self.processing.leakage_margin * self.leak[:, ci_c].T)
+                keep &= np.sqrt(p) > explained.max(axis=1) + self.processing.leakage_noise_sigmas * sigma
             r_idx, m_idx = r_idx[keep], m_idx[keep]
         # the first max_echoes of each filter (np.nonzero left them sorted by row, then lag)
         start = np.searchsorted(r_idx, r_idx, side="left")
@@ -231,6 +243,7 @@ class EchoProcessor:
         if sel_r.size:
             ybb = y.reshape(n_ch * n_codes, n)[rows]
             tof, mag = self._refine(ybb, pw, sel_r, sel_m, self.f_centroid[ci_arr])
+            tof = tof - self.delay_s[ci_arr]
         else:
             tof, mag = np.zeros(0), np.zeros(0)
         return DetectedEchoes(

@@ -18,6 +18,10 @@ different codes: R1 of even sensors carries the paper's Barker-13, the others 13
 peak sidelobe 2 whose cross-correlation with every other code of the set is <= 5/13
 (``codes`` in ``sonar.yaml``). Emitter slot i of sensor s uses code ``(n_slots·s + i) mod n_codes``,
 so adjacent sensors never share a code and sensors two apart (60° apart, beams ±15°) reuse one.
+Emitter slot i fires ``emitter_delays_s[i]`` after the sweep starts (R4 0.8 ms after R1): the two
+echoes of one reflector at a receiver differ by at most b·sin α in path, so with the stagger they
+never overlap and each is measured free of the other code's leakage. ``EchoArrival.tof_s`` is
+always counted from the arrival's own emitter firing; the synthesiser adds the delay.
 
 Interpretation (ringing): each emitter's channel sees its own drive (the code at
 ``ringing_amplitude``) followed by the transducer's exponentially decaying ringing at the carrier;
@@ -113,6 +117,24 @@ def code_index(emitter: int, config: SonarSignalConfig | None = None) -> int:
     if k not in cfg.emitter_slots:
         raise ValueError(f"channel {emitter} (slot R{k + 1}) is not an emitter (emitter slots {cfg.emitter_slots})")
     return (len(cfg.emitter_slots) * s + cfg.emitter_slots.index(k)) % len(cfg.codes)
+
+
+def emitter_delay_s(emitter: int, config: SonarSignalConfig | None = None) -> float:
+    """When emitter channel ``emitter`` fires, after the start of the sweep [s]."""
+    cfg = config or SonarSignalConfig.default()
+    k = int(emitter) % TRANSDUCERS_PER_SENSOR
+    if k not in cfg.emitter_slots:
+        raise ValueError(f"channel {emitter} (slot R{k + 1}) is not an emitter (emitter slots {cfg.emitter_slots})")
+    return float(cfg.emitter_delays_s[cfg.emitter_slots.index(k)])
+
+
+def code_delays_s(config: SonarSignalConfig | None = None, n_channels: int = 64) -> dict[int, float]:
+    """Firing delay [s] of the emitters that send each code (codes nobody sends: 0)."""
+    cfg = config or SonarSignalConfig.default()
+    out: dict[int, float] = {}
+    for e in emitter_channels(n_channels, cfg):
+        out.setdefault(code_index(e, cfg), emitter_delay_s(e, cfg))
+    return {c: out.get(c, 0.0) for c in range(len(cfg.codes))}
 
 
 def own_emitter(channel: int, config: SonarSignalConfig | None = None) -> int:
@@ -211,9 +233,17 @@ def noise_rms_for_snr(snr_db: float, amplitude: float, code: str | int = 0, conf
     return amplitude * float(np.linalg.norm(s)) / 10.0 ** (snr_db / 20.0)
 
 
-def _ringing(n: int, config: SonarSignalConfig) -> np.ndarray:
-    code = config.codes[0]
+def _ringing(n: int, config: SonarSignalConfig, code: str, delay_s: float) -> np.ndarray:
     drive = drive_waveform(code, config)
+    k0 = int(round(delay_s * config.fs_hz))
+    if k0 >= n:
+        return np.zeros(n)
+    out = np.zeros(n)
+    out[k0:] = _ringing_from_zero(n - k0, config, drive)
+    return out
+
+
+def _ringing_from_zero(n: int, config: SonarSignalConfig, drive: np.ndarray) -> np.ndarray:
     t = np.arange(n) / config.fs_hz
     t_end = len(drive) / config.fs_hz
     out = np.sin(2.0 * np.pi * config.carrier_hz * t) * np.exp(-np.maximum(t - t_end, 0.0) / config.ringing_decay_s)
@@ -253,7 +283,7 @@ def synthesize_sweep(
             raise ValueError(f"arrival on channel {a.channel} but the sweep has {n_channels} channels")
         if not (math.isfinite(a.tof_s) and math.isfinite(a.amplitude)):
             raise ValueError(f"arrival with non-finite tof or amplitude: {a}")
-        if 0.0 <= a.tof_s < duration_s and a.amplitude != 0.0:
+        if 0.0 <= a.tof_s and a.tof_s + (emitter_delay_s(own_emitter(a.channel, cfg) if a.emitter < 0 else a.emitter, cfg)) < duration_s and a.amplitude != 0.0:
             by_channel.setdefault(a.channel, []).append(a)
 
     if by_channel:
@@ -265,16 +295,16 @@ def synthesize_sweep(
             acc = np.zeros(len(freqs), dtype=complex)
             for a in arr:
                 em = own_emitter(ch, cfg) if a.emitter < 0 else a.emitter
-                acc += a.amplitude * spectra[code_index(em, cfg)] * np.exp(-2j * np.pi * freqs * a.tof_s)
+                t_arr = a.tof_s + emitter_delay_s(em, cfg)
+                acc += a.amplitude * spectra[code_index(em, cfg)] * np.exp(-2j * np.pi * freqs * t_arr)
             out[ch] = np.fft.irfft(acc, nfft)[:n]
 
     if ringing and cfg.ringing_amplitude > 0:
-        ring = _ringing(n, cfg)
-        emitters = set(emitter_channels(n_channels, cfg))
+        rings = {e: _ringing(n, cfg, cfg.codes[code_index(e, cfg)], emitter_delay_s(e, cfg)) for e in emitter_channels(n_channels, cfg)}
         for ch in range(n_channels):
-            sensor_emitters = [e for e in emitters if e // TRANSDUCERS_PER_SENSOR == ch // TRANSDUCERS_PER_SENSOR]
-            gain = 1.0 if ch in emitters else cfg.ringing_coupling * len(sensor_emitters)
-            out[ch] += gain * ring
+            for e, ring in rings.items():
+                if e // TRANSDUCERS_PER_SENSOR == ch // TRANSDUCERS_PER_SENSOR:
+                    out[ch] += (1.0 if e == ch else cfg.ringing_coupling) * ring
     if sigma > 0:
         out += rng.normal(0.0, sigma, size=out.shape)
     if cfg.clip_level is not None:

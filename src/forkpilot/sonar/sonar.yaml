@@ -16,15 +16,17 @@ signal:
   clip_level: null            # ADC saturation level (null: no clipping)
   noise_rms: 0.02             # default additive white noise (same units as echo amplitude)
   emitter_slots: [0, 3]       # R1 and R4 of every sensor emit, all four transducers receive
+  emitter_delays_s: [0.0, 0.0008]   # R4 fires 0.8 ms after R1: a reflector's two echoes never overlap
 processing:
   max_echoes: 4               # first echoes kept per transducer (paper: four)
   cfar_window_s: 0.0008       # half-width of the CFAR reference window on each side of the cell
   cfar_guard_s: 0.0003        # guard cells each side (excludes the echo's own main lobe)
-  cfar_factor: 4.2            # threshold = factor² × the local mean power (CA-CFAR, ~1e-7 false alarms per cell)
-  min_snr_db: 12.0            # absolute floor: envelope peak over global noise level
+  cfar_factor: 4.0            # threshold = factor² × the local mean power (SO-CFAR, ~1e-6 false alarms per cell)
+  min_snr_db: 16.0            # absolute floor on the post-filter SNR (~1e-9 false alarms per cell)
   min_separation_s: 0.0003    # two echoes closer than this are one echo (code main lobe ~ 2 chips)
   blind_margin_s: 0.0002      # extra dead time after the ringing has decayed below the threshold
-  leakage_margin: 1.3         # a peak within margin × the cross-correlation leakage of another code's echo is that echo's
+  leakage_margin: 1.1         # a peak within margin × the cross-correlation leakage of another code's echo
+  leakage_noise_sigmas: 3.0   # ... plus this many noise sigmas is that echo's leakage
   sidelobe_ratio: 0.3         # peaks weaker than this (amplitude) within a template length of a stronger one are its sidelobes
 sensor:
   grouping_margin: 1.5        # echoes grouped when |Δtof| <= margin × d / c · sin α (+ 2 samples)
@@ -41,7 +43,9 @@ ham:
   sigma_wall_deg: 30.0        # ... when the reflector is a wall
   sigma_vacant_deg: 10.0      # vacant zone
   full_thickness_m: 0.05      # radial half-thickness of the full arc around the measured range
-  angles_deg: [-12, -9, -6, -3, 0, 3, 6, 9, 12]
+  angles_deg: [-12, -9, -6, -3, 0, 3, 6, 9, 12]   # listening angles of the templates (paper)
+  heading_step_deg: 1.0       # beam headings of the templates within one octant (0..45°), reused by symmetry
+  unconfirmed_certainty: 0.5  # weight of f when the listening angle was not obtained (no double confirmation)
   occupied_threshold: 0.1     # CV above this is drawn / counted as occupied, below -this as free
 node:
   period_s: 0.1

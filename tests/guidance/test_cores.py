@@ -403,3 +403,13 @@ def test_config_errors_name_the_key():
     del data["central"]["period_s"]
     with pytest.raises(ConfigError, match=r"central\.period_s"):
         config_from_dict(data)
+
+
+def test_advisory_clear_proposal_does_not_win():
+    t = 10 * MS
+    clear_ir = s.CommandProposal(t_ns=t, source="infrared", preeminence=int(s.Preeminence.INFRARED), curvature_1pm=0.3, speed_mps=1.0, expiry_ns=t + 300 * MS, reason="clear: no obstacle within 2.50 m")
+    road = proposal(t, s.Preeminence.VISION, k=0.01)
+    props = [("ir/proposal", clear_ir), ("guidance/proposal", road)]
+    assert pick_proposal(t, props, 500 * MS, ("clear",))[0] == "guidance/proposal"
+    avoid = s.CommandProposal(t_ns=t, source="infrared", preeminence=int(s.Preeminence.INFRARED), curvature_1pm=0.3, speed_mps=0.3, expiry_ns=t + 300 * MS, reason="avoiding: obstacle at 1.2 m")
+    assert pick_proposal(t, [("ir/proposal", avoid), ("guidance/proposal", road)], 500 * MS, ("clear",))[0] == "ir/proposal"

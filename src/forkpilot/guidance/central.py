@@ -6,7 +6,8 @@ Each step:
 1. the safety demand and the odometry must be present, valid and fresh (``central.safety_timeout_s``,
    ``central.odometry_timeout_s``); otherwise the truck stops (controlled) and ``limits`` says why;
 2. a proposal is a candidate when it is valid, unexpired (``expiry_ns > t``) and not older than
-   ``proposal_max_age_s``; the candidate with the highest pre-eminence wins (safety > infrared >
+   ``proposal_max_age_s``, and does not merely report that all is clear (``advisory_reasons``);
+   the candidate with the highest pre-eminence wins (safety > infrared >
    ultrasonic > vision > mission, :class:`~forkpilot.bus.schema.Preeminence`); ties go to the topic
    listed first in ``central.proposal_topics``;
 3. the winner's speed is capped by the safety demand (``slow``: its limit; ``stop``: 0 at service
@@ -39,11 +40,15 @@ from forkpilot.vehicle.kinematics import TractionLimiter, inverse_curvature
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
 
-def pick_proposal(t_ns: int, proposals: list[tuple[str, s.CommandProposal | None]], max_age_ns: int) -> tuple[str, s.CommandProposal] | None:
-    """The winning (topic, proposal) among valid, unexpired, fresh ones; ties go to the earlier topic."""
+def pick_proposal(t_ns: int, proposals: list[tuple[str, s.CommandProposal | None]], max_age_ns: int, advisory: tuple[str, ...] = ()) -> tuple[str, s.CommandProposal] | None:
+    """The winning (topic, proposal) among valid, unexpired, fresh ones; ties go to the earlier topic.
+    A proposal whose reason starts with one of ``advisory`` (e.g. the infrared node's "clear: ...",
+    which only keeps the present curvature) is not a candidate: it asks nothing."""
     best = None
     for order, (topic, p) in enumerate(proposals):
         if p is None or not p.valid or p.expiry_ns <= t_ns or t_ns - p.t_ns > max_age_ns:
+            continue
+        if advisory and not p.stop and p.reason.startswith(advisory):
             continue
         if not (math.isfinite(p.curvature_1pm) and math.isfinite(p.speed_mps)):
             continue
@@ -114,7 +119,7 @@ class CentralUnitNode(NodeCore):
             stop = True
             limits.append("odometry_stale" if odom is not None and odom.valid else "odometry_missing" if odom is None else "odometry_invalid")
 
-        won = pick_proposal(t_ns, [(t, inputs.get(t)) for t in self.proposal_topics], int(self.cfg.proposal_max_age_s * 1e9))
+        won = pick_proposal(t_ns, [(t, inputs.get(t)) for t in self.proposal_topics], int(self.cfg.proposal_max_age_s * 1e9), self.cfg.advisory_reasons)
         if won is None:
             source = "none"
             curvature = math.tan(self._steer) / spec.geometry.wheelbase_m

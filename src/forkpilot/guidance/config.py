@@ -24,6 +24,7 @@ class CentralConfig(BaseModel):
     model_config = _STRICT
     period_s: float = Field(gt=0.0, le=1.0)
     proposal_topics: tuple[str, ...] = Field(min_length=1)
+    advisory_reasons: tuple[str, ...]
     safety_timeout_s: float = Field(gt=0.0, le=5.0)
     odometry_timeout_s: float = Field(gt=0.0, le=5.0)
     proposal_max_age_s: float = Field(gt=0.0, le=10.0)

@@ -3,6 +3,7 @@
 central:
   period_s: 0.02                # 50 Hz, the rate of vehicle/actuator_command
   proposal_topics: [ir/proposal, sonar/proposal, guidance/proposal, vision/proposal]  # ties go to the first listed
+  advisory_reasons: [clear]     # a proposal whose reason starts with one of these asks nothing (not a candidate)
   safety_timeout_s: 0.1         # safety/demand older than this is stale -> stop
   odometry_timeout_s: 0.1       # odometry older than this is stale -> stop
   proposal_max_age_s: 0.5       # a proposal older than this is ignored even before its expiry

@@ -1,0 +1,363 @@
+"""``forkpilot run``: the whole truck on the local bus against the simulator, scored from ground truth.
+
+The graph is ``forkpilot/graphs/truck.yaml`` with the run's parameters written into the node
+params (scenario, seed, speed, start pose, lane); the filled-in graph is what the MCAP log embeds,
+so ``forkpilot replay LOG --node NAME`` rebuilds every node exactly as it ran.
+
+Scoring uses only ``sim/truth`` (and the scenario's geometry for plots): perception is never fed
+ground truth. Interpretation of the summary:
+
+- ``completed``: the truck covered the route (a closed loop once round from its start, an open
+  road to 5 m before its end) with no collision, and no latched emergency stop ended the run;
+- ``mean_abs_cross_track_m`` / ``max_abs_cross_track_m``: |offset| of P from the lane centre (the
+  simulator's reference path), averaged over time while the truck moves (speed > 0.05 m/s);
+- ``collisions``: separate contacts of the footprint with an obstacle (rising edges);
+- ``min_clearance_m``: least distance between the footprint and any obstacle over the run;
+- ``emergency_stops``: latched emergency stops of the safety node;
+- ``mean_speed_mps``: distance / duration; ``real_time_factor``: simulated / wall-clock seconds.
+
+Mission parameters the truck is given, not perceives: its start pose (dead reckoning starts
+there, as a truck set down at a known dock) and the lane to keep, i.e. the offset from the verge
+(a quarter of the road width: the lane centre in the scenario's traffic side) and how far it may
+move off it round an obstacle (staying on the asphalt).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from forkpilot.bus import schema as s
+from forkpilot.errors import ConfigError
+
+SENSORS = ("camera", "sonar", "ir")
+EDGE_MARGIN_M = 0.25  # the footprint keeps this far inside the asphalt when shifting round an obstacle
+
+
+@dataclass
+class RunOptions:
+    scenario: str = "campus"
+    seed: int = 0
+    speed_mps: float | None = None
+    duration_s: float | None = None
+    log: str | None = None
+    report: str | None = None
+    sensors: tuple[str, ...] = SENSORS
+    tracker: str | None = None
+    spec: str | None = None
+    config: str | None = None
+
+
+def template_text() -> str:
+    from importlib import resources
+
+    return resources.files("forkpilot.graphs").joinpath("truck.yaml").read_text()
+
+
+@dataclass
+class Mission:
+    """What the run gives the truck (see module docstring), derived from the scenario."""
+
+    side: str
+    verge_offset_m: float
+    max_shift_interior_m: float
+    max_shift_verge_m: float
+    start: tuple[float, float, float]
+    route_m: float
+    closed: bool
+    start_s_m: float
+
+
+def mission_for(scenario, spec) -> Mission:
+    from forkpilot.sim.road import Road
+
+    rs = scenario.road
+    road = Road.from_segments(rs.start_x_m, rs.start_y_m, math.radians(rs.start_heading_deg), [(g.length_m, g.curvature_1pm) for g in rs.segments], closed=rs.closed)
+    side = "right" if rs.traffic == "right" else "left"
+    sgn = -1.0 if side == "right" else 1.0
+    lane = sgn * rs.width_m / 4.0
+    st = scenario.start
+    x, y, h = road.point_at(st.s_m, lane + st.lateral_offset_m)
+    half = spec.geometry.width_m / 2.0
+    verge_off = rs.width_m / 4.0
+    route = road.length_m if rs.closed else max(0.0, road.length_m - st.s_m - 5.0)
+    return Mission(
+        side=side,
+        verge_offset_m=verge_off,
+        max_shift_interior_m=max(0.0, rs.width_m - verge_off - half - EDGE_MARGIN_M),
+        max_shift_verge_m=max(0.0, verge_off - half - EDGE_MARGIN_M),
+        start=(x, y, h + math.radians(st.heading_error_deg)),
+        route_m=route,
+        closed=rs.closed,
+        start_s_m=st.s_m,
+    )
+
+
+def build_graph_text(opts: RunOptions, mission: Mission) -> str:
+    """The truck graph with this run's parameters in its node params."""
+    data = yaml.safe_load(template_text())
+    nodes = {n["name"]: n for n in data["nodes"]}
+    unknown = [x for x in opts.sensors if x not in SENSORS]
+    if unknown:
+        raise ConfigError(f"--sensors: unknown sensor {unknown[0]!r} (choose from {', '.join(SENSORS)})")
+    if "camera" not in opts.sensors:
+        raise ConfigError("--sensors: the camera is required (the vision node's verge is the road reference)")
+    sim = nodes["simulator"]
+    sim["params"] = {"scenario": opts.scenario, "seed": int(opts.seed)}
+    x, y, th = mission.start
+    nodes["dead_reckoning"]["params"] = {"x_m": float(x), "y_m": float(y), "theta_rad": float(th)}
+    nodes["vision"]["params"] = {"side": mission.side}
+    over: dict = {"path": {"verge_side": mission.side, "verge_offset_m": float(mission.verge_offset_m)}}
+    if mission.side == "right":
+        over["path"].update(max_shift_left_m=float(mission.max_shift_interior_m), max_shift_right_m=float(mission.max_shift_verge_m))
+    else:
+        over["path"].update(max_shift_left_m=float(mission.max_shift_verge_m), max_shift_right_m=float(mission.max_shift_interior_m))
+    if opts.speed_mps is not None:
+        over["path"]["cruise_speed_mps"] = float(opts.speed_mps)
+    if opts.tracker:
+        over["tracking"] = {"method": opts.tracker}
+    required = ["vehicle/odometry"] + (["sonar/echoes"] if "sonar" in opts.sensors else []) + (["ir/obstacles"] if "ir" in opts.sensors else [])
+    over["safety"] = {"required_inputs": required}
+    proposals = (["ir/proposal"] if "ir" in opts.sensors else []) + (["sonar/proposal"] if "sonar" in opts.sensors else []) + ["guidance/proposal", "vision/proposal"]
+    over["central"] = {"proposal_topics": proposals}
+    for name in ("path_generation", "path_tracking", "safety", "central_unit"):
+        p = {"overrides": over}
+        if opts.spec:
+            p["spec"] = opts.spec
+        if opts.config:
+            p["config"] = opts.config
+        nodes[name]["params"] = p
+    cu_inputs = {t: "latest" for t in proposals}
+    cu_inputs.update({"safety/demand": "latest", "vehicle/odometry": "latest"})
+    nodes["central_unit"]["inputs"] = cu_inputs
+    keep = []
+    for n in data["nodes"]:
+        if n["name"] == "sonar" and "sonar" not in opts.sensors:
+            continue
+        if n["name"] == "infrared" and "ir" not in opts.sensors:
+            continue
+        keep.append(n)
+    data["nodes"] = keep
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+@dataclass
+class Scorer:
+    """Bus observer: keeps what the summary and the report need, nothing per frame beyond that."""
+
+    route_m: float
+    closed: bool
+    t: list = field(default_factory=list)
+    x: list = field(default_factory=list)
+    y: list = field(default_factory=list)
+    th: list = field(default_factory=list)
+    cross: list = field(default_factory=list)
+    speed: list = field(default_factory=list)
+    route_s: list = field(default_factory=list)
+    clearance: list = field(default_factory=list)
+    progress_m: float = 0.0
+    collisions: int = 0
+    emergency_stops: int = 0
+    collision_points: list = field(default_factory=list)
+    verges: list = field(default_factory=list)  # (t_ns, valid, lookahead, lateral)
+    last_grid: s.OccupancyGrid | None = None
+    wins: Counter = field(default_factory=Counter)
+    limits: Counter = field(default_factory=Counter)
+    levels: Counter = field(default_factory=Counter)
+    stops: list = field(default_factory=list)  # (t_s, cause)
+    paths: list = field(default_factory=list)
+    _in_collision: bool = False
+    _estop: bool = False
+    _last_s: float | None = None
+    _moving: bool = False
+    _last_cmd: s.ActuatorCommand | None = None
+    _last_demand: s.SafetyDemand | None = None
+    _verge_invalid_since: float | None = None
+    _path_state: str = "none"
+
+    def __call__(self, topic: str, msg, t_ns: int) -> None:
+        if topic == "sim/truth":
+            self._truth(msg)
+        elif topic == "vehicle/actuator_command":
+            self._last_cmd = msg
+            self.wins[msg.source.split(":")[0]] += 1
+            for lim in msg.limits:
+                self.limits[lim] += 1
+        elif topic == "safety/demand":
+            self._last_demand = msg
+            self.levels[msg.level] += 1
+            if msg.level == "estop" and not self._estop:
+                self.emergency_stops += 1
+            self._estop = msg.level == "estop"
+        elif topic == "vision/verge":
+            self.verges.append((msg.t_ns, bool(msg.valid), tuple(msg.lookahead_m), tuple(msg.lateral_m)))
+            if msg.valid:
+                self._verge_invalid_since = None
+            elif self._verge_invalid_since is None:
+                self._verge_invalid_since = msg.t_ns * 1e-9
+        elif topic == "sonar/grid":
+            self.last_grid = msg
+        elif topic == "guidance/path":
+            self._path_state = "invalid" if not msg.valid else ("empty" if not msg.xs else "ok")
+            if msg.valid and msg.xs and (not self.paths or msg.t_ns - self.paths[-1][0] >= 2_000_000_000):
+                self.paths.append((msg.t_ns, msg.xs, msg.ys))
+
+    def _truth(self, g: s.GroundTruth) -> None:
+        ts = g.t_ns * 1e-9
+        self.t.append(ts)
+        self.x.append(g.pose.x_m)
+        self.y.append(g.pose.y_m)
+        self.th.append(g.pose.theta_rad)
+        self.cross.append(g.cross_track_m)
+        self.speed.append(g.speed_mps)
+        self.clearance.append(g.min_clearance_m)
+        if self._last_s is not None:
+            ds = g.route_s_m - self._last_s
+            if self.closed and self.route_m > 0:
+                ds = math.remainder(ds, self.route_m)
+            if abs(ds) < 5.0:  # a jump means a re-projection onto another part of the route
+                self.progress_m += ds
+        self._last_s = g.route_s_m
+        self.route_s.append(self.progress_m)
+        if g.collision and not self._in_collision:
+            self.collisions += 1
+            self.collision_points.append((g.pose.x_m, g.pose.y_m))
+        self._in_collision = bool(g.collision)
+        moving = abs(g.speed_mps) > 0.2
+        if self._moving and abs(g.speed_mps) < 0.05:
+            self.stops.append((ts, self._stop_cause(ts)))
+            self._moving = False
+        elif moving:
+            self._moving = True
+
+    def _stop_cause(self, ts: float) -> str:
+        cmd, dem = self._last_cmd, self._last_demand
+        if dem is not None and dem.level == "estop":
+            return "estop"
+        if dem is not None and dem.level == "stop":
+            return "safety: " + (dem.reason.split(" (")[0].split(":")[0] if dem.reason else "stop")
+        vision_lost = self._verge_invalid_since is not None and ts - self._verge_invalid_since > 0.5
+        if self._path_state == "invalid" or (vision_lost and self._path_state != "empty"):
+            return "vision lost"
+        if self._path_state == "empty":
+            return "no free path"
+        if cmd is not None and cmd.source:
+            return f"proposal: {cmd.source}"
+        return "other"
+
+    @property
+    def completed_route(self) -> bool:
+        return self.progress_m >= self.route_m - 1.0
+
+
+def run(opts: RunOptions, progress=None) -> dict:
+    """Run one scenario; returns the summary (the JSON keys of ``forkpilot run --json``) plus, under
+    ``"_scorer"`` and ``"_mission"``, what the report needs."""
+    from forkpilot.bus.graph import build_nodes, graph_from_text
+    from forkpilot.bus.local import LocalBus, node_name
+    from forkpilot.guidance.config import resolve_spec
+    from forkpilot.sim.scenario import load_scenario
+
+    spec = resolve_spec(opts.spec)
+    scenario = load_scenario(opts.scenario)
+    mission = mission_for(scenario, spec)
+    speed = opts.speed_mps if opts.speed_mps is not None else None
+    if speed is not None and not (0.0 < speed <= spec.drive.max_speed_mps):
+        raise ConfigError(f"--speed {speed} out of range (allowed: > 0 and <= {spec.drive.max_speed_mps}, the truck's maximum)")
+    cruise = speed if speed is not None else _default_speed(opts)
+    duration = opts.duration_s if opts.duration_s is not None else mission.route_m / cruise + 60.0
+    if duration <= 0:
+        raise ConfigError(f"--duration {duration} must be > 0")
+    text = build_graph_text(opts, mission)
+    graph = graph_from_text(text, "truck graph (filled in by forkpilot run)")
+    nodes = build_nodes(graph)
+    scorer = Scorer(route_m=mission.route_m, closed=mission.closed)
+    until_ns = int(round(duration * 1e9))
+    rec = None
+    if opts.log:
+        from forkpilot.bus.recorder import Recorder
+
+        Path(opts.log).parent.mkdir(parents=True, exist_ok=True)
+        rec = Recorder(opts.log, graph_text=text, node_order=[node_name(n) for n in nodes], start_ns=0)
+        rec.__enter__()
+    bus = LocalBus(nodes, recorder=rec, observers=[scorer])
+    wall0 = time.perf_counter()
+    chunk_ns = 1_000_000_000
+    t_ns = 0
+    estop_since = None
+    try:
+        while t_ns < until_ns:
+            t_ns = min(until_ns, t_ns + chunk_ns)
+            bus.run(t_ns)
+            if progress is not None:
+                progress(t_ns * 1e-9, duration, scorer.progress_m, mission.route_m)
+            if scorer.completed_route:
+                break
+            if scorer._estop:
+                estop_since = t_ns if estop_since is None else estop_since
+                if t_ns - estop_since >= 2_000_000_000 and abs(scorer.speed[-1] if scorer.speed else 0.0) < 0.01:
+                    break  # latched: nothing restarts the truck
+    finally:
+        if rec is not None:
+            rec.end_ns = bus.now_ns
+            rec.__exit__(None, None, None)
+    wall = time.perf_counter() - wall0
+    summary = summarise(opts, scorer, bus.now_ns * 1e-9, wall)
+    summary["_scorer"] = scorer
+    summary["_mission"] = mission
+    summary["_scenario"] = scenario
+    if opts.report:
+        from forkpilot.guidance.report import write_report
+
+        summary["report_files"] = write_report(opts.report, summary, spec)
+    return summary
+
+
+def _default_speed(opts: RunOptions) -> float:
+    from forkpilot.guidance.config import resolve
+
+    return resolve(opts.config).path.cruise_speed_mps
+
+
+def summarise(opts: RunOptions, sc: Scorer, duration_s: float, wall_s: float) -> dict:
+    speed = np.abs(np.asarray(sc.speed))
+    cross = np.abs(np.asarray(sc.cross))
+    moving = speed > 0.05
+    sel = cross[moving] if moving.any() else cross
+    clearance = np.asarray(sc.clearance)
+    finite = clearance[np.isfinite(clearance)]
+    distance = float(sc.progress_m)
+    stops = Counter(c for _, c in sc.stops)
+    return {
+        "scenario": opts.scenario,
+        "seed": int(opts.seed),
+        "completed": bool(sc.completed_route and sc.collisions == 0 and sc.emergency_stops == 0),
+        "distance_m": round(distance, 3),
+        "duration_s": round(duration_s, 3),
+        "mean_abs_cross_track_m": round(float(sel.mean()), 4) if len(sel) else None,
+        "max_abs_cross_track_m": round(float(sel.max()), 4) if len(sel) else None,
+        "collisions": int(sc.collisions),
+        "min_clearance_m": round(float(finite.min()), 3) if len(finite) else None,
+        "emergency_stops": int(sc.emergency_stops),
+        "mean_speed_mps": round(distance / duration_s, 3) if duration_s > 0 else 0.0,
+        "real_time_factor": round(duration_s / wall_s, 2) if wall_s > 0 else None,
+        "route_m": round(sc.route_m, 3),
+        "stops": int(len(sc.stops)),
+        "vision_loss_stops": int(stops.get("vision lost", 0)),
+        "stop_causes": dict(stops),
+        "command_sources": dict(sc.wins),
+        "speed_mps": opts.speed_mps,
+        "tracker": opts.tracker,
+        "sensors": list(opts.sensors),
+    }
+
+
+def public(summary: dict) -> dict:
+    """The summary without the private objects the report uses."""
+    return {k: v for k, v in summary.items() if not k.startswith("_")}

@@ -4,7 +4,7 @@ stripe:
   orientation: horizontal       # horizontal: one point per column (the paper); vertical: one per row
   method: gauss                 # sub-pixel centre: gauss (3-point log-parabola), cog, steger
   line_sigma_px: 1.5            # expected stripe half-width (Gaussian sigma) across the line [px]
-  along_sigma_px: 2.0           # smoothing along the line, stresses (near-)horizontal lines [px]
+  along_sigma_px: 1.5           # smoothing along the line, stresses (near-)horizontal lines [px]
   min_intensity: 8.0            # a laser point stands at least this far above its local background [grey]
   noise_factor: 6.0             # ... and at least this many times the image's noise (robust MAD estimate)
   min_response: 4.0             # ridge (kernel) response threshold, absolute [grey/px^2 scale]

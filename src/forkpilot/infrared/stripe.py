@@ -71,7 +71,7 @@ def _empty(orientation: str, shape: tuple[int, int], reason: str) -> Stripe:
 def _kernels(line_sigma: float, along_sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """(kernel along the line, kernel across it), float32, the latter scaled so that a Gaussian
     line of sigma ``line_sigma`` and height 1 responds with 1 at its centre."""
-    h = int(np.ceil(4.0 * line_sigma))
+    h = int(np.ceil(3.0 * line_sigma))
     y = np.arange(-h, h + 1, dtype=np.float64)
     g = np.exp(-0.5 * (y / line_sigma) ** 2)
     ridge = (1.0 - (y / line_sigma) ** 2) * g  # -G'' up to a constant
@@ -153,12 +153,17 @@ def extract_stripe(
         raise InputError(f"unknown stripe orientation {orientation!r}; choose {' or '.join(ORIENTATIONS)}")
     if method not in METHODS:
         raise InputError(f"unknown sub-pixel method {method!r}; choose {', '.join(METHODS)}")
-    img = to_float_image(image)
+    img = np.asarray(image)
+    if img.ndim != 2 or img.size == 0:
+        raise InputError(f"stripe extraction needs a non-empty single-channel image, got shape {img.shape}")
     if laser_off is not None:
+        img = to_float_image(img)
         off = to_float_image(laser_off)
         if off.shape != img.shape:
             raise InputError(f"laser-off frame has shape {off.shape}, the laser image {img.shape}")
         img = np.maximum(img - off, 0.0)
+    elif img.dtype not in (np.uint8, np.float32):
+        img = img.astype(np.float32)  # OpenCV filters uint8 and float32 directly; the rest converts
     shape = (int(img.shape[0]), int(img.shape[1]))
     # work on "lines" (one row per along-position, contiguous across it): every later pass is then
     # a contiguous row pass, several times faster than strided column passes
@@ -249,7 +254,7 @@ def noise_sigma(image: np.ndarray) -> float:
     and the frame budget is tight)."""
     a = image[::8]
     n = (a.shape[1] // 2) * 2
-    d = np.abs(a[:, 1:n:4] - a[:, 0 : n - 1 : 4]).ravel()
+    d = np.abs(a[:, 1:n:4].astype(np.float32) - a[:, 0 : n - 1 : 4]).ravel()
     if d.size == 0:
         return 0.0
     k = d.size // 2
@@ -264,7 +269,7 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     n_along, n_across = lines.shape
     offs = np.arange(-w, w + 1)
     rows = np.clip(ridx[:, None] + offs[None, :], 0, n_across - 1)
-    win = lines.ravel()[cols[:, None] * n_across + rows]
+    win = lines.ravel()[cols[:, None] * n_across + rows].astype(np.float32)
     # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
     centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1
     idx = np.arange(len(cols))

@@ -40,6 +40,7 @@ hence a conservative clearance.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -69,7 +70,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 
 def _signed_area(ring: np.ndarray) -> float:
     x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    return 0.5 * float(x[:-1] @ y[1:] - y[:-1] @ x[1:] + x[-1] * y[0] - y[-1] * x[0])
 
 
 def polygon_area(ring: np.ndarray) -> float:
@@ -218,6 +219,13 @@ class VirtualSpace:
         return self.chosen is None
 
 
+@lru_cache(maxsize=16)
+def _padded(footprint: tuple, pad_m: float) -> np.ndarray:
+    out = pad_footprint(np.array(footprint), pad_m)
+    out.setflags(write=False)
+    return out
+
+
 def _running_median(a: np.ndarray, window: int) -> np.ndarray:
     if window <= 1 or len(a) < 3:
         return a
@@ -298,7 +306,7 @@ def build_virtual_space(
     """The whole §6.2 pipeline on one frame of stripe points (truck frame), plus remembered obstacle
     points ``extra_obstacle_xy`` (truck frame, e.g. moved from earlier frames by odometry)."""
     safety = cfg.safety_distance_m if safety_distance_m is None else safety_distance_m
-    fp = pad_footprint(footprint, cfg.footprint_pad_m)
+    fp = _padded(tuple(map(tuple, np.asarray(footprint, dtype=np.float64))), cfg.footprint_pad_m)
     rect = (float(fp[:, 0].min()), float(fp[:, 1].min()), float(fp[:, 0].max()), float(fp[:, 1].max()))
     raw_rect = (float(np.min(footprint[:, 0])), float(np.min(footprint[:, 1])), float(np.max(footprint[:, 0])), float(np.max(footprint[:, 1])))
 
@@ -309,23 +317,21 @@ def build_virtual_space(
     nearest = float(dist.min()) if len(dist) else float("inf")
 
     # first sectorisation: bearings seen from the middle of the front edge
-    front = np.array([raw_rect[2], 0.0])
     step = np.radians(cfg.sector_deg)
     sectors: list[Sector] = []
     all_xy = np.vstack([pts[:, :2], oxy]) if len(oxy) else pts[:, :2]
     if len(all_xy):
-        bear = np.arctan2(all_xy[:, 1] - front[1], all_xy[:, 0] - front[0])
-        is_obst = np.zeros(len(all_xy), dtype=bool)
-        is_obst[len(pts) :] = True
-        is_obst[: len(pts)] = obst
+        bear = np.arctan2(all_xy[:, 1], all_xy[:, 0] - raw_rect[2])
+        is_obst = np.concatenate([obst, np.ones(len(all_xy) - len(pts), dtype=bool)])
         d_all = rect_distance(all_xy, raw_rect)
-        idx = np.floor(bear / step).astype(np.int64)
-        for k in np.unique(idx):
-            m = idx == k
-            near = m & is_obst & (d_all <= safety)
-            state = "obstructed" if near.any() else "vacant"
-            d_obst = d_all[m & is_obst]
-            sectors.append(Sector(float(k * step), float((k + 1) * step), state, float(d_obst.min()) if len(d_obst) else float("inf")))
+        keys, inv = np.unique(np.floor(bear / step).astype(np.int64), return_inverse=True)
+        near = np.bincount(inv, weights=(is_obst & (d_all <= safety)).astype(np.float64), minlength=len(keys)) > 0
+        d_sec = np.full(len(keys), np.inf)
+        np.minimum.at(d_sec, inv[is_obst], d_all[is_obst])
+        sectors = [
+            Sector(float(k * step), float((k + 1) * step), "obstructed" if n else "vacant", float(d))
+            for k, n, d in zip(keys.tolist(), near.tolist(), d_sec.tolist())
+        ]
 
     hulls = [convex_hull(c) for c in cluster_points(oxy, cfg.max_gap_m) if len(c) >= cfg.min_obstacle_points]
     hulls = merge_hulls(hulls, cfg.merge_gap_m)

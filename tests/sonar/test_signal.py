@@ -82,13 +82,29 @@ def test_fractional_delay_matches_band_limited_interpolation(frac, amp):
 def test_ringing_on_emitters_decays_and_clipping(rng):
     cfg = CFG.model_copy(update={"clip_level": 5.0})
     x = sg.synthesize_sweep([], 4, 0.01, rng, cfg, noise_rms=0.0)
+    k4 = int(round(cfg.emitter_delays_s[1] * cfg.fs_hz))
     assert np.abs(x[0, :100]).max() == pytest.approx(5.0)  # saturated drive on R1
-    assert np.abs(x[3, :100]).max() == pytest.approx(5.0)  # and R4
-    # R2 sees the coupled ringing of two emitters
-    assert np.abs(x[1, :250]).max() == pytest.approx(2 * cfg.ringing_coupling * cfg.ringing_amplitude, rel=0.05)
-    t_end = len(sg.drive_waveform(cfg.codes[0], cfg))
-    later = t_end + int(5 * cfg.ringing_decay_s * cfg.fs_hz)
-    assert np.abs(x[0, later:later + 50]).max() <= cfg.ringing_amplitude * math.exp(-4.9) * 1.01
+    assert np.abs(x[3, :k4]).max() <= cfg.ringing_coupling * cfg.ringing_amplitude * 1.001  # R4 not fired yet: R1 coupled only
+    assert np.abs(x[3, k4 : k4 + 100]).max() == pytest.approx(5.0)  # then its own saturated drive
+    # R2 sees the coupled ringing of R1 before R4 fires
+    assert np.abs(x[1, :250]).max() == pytest.approx(cfg.ringing_coupling * cfg.ringing_amplitude, rel=0.05)
+    # unclipped: R1's ringing decays as exp(-t/τ) after its drive ends (checked before R4 fires)
+    y = sg.synthesize_sweep([], 4, 0.01, rng, CFG, noise_rms=0.0)
+    t_end = len(sg.drive_waveform(CFG.codes[0], CFG))
+    k = t_end + 100
+    assert k + 30 < k4
+    envelope = CFG.ringing_amplitude * math.exp(-(k - t_end) / (CFG.ringing_decay_s * CFG.fs_hz))
+    assert np.abs(y[0, k : k + 30]).max() <= envelope * 1.001
+    assert np.abs(y[0, k : k + 30]).max() >= envelope * math.exp(-30 / (CFG.ringing_decay_s * CFG.fs_hz)) * 0.95
+
+
+def test_emitter_delay_shifts_the_arrival(rng):
+    """An arrival of R4's code lands emitter_delays_s later in the record than its time of flight."""
+    t = sg.echo_template(sg.code_index(3, CFG), CFG)
+    k = 2000
+    x = sg.synthesize_sweep([sg.EchoArrival(2, k / CFG.fs_hz, 1.0, emitter=3)], 4, 0.01, rng, CFG, noise_rms=0.0, ringing=False)
+    k4 = int(round(CFG.emitter_delays_s[1] * CFG.fs_hz))
+    assert np.abs(x[2, k + k4 : k + k4 + len(t)] - t).max() < 1e-5
 
 
 def test_post_filter_snr_matches_measured_filter_output(rng):

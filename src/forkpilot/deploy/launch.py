@@ -95,7 +95,7 @@ def _parse_kills(kills: list[str], names: list[str]) -> list[tuple[str, float]]:
 
 
 class Supervisor:
-    def __init__(self, graph_path: Path, *, sim: str | None, seed: int, duration_s: float, time_scale: float, secure: str, kills: list[tuple[str, float]], restart: bool, run_dir: Path, config=None):
+    def __init__(self, graph_path: Path, *, sim: str | None, seed: int, duration_s: float, time_scale: float, secure: str, kills: list[tuple[str, float]], restart: bool, run_dir: Path, config=None, scoring=None):
         from forkpilot.bus.graph import load_graph
         from forkpilot.deploy.config import default_config
 
@@ -117,6 +117,9 @@ class Supervisor:
         self.drive_commands: list = []
         self.clock_ns = 0
         self.wall_start = None
+        # (RunOptions, Scorer, summarise) of forkpilot run when the truck graph is launched: the
+        # distributed run is scored by the very code that scores the in-process one
+        self.scoring = scoring
 
     # ------------------------------------------------------------------ setup
     def _node_params(self, node) -> dict:
@@ -242,12 +245,17 @@ class Supervisor:
                         self.clock_ns = max(self.clock_ns, msg.t_ns)
                     elif topic == "system/status":
                         health.heard(self.clock_ns, msg.node, msg)
-                    else:
+                    elif store is not None:
                         store.append(msg)
+                    if self.scoring is not None and topic not in ("sim/clock", "system/status", "vehicle/drive_command"):
+                        self.scoring[1](topic, msg, msg.t_ns)
 
             return cb
 
-        for topic, store in (("sim/truth", self.truth), ("vehicle/actuator_command", self.commands), ("safety/demand", self.demands), ("vehicle/drive_command", self.drive_commands), ("sim/clock", None), ("system/status", None)):
+        watched = [("sim/truth", self.truth), ("vehicle/actuator_command", self.commands), ("safety/demand", self.demands), ("vehicle/drive_command", self.drive_commands), ("sim/clock", None), ("system/status", None)]
+        if self.scoring is not None:
+            watched += [(t, None) for t in ("vision/verge", "sonar/grid", "guidance/path")]
+        for topic, store in watched:
             subs.append(session.declare_subscriber(topic_key(self.vehicle, topic), on_sample(topic, store)))
         prefix = alive_key(self.vehicle, "")
 
@@ -259,6 +267,7 @@ class Supervisor:
         subs.append(session.liveliness().declare_subscriber(prefix + "*", on_token, history=True))
         for c in self.children.values():
             self._spawn(c)
+        self.wall_start = time.monotonic()
         wall_limit = time.monotonic() + self.cfg.launch.startup_timeout_s + self.duration_s / self.time_scale * 3 + 30
         pending_kills = list(self.kills)
         clock_name = self.clock_node or "clock"
@@ -298,7 +307,12 @@ class Supervisor:
                 clock_child = self.children[clock_name]
                 if clock_child.proc is None and clock_child.exits and clock_child.restart_at is None:
                     break  # the clock source finished (or died for good): the run is over
+                if self.scoring is not None and self.scoring[1].completed_route and end_wall is None:
+                    log.record(now_ns, "route_completed", "the truck covered the route", level=20)
+                    end_ns = now_ns
                 if now_ns >= end_ns:
+                    if self.scoring is not None:
+                        break  # forkpilot run also ends at the route's end or the duration
                     if end_wall is None:
                         end_wall = time.monotonic() + 2.0  # let the clock source finish by itself
                     elif time.monotonic() > end_wall:
@@ -347,7 +361,12 @@ class Supervisor:
             truth = sorted(self.truth, key=lambda m: m.t_ns)
             commands = sorted(self.commands, key=lambda m: m.t_ns)
             clock_ns = self.clock_ns
-        summary = summarise(truth, commands, self.duration_s)
+        if self.scoring is not None:
+            opts, scorer, run_summarise = self.scoring
+            with self.lock:
+                summary = {k: v for k, v in run_summarise(opts, scorer, max(clock_ns, 1) / 1e9, time.monotonic() - (self.wall_start or time.monotonic())).items() if not k.startswith("_")}
+        else:
+            summary = summarise(truth, commands, clock_ns / 1e9)
         with self.lock:
             drive = sorted(self.drive_commands, key=lambda m: m.t_ns)
         markers = ("safety_", "odometry_", "no_proposal", "proposal_stop", "stale", "no-command", "refused")
@@ -398,22 +417,52 @@ def _read_stats(path: Path) -> dict:
     return stats
 
 
-def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float = 30.0, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None) -> dict:
+def truck_graph_like_run(scenario: str, seed: int, duration_s: float | None, run_dir: Path):
+    """The shipped truck graph filled in exactly as ``forkpilot run`` fills it (scenario, seed, start
+    pose, lane), its duration rule, and its scorer: (graph path, duration [s], scoring)."""
+    from forkpilot.errors import InputError
+
+    default_graph_path()  # a clear error when the graph is not shipped
+    try:
+        from forkpilot.guidance import run as run_mod
+        from forkpilot.guidance.config import resolve_spec
+        from forkpilot.sim.scenario import load_scenario
+    except ImportError as exc:
+        raise InputError(f"the truck graph needs forkpilot run's graph builder, which this build lacks ({exc})") from None
+    opts = run_mod.RunOptions(scenario=scenario, seed=seed, duration_s=duration_s)
+    mission = run_mod.mission_for(load_scenario(scenario), resolve_spec(None))
+    text = run_mod.build_graph_text(opts, mission)
+    path = run_dir / "truck.yaml"
+    path.write_text(text)
+    if duration_s is None:
+        duration_s = mission.route_m / run_mod._default_speed(opts) + 60.0
+    opts.duration_s = duration_s
+    scorer = run_mod.Scorer(route_m=mission.route_m, closed=mission.closed)
+    return path, duration_s, (opts, scorer, run_mod.summarise)
+
+
+def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float | None = None, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None) -> dict:
     """Run a graph distributed and return the summary (see the module docstring)."""
     from forkpilot.errors import InputError
 
-    if not (0 < duration_s <= 24 * 3600):
-        raise InputError(f"--duration must be in (0, 86400] s, got {duration_s}")
     if not (0 < time_scale <= 1000):
         raise InputError(f"--time-scale must be in (0, 1000], got {time_scale}")
     if secure not in ("none", "usrpwd", "tls"):
         raise InputError(f"--secure must be none, usrpwd or tls, got {secure!r}")
-    gpath = Path(graph) if graph is not None else default_graph_path()
-    if not gpath.is_file():
-        raise InputError(f"graph file {gpath} not found")
     rd = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix="forkpilot-launch-"))
     rd.mkdir(parents=True, exist_ok=True)
-    sup = Supervisor(gpath, sim=sim, seed=seed, duration_s=duration_s, time_scale=time_scale, secure=secure, kills=[], restart=restart, run_dir=rd)
+    scoring = None
+    if graph is None:
+        gpath, duration_s, scoring = truck_graph_like_run(sim or "campus", seed, duration_s, rd)
+    else:
+        gpath = Path(graph)
+        if not gpath.is_file():
+            raise InputError(f"graph file {gpath} not found")
+        if duration_s is None:
+            duration_s = 30.0
+    if not (0 < duration_s <= 24 * 3600):
+        raise InputError(f"--duration must be in (0, 86400] s, got {duration_s}")
+    sup = Supervisor(gpath, sim=sim, seed=seed, duration_s=duration_s, time_scale=time_scale, secure=secure, kills=[], restart=restart, run_dir=rd, scoring=scoring)
     sup.kills = _parse_kills(list(kills), [n.name for n in sup.graph.nodes])
     return sup.run()
 
@@ -422,7 +471,7 @@ def launch_command(
     graph: Path = typer.Argument(None, help="Graph YAML (default: the shipped truck graph)."),
     sim: str = typer.Option(None, "--sim", help="Simulator scenario (e.g. campus), passed to the simulator node."),
     seed: int = typer.Option(0, "--seed", help="Seed passed to every node that takes one."),
-    duration: float = typer.Option(30.0, "--duration", help="Simulated time to run [s]."),
+    duration: float = typer.Option(None, "--duration", help="Simulated time to run [s] (default: as forkpilot run, the route's length at cruise speed + 60 s; 30 s for a GRAPH file)."),
     time_scale: float = typer.Option(1.0, "--time-scale", help="Run K times faster than real time (when the machine keeps up)."),
     secure: str = typer.Option("usrpwd", "--secure", help="Locked-down bus: usrpwd, tls (needs openssl) or none."),
     kill: list[str] = typer.Option([], "--kill", help="Kill NODE at simulated SECONDS (NODE@SECONDS, repeatable)."),

@@ -7,7 +7,7 @@ import pytest
 
 from forkpilot.infrared.calibration import BoardSpec
 from forkpilot.infrared.triangulate import CameraModel, plane_from_normal_offset
-from tests.infrared.synth import render_board
+from forkpilot.infrared.synthetic import render_board
 
 RIG_CAMERA = CameraModel(600.0, 600.0, 320.0, 240.0, (-0.12, 0.03, 0.0005, -0.0003, 0.0), (640, 480))
 RIG_BOARD = BoardSpec.parse("chessboard:9x6:0.03")

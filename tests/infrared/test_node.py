@@ -12,7 +12,7 @@ from forkpilot.infrared.node import InfraredNode
 from forkpilot.infrared.triangulate import plane_camera_from_spec
 from forkpilot.vehicle.mounts import laser_plane_truck
 from forkpilot.vehicle.spec import default_spec
-from tests.infrared.synth import render_scene_truck
+from forkpilot.infrared.synthetic import render_scene_truck
 
 SPEC = default_spec()
 MOUNT = SPEC.sensors.ir_camera

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from forkpilot.infrared.config import default_config, with_overrides
 from forkpilot.infrared.stripe import argmax_baseline, extract_stripe, laser_intensity
-from tests.infrared.synth import gaussian_stripe_image
+from forkpilot.infrared.synthetic import gaussian_stripe_image
 
 CFG = default_config().stripe
 W, H = 640, 480

@@ -20,7 +20,7 @@ from forkpilot.infrared.triangulate import (
 )
 from forkpilot.vehicle.mounts import laser_plane_truck, project_truck_points, transform_camera2truck
 from forkpilot.vehicle.spec import default_spec
-from tests.infrared.synth import gaussian_stripe_image, project, wall_stripe_truth
+from forkpilot.infrared.synthetic import gaussian_stripe_image, project, wall_stripe_truth
 
 SPEC = default_spec()
 CAM = CameraModel.from_mount(SPEC.sensors.ir_camera)

@@ -335,5 +335,45 @@ def stripe_cmd(
     _print_table(f"stripe of {name}", [(k, str(v)) for k, v in summary.items()])
 
 
+@app.command("evaluate")
+def evaluate_cmd(
+    seed: int = typer.Option(0, "--seed", help="Seed of the synthetic noise and poses."),
+    quick: bool = typer.Option(False, "--quick", help="One frame per case and no plane recovery (a smoke run)."),
+    config: Path = ConfigOpt,
+    as_json: bool = JsonOpt,
+) -> None:
+    """Synthetic accuracy: sub-pixel error of gauss / cog / steger, 3D error against range, laser
+    plane from 6 rendered board poses (the figures of docs/infrared.md)."""
+    from forkpilot.infrared.config import load_config
+    from forkpilot.infrared.evaluate import run_all
+
+    res = run_all(load_config(config), seed, quick)
+    if as_json:
+        typer.echo(json.dumps(res))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="sub-pixel stripe centre error, px: std (bias)")
+    for col in ("sigma px", "noise", "gauss", "cog", "steger"):
+        t.add_column(col)
+    cells: dict = {}
+    for r in res["subpixel"]:
+        cells.setdefault((r["sigma_px"], r["noise"]), {})[r["method"]] = f"{r['std_px']:.3f} ({r['bias_px']:+.3f})"
+    for (sig, noise), m in cells.items():
+        t.add_row(f"{sig:g}", f"{noise:g}", m["gauss"], m["cog"], m["steger"])
+    Console().print(t)
+    t2 = Table(title="3D error against range (stripe sigma 1.5 px, noise 2)")
+    for col in ("rig", "range m", "rms mm", "% of range"):
+        t2.add_column(col)
+    for name in ("range_bench_rig", "range_spec_rig"):
+        for r in res[name]:
+            t2.add_row(name.replace("range_", ""), f"{r['range_m']:g}", f"{r['rms_mm']:.3f}", f"{r['percent_of_range']:.3f}")
+    Console().print(t2)
+    if "plane_6_poses" in res:
+        p = res["plane_6_poses"]
+        typer.echo(f"laser plane from {p['poses']} rendered poses: angle error {p['angle_error_deg']:.4f} deg, offset error {p['offset_error_mm']:.3f} mm, fit rms {p['rms_mm']:.3f} mm")
+
+
 def register(root: typer.Typer) -> None:
     root.add_typer(app, name="ir")

@@ -2,7 +2,7 @@
 # forkpilot.infrared.config validates it and names the key and its allowed range on a bad value.
 stripe:
   orientation: horizontal       # horizontal: one point per column (the paper); vertical: one per row
-  method: gauss                 # sub-pixel centre: gauss (3-point log-parabola), cog, steger
+  method: steger                # sub-pixel centre: steger (best in forkpilot ir evaluate), gauss, cog
   line_sigma_px: 1.5            # expected stripe half-width (Gaussian sigma) across the line [px]
   along_sigma_px: 1.5           # smoothing along the line, stresses (near-)horizontal lines [px]
   min_intensity: 8.0            # a laser point stands at least this far above its local background [grey]

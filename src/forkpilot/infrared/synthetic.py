@@ -1,6 +1,7 @@
-"""A small renderer for the infrared tests: a chessboard at a known pose with the laser stripe on
-it, a laser stripe on a wall, and the IR image of the spec's camera over a scene of ground and
-boxes. Everything is computed per pixel from the ray geometry, so the ground truth is exact."""
+"""Synthetic laser-stripe imagery with exact ground truth, for tests and ``forkpilot ir evaluate``:
+a chessboard at a known pose with the laser stripe on it, Gaussian stripes with known centres, and
+the IR image of a mounted camera over ground and boxes. Everything is computed per pixel from the
+ray geometry, so the truth is exact."""
 
 from __future__ import annotations
 

@@ -116,6 +116,18 @@ class EchoProcessor:
         self.drive_len = int(math.ceil((len(signal.codes[0]) * signal.cycles_per_bit / fc + float(self.delay_s.max())) / self.dt_s))
         self.margin = int(math.ceil(processing.blind_margin_s / self.dt_s))
         self.n_out = int(math.ceil(self.n_samples / (self.dt_s * fs)))
+        self.last_lag = int((self.n_samples - self.template_len) / (self.dt_s * fs))
+        # pulse compression: envelope of each code's autocorrelation at ±side lags (2 chips) relative
+        # to its peak; a coded echo shows that narrow peak, an uncoded burst of another carrier not
+        chip_s = signal.cycles_per_bit / fc
+        self.side = max(1, int(round(2.0 * chip_s / self.dt_s)))
+        auto = []
+        for t in templates:
+            env = _envelope(np.correlate(np.concatenate([t, np.zeros(len(t))]), t, "full"))
+            k0 = int(np.argmax(env))
+            lag = int(round(self.side * self.dt_s * fs))
+            auto.append(0.5 * (env[k0 - lag] + env[k0 + lag]) / env[k0])
+        self.side_ratio = np.array(auto)
 
     # ------------------------------------------------------------ filter bank
 
@@ -162,6 +174,9 @@ class EchoProcessor:
             bad = np.nonzero(~finite)[0]
             reasons.append(f"channels {bad.tolist()} hold NaN or infinite samples and were dropped")
             x = np.where(finite[:, None], x, 0.0)
+        # the mean goes before the FFT: a DC offset (ADC counts) would otherwise end in a step at
+        # the record's end, whose broadband energy reaches the carrier band
+        x = x - x.mean(axis=1, keepdims=True)
         band = self.spectra(x)
         y = self.filter_bank(band)
         power = y.real**2 + y.imag**2
@@ -192,6 +207,7 @@ class EchoProcessor:
         # blind zone (ringing, saturation) and the minimum time of flight counted from each code's firing
         start = np.maximum(blind[rows // n_codes], np.ceil((min_tof_s + self.delay_s[rows % n_codes]) / self.dt_s).astype(int))
         peak &= idx[None, :] >= start[:, None]
+        peak[:, max(0, self.last_lag) :] = False  # the template must fit inside the record
         r_idx, m_idx = np.nonzero(peak)
         if r_idx.size:
             # SO-CFAR at the candidates only: the smaller of the mean powers of the leading and the
@@ -234,6 +250,10 @@ class EchoProcessor:
                 sigma = np.sqrt(0.5 * noise[r_idx])
                 explained = np.sqrt(near_all) * (self.processing.leakage_margin * self.leak[:, ci_c].T)
                 keep &= np.sqrt(p) > explained.max(axis=1) + self.processing.leakage_noise_sigmas * sigma
+            # pulse compression test: the mean envelope at ±2 chips may exceed the code's own
+            # autocorrelation there by at most compression_margin (noise, model mismatch)
+            sides = 0.5 * (np.sqrt(pw[r_idx, np.clip(m_idx - self.side, 0, n - 1)]) + np.sqrt(pw[r_idx, np.clip(m_idx + self.side, 0, n - 1)]))
+            keep &= sides <= (self.side_ratio[ci_c] + self.processing.compression_margin) * np.sqrt(p)
             r_idx, m_idx = r_idx[keep], m_idx[keep]
         # the first max_echoes of each filter (np.nonzero left them sorted by row, then lag)
         start = np.searchsorted(r_idx, r_idx, side="left")

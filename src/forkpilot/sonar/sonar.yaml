@@ -27,6 +27,7 @@ processing:
   blind_margin_s: 0.0002      # extra dead time after the ringing has decayed below the threshold
   leakage_margin: 1.1         # a peak within margin × the cross-correlation leakage of another code's echo
   leakage_noise_sigmas: 3.0   # ... plus this many noise sigmas is that echo's leakage
+  compression_margin: 0.35    # envelope ±2 chips off the peak may exceed the code's autocorrelation by this (of the peak)
   sidelobe_ratio: 0.3         # peaks weaker than this (amplitude) within a template length of a stronger one are its sidelobes
 sensor:
   grouping_margin: 1.5        # echoes grouped when |Δtof| <= margin × d / c · sin α (+ 2 samples)

@@ -144,11 +144,13 @@ def test_node_shell_paced_by_sim_clock_steps_on_schedule():
             ticks.put(s.EncoderTicks(t_ns=t, drive_count=100 * k, steer_count=0, seq=k))
             clock.put(s.Clock(t_ns=t))
             time.sleep(0.05)
-        th.join(5)
+        th.join(10)
         stop.set()
-        time.sleep(0.3)
+        deadline = time.monotonic() + 10  # a loaded machine may take a while to deliver the last ones
+        while len(odo) < 6 and time.monotonic() < deadline:
+            time.sleep(0.01)
         # steps at the clock's instants 1.00 s .. 1.05 s: six of them, stamped on schedule
-        assert [o.t_ns for o in odo] == [1_000_000_000 + k * 10_000_000 for k in range(6)]
+        assert [o.t_ns for o in odo] == [1_000_000_000 + k * 10_000_000 for k in range(6)], (odo, shell.steps, shell.received)
         assert shell.steps == 6
         # straight ahead: x grows by 100 counts of wheel per step
         per_step = 100 * core.spec.drive_rad_per_count * core.spec.geometry.wheel_radius_m

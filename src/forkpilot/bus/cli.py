@@ -188,7 +188,7 @@ def replay_command(
     node: str = typer.Option(..., "--node", help="Node to replay (its name in the log's graph)."),
     graph: Optional[str] = typer.Option(None, "--graph", help="Graph to take the node from (default: the one stored in the log)."),
     tol: list[str] = typer.Option([], "--tol", help="Per-field absolute tolerance FIELD=VALUE (fnmatch, e.g. 'pose.*=1e-6'); repeatable."),
-    abs_tol: float = typer.Option(1e-9, "--abs-tol", help="Default absolute tolerance of float fields."),
+    abs_tol: Optional[float] = typer.Option(None, "--abs-tol", help="Default absolute tolerance of float fields (default: replay.abs_tol of bus.yaml)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
 ) -> None:
     """Feed a log's recorded inputs through one node and diff its outputs with the recorded ones;
@@ -196,7 +196,7 @@ def replay_command(
     from forkpilot.bus.graph import load_graph
     from forkpilot.bus.replay import replay
 
-    if not (abs_tol >= 0 and math.isfinite(abs_tol)):
+    if abs_tol is not None and not (abs_tol >= 0 and math.isfinite(abs_tol)):
         raise InputError(f"--abs-tol must be a finite number >= 0, got {abs_tol}")
     g = load_graph(graph) if graph else None
     rep = replay(file, node, graph=g, tolerances=_parse_tols(tol), abs_tol=abs_tol)

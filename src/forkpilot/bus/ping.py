@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-from forkpilot.bus import codec
+from forkpilot.bus.config import bus_config
 from forkpilot.bus.schema import BusProbe
 from forkpilot.bus.zenoh_bus import PREFIX, ZenohBus, loopback_endpoint, tune_malloc_for_large_messages
 from forkpilot.errors import ConfigError
@@ -37,8 +37,6 @@ class Echo:
     """Answers both modes on one bus (in this process or in a child)."""
 
     def __init__(self, bus: ZenohBus) -> None:
-        import zenoh
-
         self.bus = bus
         self.count = 0
         pong = bus.publisher("bus/pong")
@@ -49,7 +47,7 @@ class Echo:
 
         bus.subscribe("bus/ping", on_ping)
         s = bus.session
-        bare_pub = s.declare_publisher(_bare_key(bus.vehicle, "pong"), congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+        bare_pub = s.declare_publisher(_bare_key(bus.vehicle, "pong"), **bus.publisher_qos())
 
         def on_bare(sample) -> None:
             self.count += 1
@@ -65,8 +63,6 @@ class Pinger:
     messages back to back and waits for every echo."""
 
     def __init__(self, bus: ZenohBus) -> None:
-        import zenoh
-
         self.bus = bus
         self._lock = threading.Lock()
         self._cv = threading.Condition(self._lock)
@@ -75,7 +71,7 @@ class Pinger:
         self._ping = bus.publisher("bus/ping")
         bus.subscribe("bus/pong", self._on_pong)
         s = bus.session
-        self._bare_pub = s.declare_publisher(_bare_key(bus.vehicle, "ping"), congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+        self._bare_pub = s.declare_publisher(_bare_key(bus.vehicle, "ping"), **bus.publisher_qos())
         bus._keep.append(self._bare_pub)
         bus._keep.append(s.declare_subscriber(_bare_key(bus.vehicle, "pong"), self._on_bare))
         self._payloads: dict[int, bytes] = {}
@@ -108,8 +104,9 @@ class Pinger:
             self._bare_pub.put(payload)
         return t
 
-    def wait_ready(self, timeout_s: float = 10.0) -> None:
+    def wait_ready(self, timeout_s: float | None = None) -> None:
         """Until a round trip succeeds in both modes (routes and subscriptions are up)."""
+        timeout_s = bus_config().ping.ready_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         seq = -1_000_000
         for mode in MODES:
@@ -129,7 +126,8 @@ class Pinger:
             self._payloads.clear()
             self._bad = 0
 
-    def roundtrips(self, mode: str, count: int, size: int, timeout_s: float = 2.0) -> dict:
+    def roundtrips(self, mode: str, count: int, size: int, timeout_s: float | None = None) -> dict:
+        timeout_s = bus_config().ping.roundtrip_timeout_s if timeout_s is None else timeout_s
         if mode not in MODES:
             raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
         self.reset()
@@ -144,7 +142,8 @@ class Pinger:
                     lost += 1
         return {"mode": mode, "count": count, "size_bytes": size, "rtt_s": rtts, "lost": lost, "corrupt": self._bad}
 
-    def burst(self, mode: str, count: int, size: int, timeout_s: float = 60.0) -> dict:
+    def burst(self, mode: str, count: int, size: int, timeout_s: float | None = None) -> dict:
+        timeout_s = bus_config().ping.burst_timeout_s if timeout_s is None else timeout_s
         if mode not in MODES:
             raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
         self.reset()
@@ -185,7 +184,8 @@ def _payload(seq: int, size: int) -> bytes:
 class EchoProcess:
     """The echo as a child process listening on a free loopback port."""
 
-    def __init__(self, vehicle: str = "ping", endpoint: str | None = None, startup_timeout_s: float = 20.0) -> None:
+    def __init__(self, vehicle: str = "ping", endpoint: str | None = None, startup_timeout_s: float | None = None) -> None:
+        startup_timeout_s = bus_config().ping.startup_timeout_s if startup_timeout_s is None else startup_timeout_s
         self.endpoint = endpoint or loopback_endpoint()
         self.vehicle = vehicle
         self.proc = subprocess.Popen(

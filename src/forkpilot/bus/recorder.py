@@ -196,10 +196,17 @@ class Recorder:
 
     ``topics``: the topics to keep (default: every registry topic with ``logged=True``).
     ``viz``: also write the Foxglove channels. ``chunk_size``: bytes per compressed chunk; a
-    killed process loses at most the chunk being filled."""
+    killed process loses at most the chunk being filled. Defaults of both: ``bus.yaml``."""
 
-    def __init__(self, output: str | os.PathLike | IO[bytes], *, topics: set[str] | None = None, viz: bool = True, graph_text: str | None = None, node_order: list[str] | None = None, start_ns: int = 0, chunk_size: int = 1 << 18):
+    def __init__(self, output: str | os.PathLike | IO[bytes], *, topics: set[str] | None = None, viz: bool | None = None, graph_text: str | None = None, node_order: list[str] | None = None, start_ns: int = 0, chunk_size: int | None = None):
         from mcap.writer import CompressionType, Writer
+
+        from forkpilot.bus.config import bus_config
+
+        cfg = bus_config().recorder
+        viz = cfg.foxglove if viz is None else viz
+        chunk_size = cfg.chunk_size_bytes if chunk_size is None else chunk_size
+        compression = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[cfg.compression]
 
         self._own = not hasattr(output, "write")
         if self._own:
@@ -209,7 +216,7 @@ class Recorder:
                 raise InputError(f"cannot write log {output}: {exc.strerror}") from None
         else:
             self._stream = output  # type: ignore[assignment]
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=compression)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self.topics = topics if topics is not None else {n for n, t in TOPICS.items() if t.logged}
         self.viz = viz

@@ -11,7 +11,7 @@ published after every node at their log time, except those logged at the start t
 node message, which a driver published before the first step.
 
 Outputs are compared in order per topic, field by field: integers, strings and flags exactly;
-floats and arrays within a tolerance (absolute, default 1e-9, plus relative 1e-9). ``tolerances``
+floats and arrays within a tolerance (absolute plus relative; ``replay`` in ``bus.yaml``, 1e-9 each). ``tolerances``
 maps a field pattern (``fnmatch`` on ``topic:field.path`` or on ``field.path``, e.g. ``pose.*`` or
 ``vehicle/odometry:speed_mps``) to an absolute tolerance.
 """
@@ -89,7 +89,12 @@ class ReplayReport:
 
 
 class Differ:
-    def __init__(self, tolerances: dict[str, float] | None = None, abs_tol: float = 1e-9, rel_tol: float = 1e-9):
+    def __init__(self, tolerances: dict[str, float] | None = None, abs_tol: float | None = None, rel_tol: float | None = None):
+        from forkpilot.bus.config import bus_config
+
+        cfg = bus_config().replay
+        abs_tol = cfg.abs_tol if abs_tol is None else abs_tol
+        rel_tol = cfg.rel_tol if rel_tol is None else rel_tol
         self.tolerances = dict(tolerances or {})
         for k, v in self.tolerances.items():
             if not (v >= 0 and math.isfinite(v)):
@@ -153,7 +158,12 @@ class Differ:
             out.append((path, a, b))
 
 
-def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: dict[str, float] | None = None, abs_tol: float = 1e-9, max_reported: int = 20) -> ReplayReport:
+def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: dict[str, float] | None = None, abs_tol: float | None = None, max_reported: int | None = None) -> ReplayReport:
+    """Replay ``node`` of the log at ``path``; defaults of the tolerances and report size: ``bus.yaml``."""
+    from forkpilot.bus.config import bus_config
+
+    if max_reported is None:
+        max_reported = bus_config().replay.max_reported
     meta = metadata(path)
     gmeta = meta.get("forkpilot.graph", {})
     if graph is None:

@@ -43,7 +43,15 @@ def free_port() -> int:
 
 
 def loopback_endpoint(port: int | None = None) -> str:
-    return f"tcp/127.0.0.1:{port if port is not None else free_port()}"
+    """``tcp/<zenoh.listen_host>:<port>`` (a free port by default; the host is 127.0.0.1 as shipped)."""
+    from forkpilot.bus.config import bus_config
+
+    host = bus_config().zenoh.listen_host
+    if port is None:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.bind((host, 0))
+            port = int(sock.getsockname()[1])
+    return f"tcp/{host}:{port}"
 
 
 def _check_endpoint(e: str) -> str:
@@ -95,10 +103,19 @@ class ZenohBus:
     def publisher(self, topic: str) -> "ZenohPublisher":
         if topic not in TOPICS:
             raise ConfigError(f"unknown topic {topic!r}")
-        z = self._zenoh
-        pub = self.session.declare_publisher(topic_key(self.vehicle, topic), congestion_control=z.CongestionControl.BLOCK, reliability=z.Reliability.RELIABLE)
+        pub = self.session.declare_publisher(topic_key(self.vehicle, topic), **self.publisher_qos())
         self._keep.append(pub)
         return ZenohPublisher(topic, pub)
+
+    def publisher_qos(self) -> dict:
+        """Reliability and congestion control of every publisher, from ``bus.yaml``."""
+        from forkpilot.bus.config import bus_config
+
+        z, c = self._zenoh, bus_config().zenoh
+        return {
+            "congestion_control": z.CongestionControl.BLOCK if c.block_when_congested else z.CongestionControl.DROP,
+            "reliability": z.Reliability.RELIABLE if c.reliable else z.Reliability.BEST_EFFORT,
+        }
 
     def subscribe(self, topic: str, callback: Callable[[Message], None]):
         """Call ``callback(message)`` (on a Zenoh thread) for each decodable message of ``topic``."""
@@ -323,7 +340,10 @@ def tune_malloc_for_large_messages() -> bool:
         mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    ok = mallopt(m_mmap_threshold, 32 << 20) == 1
-    ok = (mallopt(m_trim_threshold, 256 << 20) == 1) and ok
+    from forkpilot.bus.config import bus_config
+
+    c = bus_config().zenoh
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's mallopt parameter numbers
+    ok = mallopt(m_mmap_threshold, int(c.malloc_mmap_threshold_bytes)) == 1
+    ok = (mallopt(m_trim_threshold, int(c.malloc_trim_threshold_bytes)) == 1) and ok
     return ok

@@ -1,0 +1,97 @@
+"""The bus room's parameters: one YAML file shipped in the package (``bus.yaml``), validated here.
+
+Every tunable of the bus, recorder, replay and ping lives in it; code takes its defaults from
+:func:`bus_config` and never hides a number of its own. A bad value is refused with a
+:class:`~forkpilot.errors.ConfigError` naming the key and the allowed range."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from forkpilot.errors import ConfigError
+
+_STRICT = ConfigDict(extra="forbid")
+
+
+class ZenohParams(BaseModel):
+    model_config = _STRICT
+    listen_host: str = Field(min_length=1)
+    reliable: bool
+    block_when_congested: bool
+    malloc_mmap_threshold_bytes: int = Field(ge=1 << 17, le=1 << 30)
+    malloc_trim_threshold_bytes: int = Field(ge=1 << 17, le=1 << 34)
+
+
+class RecorderParams(BaseModel):
+    model_config = _STRICT
+    chunk_size_bytes: int = Field(ge=1 << 10, le=1 << 30)
+    compression: Literal["zstd", "lz4", "none"]
+    foxglove: bool
+
+
+class ReplayParams(BaseModel):
+    model_config = _STRICT
+    abs_tol: float = Field(ge=0.0, le=1e6)
+    rel_tol: float = Field(ge=0.0, le=1.0)
+    max_reported: int = Field(ge=0, le=100000)
+
+
+class PingParams(BaseModel):
+    model_config = _STRICT
+    roundtrip_timeout_s: float = Field(gt=0.0, le=60.0)
+    ready_timeout_s: float = Field(gt=0.0, le=300.0)
+    burst_timeout_s: float = Field(gt=0.0, le=3600.0)
+    startup_timeout_s: float = Field(gt=0.0, le=300.0)
+
+
+class BusConfig(BaseModel):
+    model_config = _STRICT
+    zenoh: ZenohParams
+    recorder: RecorderParams
+    replay: ReplayParams
+    ping: PingParams
+
+
+def _format(exc: ValidationError, source: str) -> str:
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    ctx = err.get("ctx") or {}
+    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
+    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
+    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
+    return f"{source}: {key}: {err['msg']}{allowed}{got}"
+
+
+def config_from_dict(data: object, source: str = "bus config") -> BusConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return BusConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format(exc, source)) from None
+
+
+def load_bus_config(path: str | Path | None = None) -> BusConfig:
+    """The shipped ``bus.yaml`` (``path=None``) or another file of the same shape."""
+    if path is None:
+        return bus_config()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"bus config {p} not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return config_from_dict(data, str(p))
+
+
+@lru_cache(maxsize=1)
+def bus_config() -> BusConfig:
+    text = resources.files("forkpilot.bus").joinpath("bus.yaml").read_text()
+    return config_from_dict(yaml.safe_load(text), "bus.yaml")

@@ -92,10 +92,16 @@ def test_loss_is_reported_and_recovered(rng):
     res = tracker.process(rgb)
     assert res.verge is not None and not res.reinitialised
     assert abs(res.verge.x_at(200.0) - before.x_at(200.0)) < 2.0
-    # a frame without any road loses the track; the next road frame re-initialises from the prior
+    # frames without any road: the tracker coasts on its prediction with a halving confidence for
+    # coast_frames frames, then reports the track lost; the next road frame re-initialises
     grass, _ = render(RoadScene(width_m=0.0), rng)
+    last = res.verge.confidence
+    for k in range(tracker.config.tracker.coast_frames):
+        res = tracker.process(grass)
+        assert res.verge is not None and res.reason.startswith("coasting") and len(res.verge.points) == 0
+        assert np.isclose(res.verge.confidence, last * 0.5 ** (k + 1))
     res = tracker.process(grass)
-    assert res.verge is None and res.reason
+    assert res.verge is None and "contrast" in res.reason
     res = tracker.process(rgb)
     assert res.verge is not None and res.reinitialised
     res = tracker.process(rng.integers(0, 256, (100, 100, 3), dtype=np.uint8))

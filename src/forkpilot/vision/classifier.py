@@ -67,6 +67,12 @@ class GaussianBayes:
         self.set_stats(means, covs, priors)
         return True
 
+    def blended(self, other: "GaussianBayes", rate: float) -> "GaussianBayes":
+        """Statistics (1 − rate)·self + rate·other, as a new classifier."""
+        out = GaussianBayes(self.kind, self.reg)
+        out.set_stats((1 - rate) * self.means + rate * other.means, (1 - rate) * self.covs + rate * other.covs, (1 - rate) * self.priors + rate * other.priors)
+        return out
+
     def _prepared(self) -> tuple:
         if self._cache is None:
             d = self.means.shape[1]

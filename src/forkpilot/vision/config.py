@@ -32,6 +32,8 @@ class MethodConfig(BaseModel):
     seed_gate: float = Field(ge=0.0, le=1e6)
     road_bias: float = Field(ge=-50.0, le=50.0)
     edge_snap_px: int = Field(ge=0, le=100)
+    edge_snap_rel: float = Field(gt=0.0, le=1.0)
+    prior_weight: float = Field(ge=0.0, le=1.0)
 
     @field_validator("features")
     @classmethod
@@ -69,6 +71,7 @@ class TrackerConfig(BaseModel):
     max_abs_curvature: float = Field(gt=0.0, le=1.0)
     max_outside_px: float = Field(ge=0.0, le=2000.0)
     min_contrast: float = Field(ge=0.0, le=100.0)
+    coast_frames: int = Field(ge=0, le=100)
 
     @field_validator("initial_variance")
     @classmethod

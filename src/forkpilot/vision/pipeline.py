@@ -25,7 +25,12 @@ Interpretation (loss): the track is lost when fewer than ``min_points`` points a
 weighted residual RMS exceeds ``max_rms_px``, when |a| exceeds ``max_abs_curvature``, when the
 curve leaves the image by more than ``max_outside_px`` at the bottom row, or when the two classes are
 not separated (Bhattacharyya distance below ``min_contrast``: a frame with no road in it). An
-unusable frame (black, saturated, uniform) is a dropout: it is reported lost and the state coasts. A lost track re-initialises
+unusable frame (black, saturated, uniform) is a dropout: it is reported lost and the state kept.
+
+Interpretation (coasting): a frame without enough support while tracking does not end the track at
+once: for up to ``coast_frames`` consecutive frames the tracker reports its predicted verge (no
+points, confidence halved per frame, ``reason`` "coasting: ...") and keeps its state, as a tracker's
+predict-only step does; after that the verge is reported lost (null) and re-initialised. A lost track re-initialises
 in the same frame from the road prior; only when that also fails is the frame reported lost.
 
 Interpretation (confidence): q = (points/12) · exp(−(rms/max_rms)²) · (1 − exp(−B)) with B the
@@ -264,6 +269,8 @@ class VergeTracker:
         self.tracking = False
         self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         self._supervised: np.ndarray | None = None
+        self._coasted = 0
+        self._last: Verge | None = None
 
     def supervise(self, road_mask: np.ndarray) -> None:
         """A supervised indication for the next (re-)initialisation: a 320x240 road mask (non-zero =
@@ -451,9 +458,13 @@ class VergeTracker:
         self._seed_d2 = self._seed_distance(feats)
         reinit = False
         result = None
-        if self.tracking and self.classifier.fitted:
-            saved = (self.rls.theta.copy(), self.rls.P.copy(), self.rls.updates)
-            result = self._attempt(feats, band, self.classifier, tracking=True)
+        was_tracking = self.tracking and self.classifier.fitted
+        saved = (self.rls.theta.copy(), self.rls.P.copy(), self.rls.updates)
+        if was_tracking:
+            clf = self.classifier
+            if self.method.prior_weight > 0:
+                clf = clf.blended(self._prior_classifier(feats), self.method.prior_weight)
+            result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved
                 result = None
@@ -470,8 +481,18 @@ class VergeTracker:
         comp, score, pts, problem, rms, classifier = result
         windows = comp[:, ::-1] if mirrored else comp
         if problem is not None:
+            if was_tracking and self._coasted < self.config.tracker.coast_frames and self._last is not None:
+                # no support in this frame: keep the state and report its prediction, with a
+                # confidence halved for every frame without support
+                self.rls.theta, self.rls.P, self.rls.updates = saved
+                self._coasted += 1
+                last = self._last
+                v = Verge(last.coeffs, last.rows, np.zeros((0, 2)), last.confidence * 0.5**self._coasted, float("nan"))
+                return FrameResult(v, windows.copy(), f"coasting: {problem}", reinit)
             self.tracking = False
+            self._last = None
             return FrameResult(None, windows.copy(), problem, reinit)
+        self._coasted = 0
 
         y, x, w = pts
         self.tracking = True
@@ -488,24 +509,34 @@ class VergeTracker:
         i = ((y - ZONE_TOP) // WIN).astype(int)
         rows = (int(ZONE_TOP + WIN * i.min()), int(ZONE_TOP + WIN * i.max() + WIN - 1))
         verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)
+        self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Move each verge point to the strongest colour step of its 10-row band within
-        ``edge_snap_px`` on the non-road side (a kerb or verge edge the windows straddle)."""
-        s = int(self.method.edge_snap_px)
+        """Move each verge point to a colour step of its 10-row band on the non-road side: the
+        outermost step at least ``edge_snap_rel`` times the strongest within the span. The span
+        grows linearly from a third of ``edge_snap_px`` at the top window row to ``edge_snap_px`` at
+        the bottom one, as a strip of constant ground width does in perspective (a gutter, kerb
+        paint or a verge strip that the windows straddle)."""
+        s_max = int(self.method.edge_snap_px)
         h = 3  # half width of the step detector [px]
-        start = np.round(x + 0.5).astype(int) - s  # first road column minus the span
-        offs = np.arange(-h, s + 4 + h)
+        span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
+        start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
+        offs = np.arange(-h, s_max + 4 + h)
         cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
         prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
         c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
-        # step at boundary b (between column b-1 and b): mean of [b, b+h) minus mean of [b-h, b)
+        # step at boundary b (between columns b-1 and b): mean of [b, b+h) minus mean of [b-h, b)
         b = np.arange(h, len(offs) - h + 1)
-        right = (c[:, b + h] - c[:, b]) / h
-        left = (c[:, b] - c[:, b - h]) / h
-        mag = np.abs(right - left).sum(axis=-1)
-        k = mag.argmax(axis=1)
+        mag = np.abs((c[:, b + h] - c[:, b]) - (c[:, b] - c[:, b - h])).sum(axis=-1) / h
+        inside = (b - h)[None, :] <= (span + 4)[:, None]  # boundaries within this row's span
+        mag = np.where(inside, mag, 0.0)
+        strong = mag >= self.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
+        k = strong.argmax(axis=1)  # outermost (leftmost) strong step ...
+        idx = np.arange(len(b))[None, :]
+        after = idx >= k[:, None]
+        run = np.cumprod(np.where(after, strong, True), axis=1).astype(bool) & after
+        k = np.where(run, mag, -1.0).argmax(axis=1)  # ... at the peak of its run (a slanted edge is a ramp)
         return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
 
     def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

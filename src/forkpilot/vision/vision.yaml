@@ -11,6 +11,8 @@ methods:
     seed_gate: 0.0            # off
     road_bias: 0.0            # log-odds added to the road discriminant
     edge_snap_px: 0           # off
+    edge_snap_rel: 1.0
+    prior_weight: 0.0         # the classifier is only the one adapted from the previous verge (paper)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, g, b, p, std]
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
@@ -18,7 +20,9 @@ methods:
     refine_subwindow: true    # place each verge point inside its window from a 10-row band profile
     fill_holes: true          # lane paint and small blobs enclosed by road are road
     road_bias: 0.0            # log-odds added to the road discriminant before the decision
-    edge_snap_px: 20          # snap each point to the strongest colour step this far on the non-road side (0 = off)
+    edge_snap_px: 30          # snap each point to a colour step up to this far on the non-road side (bottom row; 0 = off)
+    edge_snap_rel: 0.5        # the outermost step at least this fraction of the strongest in the span
+    prior_weight: 1.0         # blend of this frame's road-prior statistics into the adapted classifier
     seed_gate: 0.0            # road also needs squared Mahalanobis to the frame's road seed <= gate x D (0 = off)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
@@ -37,6 +41,7 @@ tracker:
   inlier_px: 8.0              # a point within this of the consensus quadratic is an inlier [px]
   max_abs_curvature: 0.02     # |a| [1/px] above this is implausible -> lost
   max_outside_px: 320.0       # verge farther than this outside the image at the bottom row -> lost
+  coast_frames: 2             # frames without support that report the prediction before the track is lost
   min_contrast: 0.2           # class separation (Bhattacharyya) below this: no road in view -> lost (real frames >= 0.5)
 node:
   side: right                 # the paper follows the right verge; left for left-hand traffic

@@ -30,7 +30,7 @@ from forkpilot.sim.world import Solid, World, intersect, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
-_DYN_X0, _DYN_Y0, _DYN_RES, _DYN_W, _DYN_H = -10.0, -20.0, 0.05, 1000, 800  # truck-frame window of moving shadows
+_DYN_X0, _DYN_Y0, _DYN_RES, _DYN_W, _DYN_H = -4.0, -12.0, 0.05, 640, 480  # truck-frame window of moving shadows
 
 
 def pixel_rays(mount: CameraMount, k1: float = 0.0, k2: float = 0.0) -> np.ndarray:
@@ -133,7 +133,7 @@ def warp_field(field: np.ndarray, h_img2field: np.ndarray, shape: tuple[int, int
     return cv2.warpPerspective(field, h_img2field, (shape[1], shape[0]), flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=border)
 
 
-def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None):
+def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None = None):
     """Per-pixel ground layers for one view (H, W): material id (int16), sun-lit fraction and
     texture factor (float32). Every lookup is one perspective warp of a world raster."""
     shape = geom.shape
@@ -145,7 +145,7 @@ def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, movin
         pid = warp_field(world.patch_field, raster_matrix(ox, oy, world.fine_res) @ h_world, shape, 0, nearest=True).astype(np.int16)
         mat = np.where(pid > 0, pid - 1, mat)
     lit = warp_field(world.lit_field, raster_matrix(ox, oy, world.fine_res) @ h_world, shape, 1.0)
-    dyn = dynamic_shadow_window(world, pose, moving, spec)
+    dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
     if dyn is not None:
         lit = lit * warp_field(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck, shape, 1.0)
     tex = world.texture_image(h_world, shape)
@@ -154,25 +154,45 @@ def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, movin
     return mat, lit, np.clip(tex, 0.2, 3.0)
 
 
-def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None) -> np.ndarray | None:
-    """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids."""
-    polys = []
-    if spec is not None:
-        polys.append(truck_solid(spec, pose).shadow_polygon(world.sun_dir))
-    for s in solids:
-        polys.append(s.shadow_polygon(world.sun_dir))
-    if not polys:
-        return None
-    win = None
-    for p in polys:
-        q = world_to_truck(pose, p)
-        if q[:, 0].max() < _DYN_X0 or q[:, 0].min() > _DYN_X0 + _DYN_W * _DYN_RES or q[:, 1].max() < _DYN_Y0 or q[:, 1].min() > _DYN_Y0 + _DYN_H * _DYN_RES:
-            continue
-        if win is None:
-            win = np.zeros((_DYN_H, _DYN_W), np.float32)
-        pts = np.round((q - (_DYN_X0, _DYN_Y0)) / _DYN_RES * 16).astype(np.int32)
-        cv2.fillConvexPoly(win, pts, 1.0, lineType=cv2.LINE_AA, shift=4)
-    return None if win is None else 1.0 - win
+class _ShadowWindow:
+    """The truck-frame window where the truck's own shadow and those of moving things are drawn
+    each frame. The buffer persists; only the rectangles drawn last time are reset."""
+
+    def __init__(self):
+        self.buf = np.ones((_DYN_H, _DYN_W), np.float32)
+        self.dirty: list[tuple[int, int, int, int]] = []
+        self.key = None
+
+    def draw(self, world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, key=None) -> np.ndarray | None:
+        if key is not None and key == self.key:
+            return self.buf if self.dirty else None
+        for r0, r1, c0, c1 in self.dirty:
+            self.buf[r0:r1, c0:c1] = 1.0
+        self.dirty = []
+        self.key = key
+        polys = []
+        if spec is not None:
+            polys.append(truck_solid(spec, pose).shadow_polygon(world.sun_dir))
+        for s in solids:
+            polys.append(s.shadow_polygon(world.sun_dir))
+        for p in polys:
+            q = (world_to_truck(pose, p) - (_DYN_X0, _DYN_Y0)) / _DYN_RES
+            c0, r0 = np.floor(q.min(axis=0)).astype(int) - 1
+            c1, r1 = np.ceil(q.max(axis=0)).astype(int) + 2
+            c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, _DYN_W), min(r1, _DYN_H)
+            if c0 >= c1 or r0 >= r1:
+                continue
+            cv2.fillConvexPoly(self.buf, np.round(q * 16).astype(np.int32), 0.0, lineType=cv2.LINE_AA, shift=4)
+            self.dirty.append((r0, r1, c0, c1))
+        return self.buf if self.dirty else None
+
+
+def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None) -> np.ndarray | None:
+    """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids
+    (None when nothing falls in it). Shared by the cameras of a world: one drawing per pose."""
+    win = world.renderer(("shadow-window",), _ShadowWindow)
+    key = None if t_s is None else (pose.x_m, pose.y_m, pose.theta_rad, t_s, id(spec))
+    return win.draw(world, pose, solids, spec, key)
 
 
 class ColourCamera:
@@ -207,7 +227,7 @@ class ColourCamera:
         world, g = self.world, self.geom
         solids = world.solids_at(t_s)
         moving = solids[len(world.static_solids) :]
-        mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec)
+        mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec, t_s)
         sun = world.sun_rgb_at(t_s).astype(np.float32)
         sun_ground = sun * np.float32(world.sun_dir[2])
         sky = world.sky_rgb.astype(np.float32)
@@ -294,7 +314,7 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
             bearing = abs(math.remainder(math.atan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad, 2 * math.pi))
             if bearing - math.asin(min(1.0, r / dxy)) > half_fov:
                 continue
-        corners = sol.corners_3d()
+        corners = sol.corners_cached()
         ct = np.concatenate([world_to_truck(pose, corners[:, :2]), corners[:, 2:3]], axis=1)
         rect = g.rect_of(ct)
         if rect is None:
@@ -364,13 +384,23 @@ def verge_in_image(world: World, pose: Pose2D | tuple, mount: CameraMount | None
     cols = np.full(mount.height, np.nan)
     if len(uv) < 2:
         return rows, cols
-    # the verge goes up the image as s grows: keep the monotone run nearest the truck
+    # the verge climbs the image as s grows: keep the run from the first visible point while it
+    # keeps climbing (beyond a bend it may come back down or leave the frame)
     v = uv[:, 1]
-    order = np.argsort(-v, kind="stable")
-    vv, uu = v[order], uv[order, 0]
-    inside = (vv >= -0.5) & (vv <= mount.height - 0.5)
-    if inside.sum() < 2:
+    inside = (v >= -0.5) & (v <= mount.height - 0.5) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= mount.width - 0.5)
+    first = np.flatnonzero(inside)
+    if len(first) < 2:
         return rows, cols
+    i0 = first[0]
+    dv = np.diff(v[i0:])
+    stop = np.flatnonzero((dv > 0) | ~inside[i0 + 1 :])
+    i1 = i0 + (stop[0] + 1 if len(stop) else len(v) - i0)
+    vv, uu = v[i0:i1], uv[i0:i1, 0]
+    if len(vv) < 2:
+        return rows, cols
+    ok = (rows >= vv.min()) & (rows <= vv.max())
+    cols[ok] = np.interp(rows[ok], vv[::-1], uu[::-1])
+    return rows, cols
     vv, uu = vv[inside], uu[inside]
     ok = (rows >= vv.min()) & (rows <= vv.max())
     cols[ok] = np.interp(rows[ok], vv[::-1], uu[::-1])

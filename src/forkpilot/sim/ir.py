@@ -164,7 +164,7 @@ class IrCamera:
     def background(self, pose: Pose2D, t_s: float, solids) -> np.ndarray:
         world, g = self.world, self.bg_geom
         moving = solids[len(world.static_solids) :]
-        mat, lit, _ = ground_layers_image(world, g, pose, moving, self.spec)
+        mat, lit, _ = ground_layers_image(world, g, pose, moving, self.spec, t_s)
         sun = np.float32(self.cfg.sun_gain * world.cloud_factor(t_s) * world.scenario.sun.irradiance)
         sky = np.float32(self.cfg.sun_gain * 0.1 * world.scenario.sky.irradiance)
         ir = cv2.LUT(mat.astype(np.uint8), self._ir_lut)
@@ -190,14 +190,19 @@ class IrCamera:
             r = np.floor(rows).astype(np.int64)[:, None] + np.arange(-k, k + 2)[None, :]
             val = amp[:, None] * np.exp(-0.5 * ((r - rows[:, None]) / sig[:, None]) ** 2)
             inside = (r >= 0) & (r < h)
-            flat = (r * w + cols[:, None])[inside]
-            img = img + np.bincount(flat, weights=val[inside], minlength=h * w).reshape(h, w).astype(np.float32)
+            if np.any(inside):
+                # accumulate in the band of rows the stripe spans, not the whole frame
+                r_lo, r_hi = int(r[inside].min()), int(r[inside].max()) + 1
+                flat = ((r - r_lo) * w + cols[:, None])[inside]
+                band = np.bincount(flat, weights=val[inside], minlength=(r_hi - r_lo) * w).reshape(r_hi - r_lo, w)
+                img[r_lo:r_hi] += band.astype(np.float32)
         if cfg.noise_std > 0:
             if self._bank is None:
                 self._bank = rng.standard_normal((h + 16, w + 16), dtype=np.float32)
             oy, ox = rng.integers(0, 17, size=2)
-            img = img + np.float32(cfg.noise_std) * self._bank[oy : oy + h, ox : ox + w]
-        frame = np.clip(img, 0.0, 255.0).astype(np.uint8)
+            cv2.scaleAdd(self._bank[oy : oy + h, ox : ox + w], float(cfg.noise_std), img, dst=img)
+        np.clip(img, 0.0, 255.0, out=img)
+        frame = img.astype(np.uint8)
         return (frame, st) if truth else frame
 
 

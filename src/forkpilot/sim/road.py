@@ -175,3 +175,57 @@ class Road:
             float(pts[:, 0].max() + margin_m),
             float(pts[:, 1].max() + margin_m),
         )
+
+
+class RoadTracker:
+    """Scalar projection onto a road for a point that moves continuously (the truck): only the
+    primitive of the previous call and its neighbours are tried, in plain floating point, so a
+    10 ms ground-truth step costs microseconds. Falls back to :meth:`Road.project` when the point
+    is on none of them."""
+
+    def __init__(self, road: Road):
+        self.road = road
+        self.hint = 0
+
+    def project(self, x: float, y: float) -> tuple[float, float]:
+        road = self.road
+        prims = road.primitives
+        n = len(prims)
+        best = None
+        for j in (self.hint, self.hint + 1, self.hint - 1):
+            if road.closed:
+                j %= n
+            elif not 0 <= j < n:
+                continue
+            p = prims[j]
+            ds, lat = _project_scalar(p, x, y)
+            if -1e-9 <= ds <= p.length_m + 1e-9 and (best is None or abs(lat) < abs(best[2])):
+                best = (j, p.s0 + ds, lat)
+        if best is None or abs(best[2]) > 20.0:
+            s, lat = road.project(np.array([x]), np.array([y]))
+            i = int(np.clip(np.searchsorted(road._s0, s[0], side="right") - 1, 0, n - 1))
+            self.hint = i
+            return float(s[0]), float(lat[0])
+        self.hint = best[0]
+        s = best[1] % road.length_m if road.closed else best[1]
+        return s, best[2]
+
+
+def _project_scalar(p: Primitive, x: float, y: float) -> tuple[float, float]:
+    k = p.curvature_1pm
+    c, s = math.cos(p.h0), math.sin(p.h0)
+    dx, dy = x - p.x0, y - p.y0
+    if abs(k) < 1e-12:
+        return dx * c + dy * s, -dx * s + dy * c
+    r = 1.0 / abs(k)
+    sg = 1.0 if k > 0 else -1.0
+    cxc, cyc = p.x0 - sg * r * s, p.y0 + sg * r * c
+    vx, vy = x - cxc, y - cyc
+    dist = math.hypot(vx, vy)
+    ang = math.atan2(vy, vx)
+    ang0 = math.atan2(p.y0 - cyc, p.x0 - cxc)
+    sweep = (sg * (ang - ang0)) % (2 * math.pi)
+    gap = 2 * math.pi - p.length_m / r
+    if sweep > p.length_m / r + gap / 2:
+        sweep -= 2 * math.pi
+    return sweep * r, sg * (r - dist)

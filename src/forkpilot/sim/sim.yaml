@@ -36,7 +36,7 @@ objects:                     # default colours of solid things (RGB albedo) and 
   canopy:   {rgb: [0.06, 0.16, 0.04], ir: 0.45}
 camera:
   exposure: auto             # auto | fixed
-  gain: 180.0                # digital number per unit radiance when fixed (start value when auto)
+  gain: 700.0                # digital number per unit radiance when fixed (start value when auto)
   target_mean: 90.0          # auto exposure: mean of the lower half of the frame [DN]
   auto_rate: 0.5             # fraction of the log-exposure error corrected per frame
   min_gain: 20.0
@@ -54,7 +54,7 @@ ir:
   sun_gain: 60.0             # background [DN] of albedo 1 in full sun through the band-pass filter
   noise_std: 2.0             # read noise [DN]
   background_scale: 4        # the background (sunlight, shadows) is rendered at 1/scale and upsampled
-  fan_samples: 1800          # rays traced across the laser fan
+  fan_samples: 1000          # rays traced across the laser fan
   max_range_m: 12.0
 sonar:
   absorption_db_per_m: 1.6   # air absorption at 50 kHz, 20 C, ~50 % humidity

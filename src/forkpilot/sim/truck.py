@@ -122,17 +122,26 @@ class CollisionChecker:
 
         self.world = world
         self.search_m = search_m
-        self.static = [shapely.Polygon(s.footprint()) for s in world.static_solids if s.obstacle]
+        obst = [s for s in world.static_solids if s.obstacle]
+        self.static = [shapely.Polygon(s.footprint()) for s in obst]
         self.tree = shapely.STRtree(self.static) if self.static else None
+        self.centres = np.array([[s.x_m, s.y_m] for s in obst]).reshape(-1, 2)
+        self.radii = np.array([s.bound_radius_m for s in obst])
 
     def check(self, footprint: np.ndarray, t_s: float) -> tuple[bool, float]:
         """(collision, clearance to the nearest obstacle [m]; inf when none within ``search_m``)."""
         import shapely
 
+        c = footprint.mean(axis=0)
+        reach = float(np.max(np.hypot(*(footprint - c).T)))
+        near_static = len(self.radii) and float(np.min(np.hypot(*(self.centres - c).T) - self.radii)) - reach <= self.search_m
+        if not near_static and not self.world.moving_solids:
+            return False, math.inf  # nothing within reach: skip the polygon tests
         fp = shapely.Polygon(footprint)
         cands = []
-        if self.tree is not None:
-            idx = self.tree.query(fp.buffer(self.search_m))
+        if self.tree is not None and near_static:
+            lo, hi = footprint.min(axis=0) - self.search_m, footprint.max(axis=0) + self.search_m
+            idx = self.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))
             cands = [self.static[i] for i in idx]
         for s in self.world.moving_solids:
             cands.append(shapely.Polygon(s.at(t_s).footprint()))

@@ -105,6 +105,12 @@ class Solid:
         a = np.linspace(0, 2 * np.pi, n, endpoint=False)
         return np.stack([self.x_m + self.radius_m * np.cos(a), self.y_m + self.radius_m * np.sin(a)], axis=1)
 
+    def corners_cached(self) -> np.ndarray:
+        c = self.__dict__.get("_corners")
+        if c is None:
+            c = self.__dict__["_corners"] = self.corners_3d()
+        return c
+
     def corners_3d(self) -> np.ndarray:
         """(8, 3) corners of a bounding box in the world frame."""
         fp = self.footprint(8) if self.shape != BOX else self.footprint()

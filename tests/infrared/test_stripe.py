@@ -121,3 +121,15 @@ def test_bad_inputs_raise_input_errors():
         extract_stripe(np.zeros((4, 4)), CFG, orientation="diagonal")
     with pytest.raises(InputError, match="laser-off"):
         extract_stripe(np.zeros((4, 4)), CFG, laser_off=np.zeros((5, 5)))
+
+
+@pytest.mark.parametrize("method", ["gauss", "cog", "steger"])
+def test_saturated_stripe_centre(method, rng):
+    # an over-exposed laser: the profile clips at 255 over several pixels
+    true = _centres(rng)
+    img = gaussian_stripe_image(true, H, 2.0, 600.0, 15.0, 2.0, rng)
+    assert np.mean(np.sum(img == 255, axis=0) >= 3) > 0.9
+    s = extract_stripe(img, CFG, method=method)
+    assert len(s) > 0.95 * W
+    e = s.across - true[s.along]
+    assert abs(e.mean()) < 0.05 and e.std() < 0.15

@@ -241,6 +241,14 @@ def extract_stripe(
             delta = np.where(r2 < 0, -r1 / r2, 0.0)
     delta = np.clip(np.nan_to_num(delta), -1.0, 1.0)
     across = p.astype(np.float64) + delta
+    # a saturated (flat-topped) profile defeats all three estimators, which need a curved peak:
+    # there the centre is the midpoint of the two half-height crossings, interpolated linearly
+    top = win[idx, centre]
+    near = win[:, max(w - 3, 0) : w + 4]
+    level = np.sum(near >= top[:, None] - 0.5, axis=1)
+    flat = (level >= 3) | ((level >= 2) & (top >= 254.5))
+    if flat.any():
+        across[flat] = ridx[flat] - w + _half_height_midpoint(win[flat], centre[flat], floor[flat])
 
     keep = _long_segments(cols, across, cfg.min_segment_px)
     if not keep.any():
@@ -284,6 +292,28 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
     ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
     return ok, win, centre, contrast, floor
+
+
+def _half_height_midpoint(win: np.ndarray, centre: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Window position of the midpoint between the half-height crossings on either side of the
+    peak (linear interpolation between the samples that straddle the level)."""
+    idx = np.arange(len(win))
+    n = win.shape[1]
+    w = (n - 1) // 2
+    half = floor + 0.5 * (win[idx, centre] - floor)
+    above = win > half[:, None]
+    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
+    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
+    lo = centre - left
+    hi = centre + right
+    lo_out = np.clip(lo - 1, 0, n - 1)
+    hi_out = np.clip(hi + 1, 0, n - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fl = (half - win[idx, lo_out]) / (win[idx, lo] - win[idx, lo_out])
+        fr = (win[idx, hi] - half) / (win[idx, hi] - win[idx, hi_out])
+    left_x = lo_out + np.clip(np.nan_to_num(fl, nan=1.0), 0.0, 1.0)
+    right_x = hi + np.clip(np.nan_to_num(fr, nan=0.0), 0.0, 1.0)
+    return 0.5 * (left_x + right_x)
 
 
 def _shift_take(above: np.ndarray, centre: np.ndarray, step: int, w: int) -> np.ndarray:

@@ -1,0 +1,110 @@
+"""forkpilot run / campaign: the filled-in truck graph, the mission, a short closed loop on the
+simulator (every node, no ground truth in perception), replay of its log, and the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from forkpilot.guidance.run import RunOptions, build_graph_text, mission_for, public, run
+from forkpilot.sim.scenario import load_scenario
+from forkpilot.vehicle.spec import default_spec
+
+REQUIRED_KEYS = {
+    "scenario", "seed", "completed", "distance_m", "duration_s", "mean_abs_cross_track_m", "max_abs_cross_track_m",
+    "collisions", "min_clearance_m", "emergency_stops", "mean_speed_mps", "real_time_factor",
+}
+FORKPILOT = [sys.executable, "-m", "forkpilot"]
+
+
+def test_mission_matches_the_simulator_start_and_lane():
+    from forkpilot.sim.road import Road
+
+    sc = load_scenario("campus")
+    m = mission_for(sc, default_spec())
+    rs = sc.road
+    road = Road.from_segments(rs.start_x_m, rs.start_y_m, math.radians(rs.start_heading_deg), [(g.length_m, g.curvature_1pm) for g in rs.segments], closed=rs.closed)
+    # the simulator's lane is the offset curve of the centre-line (a second construction of the start)
+    x, y, h = road.offset(-rs.width_m / 4).point_at(sc.start.s_m)
+    assert m.start == pytest.approx((x, y, h), abs=1e-9)
+    assert m.verge_offset_m == pytest.approx(sc.road.width_m / 4)
+    assert m.route_m == pytest.approx(427.08, abs=0.05)  # the campus loop's length, from its segments
+    # shifting towards the verge keeps the footprint 0.25 m inside the asphalt
+    assert m.max_shift_verge_m == pytest.approx(sc.road.width_m / 4 - 0.55 - 0.25)
+
+
+@pytest.mark.slow
+def test_truck_graph_passes_the_graph_check():
+    from forkpilot.bus.graph import check_graph, graph_from_text
+
+    m = mission_for(load_scenario("campus"), default_spec())
+    graph = graph_from_text(build_graph_text(RunOptions(), m))
+    rep = check_graph(graph)  # instantiates every node: class declarations against the graph and registry
+    assert rep.ok, [p.message for p in rep.errors]
+
+
+def test_degraded_sensors_drop_their_nodes():
+    from forkpilot.bus.graph import graph_from_text
+
+    m = mission_for(load_scenario("campus"), default_spec())
+    g = graph_from_text(build_graph_text(RunOptions(sensors=("camera", "ir")), m))
+    names = [n.name for n in g.nodes]
+    assert "sonar" not in names and "infrared" in names
+    assert "sonar/proposal" not in g.node("central_unit").inputs
+    assert g.node("safety").params["overrides"]["safety"]["required_inputs"] == ["vehicle/odometry", "ir/obstacles"]
+
+
+@pytest.mark.slow
+def test_short_closed_loop_and_replay(tmp_path):
+    from forkpilot.bus.replay import replay
+
+    log = tmp_path / "run.mcap"
+    out = run(RunOptions(scenario="campus", duration_s=12.0, log=str(log)))
+    pub = public(out)
+    assert REQUIRED_KEYS <= set(pub)
+    json.dumps(pub)  # the summary is one JSON document
+    # on the first straight of the campus the truck follows the lane centre
+    assert pub["distance_m"] > 9.0
+    assert pub["collisions"] == 0 and pub["emergency_stops"] == 0
+    assert pub["mean_abs_cross_track_m"] < 0.15
+    assert pub["command_sources"].get("guidance/proposal", 0) > 0.9 * sum(pub["command_sources"].values())
+    # the truth is scored, never fed: no guidance node reads sim/truth
+    from forkpilot.bus.graph import graph_from_text
+    from forkpilot.bus.logread import metadata
+
+    graph = graph_from_text(metadata(log)["forkpilot.graph"]["graph"])
+    assert not any("sim/truth" in n.inputs for n in graph.nodes)
+    # replay of the log through each guidance node reproduces its outputs exactly
+    for node in ("path_generation", "path_tracking", "safety", "central_unit"):
+        rep = replay(log, node)
+        assert rep.compared > 0 and rep.mismatch_count == 0 and rep.identical == rep.compared, (node, rep.mismatches[:3])
+
+
+def test_cli_refuses_bad_input_with_one_line():
+    for args, needle in (
+        (["run", "--scenario", "nowhere"], "unknown scenario"),
+        (["run", "--speed", "5"], "--speed"),
+        (["run", "--sensors", "radar"], "--sensors"),
+        (["campaign", "--scenarios", "campus,nowhere"], "unknown scenario"),
+    ):
+        p = subprocess.run(FORKPILOT + args, capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2, (args, p.stdout, p.stderr)
+        assert p.stderr.strip().startswith("error:") and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_campaign_worst_runs_reproduce_commands():
+    from forkpilot.guidance.cli import badness, reproduce_command
+
+    runs = [
+        {"scenario": "campus", "seed": 0, "completed": True, "collisions": 0, "emergency_stops": 0, "min_clearance_m": 2.0, "max_abs_cross_track_m": 0.1},
+        {"scenario": "obstacles", "seed": 3, "completed": False, "collisions": 1, "emergency_stops": 0, "min_clearance_m": 0.0, "max_abs_cross_track_m": 0.4, "speed_mps": 2.0},
+        {"scenario": "random:7", "seed": 7, "completed": False, "collisions": 0, "emergency_stops": 1, "min_clearance_m": 0.5, "max_abs_cross_track_m": 0.2},
+    ]
+    worst = sorted(runs, key=badness)
+    assert [r["scenario"] for r in worst] == ["obstacles", "random:7", "campus"]
+    assert reproduce_command(worst[0]) == "forkpilot run --scenario obstacles --seed 3 --speed 2.0"

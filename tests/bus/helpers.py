@@ -30,3 +30,18 @@ class NudgedDeadReckoning(DeadReckoningNode):
         import msgspec
 
         return {"vehicle/odometry": msgspec.structs.replace(o, pose=s.Pose2D(o.pose.x_m + self.nudge_m, o.pose.y_m, o.pose.theta_rad))}
+
+
+class StatusTally(NodeCore):
+    """Reads system/status as a queue and reports what it saw as a WheelState: steer_rad = number
+    of messages, wheel_radps = sum of their heartbeats (so replay can check what it was fed)."""
+
+    inputs = {"system/status": "queue"}
+    outputs = ("vehicle/wheel_state",)
+
+    def __init__(self, period_s: float = 0.01):
+        self.period_s = period_s
+
+    def update(self, t_ns, inputs):
+        seen = inputs["system/status"]
+        return {"vehicle/wheel_state": s.WheelState(t_ns=t_ns, steer_rad=float(len(seen)), wheel_radps=float(sum(m.heartbeat for m in seen)))}

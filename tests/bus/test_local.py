@@ -152,3 +152,42 @@ def test_same_graph_twice_gives_byte_identical_logs(tmp_path):
     c = tmp_path / "c.mcap"
     run_graph(g2, 6_000_000_000, log=str(c))
     assert _sha(c) != _sha(a)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.tuples(st.sampled_from(["pub", "latest", "queue"]), st.integers(1, 7), st.integers(0, 5)), min_size=2, max_size=6),
+    st.integers(0, 40),
+)
+def test_delivery_matches_reference_model(spec, horizon):
+    """Random mixes of publishers and listeners with random periods and phases (in ms): what each
+    listener sees equals an independent model of the documented rule — a message published at
+    (t_pub, rank_pub) is visible at a step (t, rank) iff (t_pub, rank_pub) < (t, rank)."""
+    ms = 1_000_000
+    nodes, pubs = [], []
+    for i, (kind, period, offset) in enumerate(spec):
+        if kind == "pub":
+            n = Ticker(f"p{i}", period / 1000.0, offset_ns=offset * ms)
+            pubs.append((i, period, offset))
+        else:
+            n = Listener(f"l{i}", kind, period_s=period / 1000.0)
+            n.offset_ns = offset * ms
+        nodes.append(n)
+    if not pubs:
+        return
+    LocalBus(nodes).run(horizon * ms)
+    # model: every publication as (t, rank, publisher-local heartbeat), in the bus's total order
+    events = sorted((t, i, k + 1) for i, period, offset in pubs for k, t in enumerate(range(offset, horizon + 1, period)))
+    for rank, (kind, period, offset) in enumerate(spec):
+        if kind == "pub":
+            continue
+        expected, last = [], -1
+        for t in range(offset, horizon + 1, period):
+            visible = [j for j, e in enumerate(events) if (e[0], e[1]) < (t, rank)]
+            if kind == "latest":
+                expected.append((t * ms, events[visible[-1]][2] if visible else None))
+            else:
+                new = [events[j][2] for j in visible if j > last]
+                last = visible[-1] if visible else last
+                expected.append((t * ms, new))
+        assert nodes[rank].seen == expected

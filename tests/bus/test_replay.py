@@ -129,3 +129,28 @@ def test_log_info_cli_json(demo_log):
     assert ch["sensors/encoders"]["count"] == 801 and abs(ch["sensors/encoders"]["rate_hz"] - 100.0) < 1e-9
     assert ch["vehicle/actuator_command"]["count"] == 401 and abs(ch["vehicle/actuator_command"]["rate_hz"] - 50.0) < 1e-9
     assert doc["duration_s"] == 8.0
+
+
+def test_replay_of_driver_published_topics(tmp_path):
+    """Messages from outside the graph (a driver's bus.publish) are fed as the bus fed them: before
+    the first step if published before it, otherwise at the node's next step."""
+    from forkpilot.bus.graph import build_nodes
+    from forkpilot.bus.local import LocalBus
+
+    text = "graph: ext\nvehicle: ext\nexternal: [system/status]\nnodes:\n  - name: tally\n    class: tests.bus.helpers:StatusTally\n"
+    g = graph_from_text(text)
+    path = tmp_path / "ext.mcap"
+    hb = iter(range(1, 10_000))
+    with Recorder(str(path), graph_text=text, node_order=["tally"]) as rec:
+        bus = LocalBus(build_nodes(g), recorder=rec)
+        status = lambda: s.NodeStatus(t_ns=bus.now_ns, node="drv", state="ok", heartbeat=next(hb))  # noqa: E731
+        bus.publish("system/status", status())  # before the first step: seen at t = 0
+        for k in range(50):
+            bus.step()
+            for _ in range(k % 3):
+                bus.publish("system/status", status())
+        rec.end_ns = bus.now_ns
+    first = next(r.decode() for r in iter_raw(path, {"vehicle/wheel_state"}))
+    assert (first.steer_rad, first.wheel_radps) == (1.0, 1.0)
+    rep = replay(path, "tally")
+    assert rep.ok and rep.compared == 50 and rep.identical == 50

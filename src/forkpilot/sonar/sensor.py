@@ -26,9 +26,10 @@ wall normal from A and B, or the same edge point) is chosen.
 
 Table 2 then gives, per reading: r_A and r_B always; θ_A when R1-R2 correspond; θ_B when R3-R4 do;
 the type only when all three correspond. Interpretation of "double confirmation ... in the event of
-discrepancy the lower distance is chosen": an end whose two transducers do not correspond takes the
-lower of the two distances they measured (R1's r1 = L11/2 and R2's L12/2) and is flagged
-unconfirmed; an end with no echo at all has range ``inf``. Interpretation of "one reading": every
+discrepancy the lower distance is chosen": an end whose two transducers do not correspond takes,
+for its nearest reading, the lower of the two distances they measured (R1's r1 = L11/2 and R2's
+first L12/2, whatever reflector R2 heard: the conservative choice) and is flagged unconfirmed;
+an end with no echo at all has range ``inf``. Interpretation of "one reading": every
 monostatic echo of R1 (up to 4) and of R4 is paired with the nearest echo of the other end within
 b sin α, so a sensor reports up to four reflectors, nearest first.
 """
@@ -178,8 +179,9 @@ class SensorProcessor:
                         got = EndReading(got.range_m, got.theta_rad, True, l_mono, got.wall_range_m, got.wall_theta_rad, alt)
                     out.append(got)
                     continue
-            # no correspondence: the lower of the two distances (paper's discrepancy rule)
-            alt = [0.5 * v for k, v in enumerate(bi) if not used[k] and abs(v - l_mono) <= 2.0 * tol]
+            # no correspondence: the lower of the two distances (paper's discrepancy rule) for the
+            # end's nearest reading; the neighbour's nearer echo may be another, closer obstacle
+            alt = [0.5 * v for k, v in enumerate(bi) if not used[k]] if not out else []
             out.append(EndReading(min([r_e] + alt), None, False, l_mono))
         if not mono.size and bi.size:
             # the emitter missed it but its neighbour heard it: range from the bistatic path alone

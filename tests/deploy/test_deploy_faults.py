@@ -187,3 +187,17 @@ def test_checks_fail_when_the_expected_reaction_is_absent():
     verdict = {c.name: c.passed for c in res.checks}
     assert verdict["stop_within_s"] is False and verdict["reaction"] is False and verdict["fault_logged"] is False
     assert verdict["no_collision"] and verdict["max_speed"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["truck-kill-dead-reckoning", "truck-forged-commands"])
+def test_whole_truck_scenarios_show_their_reaction(name):
+    pytest.importorskip("forkpilot.guidance.run", reason="forkpilot run's graph builder is not in this build")
+    try:
+        sc_mod.graph_path("truck")
+    except Exception as exc:  # the truck graph is not shipped in this build
+        pytest.skip(str(exc))
+    res = sc_mod.run_scenario(name, seed=0)
+    assert res.passed, [(c.name, c.value, c.limit) for c in res.checks if not c.passed]
+    reaction = next(c for c in res.checks if c.name == "reaction")
+    assert reaction.value is not None and reaction.value < 0.5

@@ -85,11 +85,11 @@ def fault_run(
         from rich.table import Table
 
         t = Table(title=f"fault scenarios, seed {seed}")
-        for c in ("scenario", "check", "value", "limit", "ok"):
+        for c in ("scenario", "check", "value", "limit", "ok", "detail"):
             t.add_column(c)
         for r in results:
             for c in r.checks:
-                t.add_row(r.name, c.name, "-" if c.value is None else f"{c.value:.3f}", "-" if c.limit is None else f"{c.limit:g}", "yes" if c.passed else "NO")
+                t.add_row(r.name, c.name, "-" if c.value is None else f"{c.value:.3f}", "-" if c.limit is None else f"{c.limit:g}", "yes" if c.passed else "NO", c.detail)
         Console().print(t)
     if not all(r.passed for r in results):
         raise typer.Exit(1)

@@ -88,3 +88,54 @@ scenarios:
       - {kind: spikes, topics: [vehicle/wheel_state], start_s: 4.0, end_s: 9.0, field: steer_rad, magnitude: 0.5, probability: 0.05}
     expect:
       recover_within_s: 2.0
+  # ---- the whole truck (simulator + every node, filled in as forkpilot run does; campus road)
+  truck-kill-dead-reckoning:
+    description: dead reckoning dies for 4 s; central unit and safety see stale odometry and stop the truck
+    graph: truck
+    duration_s: 14.0
+    faults:
+      - {kind: drop, topics: [vehicle/odometry], start_s: 5.0, end_s: 9.0}
+    expect:
+      # 0.1 s odometry timeout + controlled stop from 0.9 m/s at 1.5 m/s^2 (0.6 s) + speed-loop lag
+      stop_within_s: 1.5
+      recover_within_s: 4.0
+      reaction: {topic: vehicle/actuator_command, contains: odometry_}
+  truck-kill-safety:
+    description: the safety node dies for 4 s; the central unit sees its demand go stale and stops
+    graph: truck
+    duration_s: 14.0
+    faults:
+      - {kind: drop, topics: [safety/demand], start_s: 5.0, end_s: 9.0}
+    expect:
+      stop_within_s: 1.5
+      recover_within_s: 4.0
+      reaction: {topic: vehicle/actuator_command, contains: safety_}
+  truck-sonar-unplugged:
+    description: the sonar's waveforms stop for 4 s; the safety watchdog stops the truck
+    graph: truck
+    duration_s: 14.0
+    faults:
+      - {kind: drop, topics: [sensors/sonar], start_s: 5.0, end_s: 9.0}
+    expect:
+      stop_within_s: 2.0
+      recover_within_s: 4.0
+      reaction: {topic: safety/demand, contains: watchdog}
+  truck-forged-commands:
+    description: a rogue process floods 5 m/s actuator commands; motor control refuses them, the truck stops
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: forge, topics: [vehicle/actuator_command], start_s: 4.0, end_s: 8.0, period_s: 0.01,
+         fields: {steer_rad: 0.0, wheel_radps: 50.0, source: forged}}
+    expect:
+      stop_within_s: 2.0
+      recover_within_s: 4.0
+      reaction: {topic: vehicle/drive_command, contains: "refused:speed"}
+  truck-camera-lossy:
+    description: 30 % of camera frames lost; road following goes on
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: loss, topics: [sensors/camera], start_s: 4.0, end_s: 10.0, share: 0.3}
+    expect:
+      keep_moving_mps: 0.5

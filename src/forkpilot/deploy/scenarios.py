@@ -57,6 +57,7 @@ class ScenarioSpec(BaseModel):
     model_config = _STRICT
     description: str = Field(min_length=1)
     graph: str = Field(min_length=1)
+    sim: str | None = None  # simulator scenario of the truck graph (default campus)
     duration_s: float = Field(gt=0.0, le=3600.0)
     faults: tuple[dict[str, Any], ...] = Field(min_length=1)
     expect: Expect
@@ -178,6 +179,22 @@ def _reaction_text(msg: s.Message) -> str:
     return " ".join(parts)
 
 
+def _periods_of_faulted(sc: ScenarioSpec, dt_s: float | None) -> list[tuple[str, float]]:
+    """The reaction delay in periods (registry rate) of each dropped or lost topic: the issue asks
+    for a reaction within three periods of a vanished node."""
+    from forkpilot.bus.registry import TOPICS
+
+    if dt_s is None:
+        return []
+    out = []
+    for f in sc.faults:
+        if f.get("kind") in ("drop", "loss", "delay"):
+            for topic in f.get("topics", ()):
+                if topic in TOPICS:
+                    out.append((topic, dt_s * TOPICS[topic].rate_hz))
+    return out
+
+
 def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]], events: list[Event], spec: VehicleSpec | None = None) -> ScenarioResult:
     """Judge a recorded run (``(t_ns, topic, msg)`` in publish order) against the scenario."""
     spec = spec or default_spec()
@@ -218,8 +235,30 @@ def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]],
     if e.reaction is not None:
         first = next((t for t, tp, m in log if tp == e.reaction.topic and t >= t0 * 1e9 and e.reaction.contains in _reaction_text(m)), None)
         dt = None if first is None else first / 1e9 - t0
-        checks.append(Check("reaction", first is not None, dt, None, f"{e.reaction.topic} shows {e.reaction.contains!r}"))
+        detail = f"{e.reaction.topic} shows {e.reaction.contains!r}"
+        periods = _periods_of_faulted(sc, dt)
+        if periods:
+            detail += "; " + ", ".join(f"{n:.1f} periods of {topic}" for topic, n in periods)
+        checks.append(Check("reaction", first is not None, dt, None, detail))
     return ScenarioResult(name, all(c.passed for c in checks), checks, (t0, t1), list(events))
+
+
+def _scenario_graph(sc: ScenarioSpec, seed: int):
+    """The scenario's graph; the truck graph is filled in exactly as ``forkpilot run`` fills it."""
+    from forkpilot.bus.graph import graph_from_text, load_graph
+
+    path = graph_path(sc.graph)
+    if sc.graph != "truck":
+        return load_graph(path)
+    try:
+        from forkpilot.guidance import run as run_mod
+        from forkpilot.guidance.config import resolve_spec
+        from forkpilot.sim.scenario import load_scenario
+    except ImportError as exc:
+        raise InputError(f"truck scenarios need forkpilot run's graph builder, which this build lacks ({exc})") from None
+    opts = run_mod.RunOptions(scenario=sc.sim or "campus", seed=seed, duration_s=sc.duration_s)
+    text = run_mod.build_graph_text(opts, run_mod.mission_for(load_scenario(opts.scenario), resolve_spec(None)))
+    return graph_from_text(text, f"truck graph for fault scenario ({opts.scenario}, seed {seed})")
 
 
 def run_scenario(name: str, seed: int = 0, nodes=None, spec: VehicleSpec | None = None) -> ScenarioResult:
@@ -229,7 +268,7 @@ def run_scenario(name: str, seed: int = 0, nodes=None, spec: VehicleSpec | None 
 
     sc = get_scenario(name)
     if nodes is None:
-        nodes = build_nodes(load_graph(graph_path(sc.graph)))
+        nodes = build_nodes(_scenario_graph(sc, seed))
     rng = np.random.default_rng(seed)
     faults = [fault_from_dict(f) for f in sc.faults]
     forged = [f for f in faults if isinstance(f, Forge)]

@@ -58,3 +58,24 @@ def test_reaction_time_in_periods_of_the_vanished_node():
     # node vanished at 200 ms; the first stop command is at 260 ms: 0.6 of a 100 ms period
     assert reaction_periods(200 * MS, 0.1, cmds, ("safety_", "odometry_")) == 0.6
     assert reaction_periods(200 * MS, 0.1, cmds, ("no_such",)) is None
+
+
+def test_restart_policies_and_config_errors_name_the_key(tmp_path):
+    import pytest
+    import yaml
+
+    from forkpilot.deploy.config import config_from_dict, default_config, default_config_text
+    from forkpilot.errors import ConfigError
+
+    cfg = default_config().launch
+    assert cfg.policy("vision") == "on-failure"
+    # restarting these would lose state that keeps the truck safe (pose, latched e-stop, the world)
+    assert {n: cfg.policy(n) for n in ("simulator", "dead_reckoning", "safety")} == {"simulator": "never", "dead_reckoning": "never", "safety": "never"}
+    data = yaml.safe_load(default_config_text())
+    data["canopen"]["heartbeat_timeout_s"] = -1
+    with pytest.raises(ConfigError, match=r"canopen\.heartbeat_timeout_s.*> 0"):
+        config_from_dict(data)
+    data = yaml.safe_load(default_config_text())
+    data["launch"]["restart"] = "always"
+    with pytest.raises(ConfigError, match=r"launch\.restart"):
+        config_from_dict(data)

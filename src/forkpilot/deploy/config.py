@@ -11,6 +11,8 @@ from importlib import resources
 from pathlib import Path
 
 import yaml
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from forkpilot.errors import ConfigError
@@ -55,9 +57,14 @@ class HealthConfig(BaseModel):
 
 class LaunchConfig(BaseModel):
     model_config = _STRICT
+    restart: Literal["on-failure", "never"]
+    restart_nodes: dict[str, Literal["on-failure", "never"]] = Field(default_factory=dict)
     max_restarts: int = Field(ge=0, le=100)
     restart_backoff_s: float = Field(ge=0.0, le=60.0)
     startup_timeout_s: float = Field(gt=0.0, le=600.0)
+
+    def policy(self, node: str) -> str:
+        return self.restart_nodes.get(node, self.restart)
 
 
 class DeployConfig(BaseModel):

@@ -18,6 +18,11 @@ health:
   stale_periods: 3              # a node silent for this many of its periods is stale (issue 9)
   liveliness_prefix: "forkpilot/alive"
 launch:
+  restart: on-failure           # default restart policy of a node: on-failure | never
+  restart_nodes:                # per-node policies where restarting would be unsafe
+    simulator: never            # the world's state dies with it (and it is the clock)
+    dead_reckoning: never       # a restarted dead reckoning has lost the pose: the truck stays stopped
+    safety: never               # a restarted safety node has lost its latched emergency stop
   max_restarts: 3               # per node, then the node is left down and the run is marked degraded
   restart_backoff_s: 0.5        # wait before restarting a crashed node
   startup_timeout_s: 20.0       # every node must declare its liveliness token within this time

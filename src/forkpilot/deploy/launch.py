@@ -295,10 +295,12 @@ class Supervisor:
                         if c.name == clock_name and code == 0:
                             continue  # the clock source ends the run
                         log.record(now_ns, "process_exit", f"{c.name} exited with code {code}")
-                        if self.restart and c.restarts < self.cfg.launch.max_restarts and c.name != clock_name:
+                        policy = "never" if (not self.restart or c.name == clock_name) else self.cfg.launch.policy(c.name)
+                        if policy == "on-failure" and c.restarts < self.cfg.launch.max_restarts:
                             c.restart_at = time.monotonic() + self.cfg.launch.restart_backoff_s
                         else:
-                            log.record(now_ns, "node_left_down", f"{c.name}: restart policy exhausted or disabled")
+                            why = f"policy {policy}" if policy == "never" else f"{c.restarts} restarts used"
+                            log.record(now_ns, "node_left_down", f"{c.name} stays down ({why})")
                     if c.proc is None and c.restart_at is not None and time.monotonic() >= c.restart_at:
                         c.restart_at = None
                         c.restarts += 1
@@ -392,7 +394,7 @@ class Supervisor:
             "time_scale": self.time_scale,
             "simulated_s": clock_ns / 1e9,
             "completed": clock_ns >= end_ns and not interrupted,
-            "processes": {c.name: {"restarts": c.restarts, "exit_codes": c.exits, **c.stats} for c in self.children.values()},
+            "processes": {c.name: {"restarts": c.restarts, "restart_policy": self.cfg.launch.policy(c.name) if self.restart else "never", "exit_codes": c.exits, **c.stats} for c in self.children.values()},
             "health": self.health_at_end,
             "kill_reactions": reactions,
             "events": [e.__dict__ for e in log.events],

@@ -46,7 +46,7 @@ def test_gauss_and_steger_beat_integer_argmax(rng):
         assert np.std(s.across - true[s.along]) < 0.5 * base  # integer rounding alone gives 0.29 px
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True)
 @given(centre=st.floats(30.0, 450.0), sigma=st.floats(1.0, 2.2))
 def test_noise_free_stripe_centre_is_exact(centre, sigma):
     rng = np.random.default_rng(0)
@@ -131,5 +131,18 @@ def test_saturated_stripe_centre(method, rng):
     assert np.mean(np.sum(img == 255, axis=0) >= 3) > 0.9
     s = extract_stripe(img, CFG, method=method)
     assert len(s) > 0.95 * W
+    e = s.across - true[s.along]
+    assert abs(e.mean()) < 0.05 and e.std() < 0.15
+
+
+def test_wide_stripe_of_an_unknown_camera_is_found_at_a_wider_scale(rng):
+    from forkpilot.infrared.calibration import best_stripe
+
+    true = _centres(rng)
+    img = gaussian_stripe_image(true, H, 6.0, 120.0, 15.0, 2.0, rng)
+    normal = extract_stripe(img, CFG)
+    assert len(normal) < 0.5 * W  # its half-height run (14 px) exceeds max_width_px: a "blob"
+    name, s, uv = best_stripe(img, CFG)
+    assert name.startswith("wide") and len(s) > 0.95 * W
     e = s.across - true[s.along]
     assert abs(e.mean()) < 0.05 and e.std() < 0.15

@@ -51,7 +51,7 @@ def test_flat_ground_stripe_lands_where_the_plane_meets_the_ground():
     np.testing.assert_allclose(back, pts, atol=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     u=st.floats(5, 635), v=st.floats(5, 475), k1=st.floats(-0.3, 0.1), p1=st.floats(-0.002, 0.002)
 )

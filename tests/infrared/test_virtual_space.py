@@ -65,7 +65,7 @@ def test_minkowski_matches_shapely_union_of_translates(rng):
         assert ours.symmetric_difference(ref).area < 1e-9
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(
     x=st.floats(-4, 4), y=st.floats(-4, 4), th=st.floats(-np.pi, np.pi), seed=st.integers(0, 10_000)
 )

@@ -440,18 +440,7 @@ def stripe_candidates(
     return out
 
 
-def best_stripe(
-    laser: np.ndarray,
-    cfg: StripeConfig,
-    laser_off: np.ndarray | None = None,
-    orientation: str = "auto",
-    channel: str = "auto",
-    region: np.ndarray | None = None,
-) -> tuple[str, Stripe, np.ndarray]:
-    """The reading with the most stripe light (sum of the points' contrasts, inside ``region``
-    when given): (its name, the stripe, the (N, 2) pixels kept). Contrast, not the count, decides:
-    a colour that holds the laser gives a few strong points where another gives many faint ones
-    on coloured clutter."""
+def _best_at(laser, cfg, laser_off, orientation, channel, region, tag=""):
     best = ("", None, np.zeros((0, 2)))
     best_score = -1.0
     for name, st in stripe_candidates(laser, cfg, laser_off, orientation, channel):
@@ -462,7 +451,41 @@ def best_stripe(
             uv, peak = uv[keep], peak[keep]
         score = float(peak.sum())
         if best[1] is None or score > best_score:
-            best, best_score = (name, st, uv), score
+            best, best_score = (tag + name, st, uv), score
+    return best
+
+
+def best_stripe(
+    laser: np.ndarray,
+    cfg: StripeConfig,
+    laser_off: np.ndarray | None = None,
+    orientation: str = "auto",
+    channel: str = "auto",
+    region: np.ndarray | None = None,
+    wide_scale: float = 2.5,
+) -> tuple[str, Stripe, np.ndarray]:
+    """The reading with the most stripe light (sum of the points' contrasts, inside ``region``
+    when given): (its name, the stripe, the (N, 2) pixels kept). Contrast, not the count, decides:
+    a colour that holds the laser gives a few strong points where another gives many faint ones
+    on coloured clutter.
+
+    Interpretation: images from unknown cameras may show a stripe much wider than the IR camera's
+    (a high-resolution sensor, a defocused line). The extraction is repeated with the widths scaled
+    by ``wide_scale``, and that reading replaces the first only when it finds at least 1.5 times as
+    many points: a wide stripe is then being rejected as a blob at the normal scale."""
+    best = _best_at(laser, cfg, laser_off, orientation, channel, region)
+    if wide_scale > 1.0:
+        wide = cfg.model_copy(
+            update={
+                "line_sigma_px": cfg.line_sigma_px * wide_scale,
+                "along_sigma_px": cfg.along_sigma_px * wide_scale,
+                "max_width_px": int(round(cfg.max_width_px * wide_scale)),
+                "window_px": int(round(cfg.window_px * wide_scale)),
+            }
+        )
+        alt = _best_at(laser, wide, laser_off, orientation, channel, region, tag="wide ")
+        if len(alt[2]) >= 1.5 * len(best[2]) and len(alt[2]) > 0:
+            return alt
     return best
 
 

@@ -248,10 +248,11 @@ class HamGrid:
             view[vac] = c.m_vacant * (-w * f_v[vac]) + (1 - c.m_vacant) * view[vac]
         if range_m <= tpl.d_max:
             if kind == "wall" and theta_rad is not None:
-                full = beam & (np.abs(rho * np.cos(phi - th) - range_m) <= tpl.t)
+                q = rho * np.cos(phi - th)
+                full = beam & (q >= range_m - tpl.t) & (q <= range_m + tpl.t)
                 f_f = tpl.f_values(rho, phi, th, math.radians(c.sigma_wall_deg))
             else:
-                full = beam & (np.abs(rho - range_m) <= tpl.t) & ~vac
+                full = beam & (rho >= range_m - tpl.t) & (rho <= range_m + tpl.t)
                 f_f = tpl.f_values(rho, phi, th, math.radians(c.sigma_full_deg))
             view[full] = c.m_full * (w * f_f[full]) + (1 - c.m_full) * view[full]
         self.updates += 1

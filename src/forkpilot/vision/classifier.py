@@ -40,6 +40,7 @@ class GaussianBayes:
     def set_stats(self, means: np.ndarray, covs: np.ndarray, priors: np.ndarray) -> None:
         self.means, self.covs, self.priors = means, covs, priors
         self._cache = None
+        self._separation: float | None = None
 
     @staticmethod
     def class_stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,6 +106,11 @@ class GaussianBayes:
 
     def separation(self) -> float:
         """Bhattacharyya distance between the two class Gaussians (0 = indistinguishable)."""
+        if self._separation is None:
+            self._separation = self._bhattacharyya()
+        return self._separation
+
+    def _bhattacharyya(self) -> float:
         d = self.means.shape[1]
         c0 = self.covs[0] + self.reg * np.eye(d)
         c1 = self.covs[1] + self.reg * np.eye(d)

@@ -99,35 +99,24 @@ def preprocess(rgb: np.ndarray) -> np.ndarray:
     return b / 255.0 + b / np.maximum(s, 1.0)
 
 
-def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarray, list[str]]:
-    """The non-linear per-pixel planes (H, W, K) float32 the features need besides R, G, B:
-    B/S, R/S, G/S (S = R+G+B, at least 1) and (S/765)², plus their names."""
+def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The zone as float32 RGB, the non-linear per-pixel planes (H, W, K) float32 the features need
+    besides R, G, B: B/S, R/S, G/S (S = R+G+B; 0 where S = 0) and (S/765)², and their names."""
     import cv2
 
     f = zone.astype(np.float32)
-    names = []
-    if "p" in features:
-        names.append("b/s")
-    if "rn" in features:
-        names.append("r/s")
-    if "gn" in features:
-        names.append("g/s")
-    if "std" in features:
-        names.append("i2")
-    out = np.empty(zone.shape[:2] + (max(len(names), 1),), dtype=np.float32)
-    if names:
-        s = cv2.transform(f, np.ones((1, 3), np.float32))  # R+G+B in one pass
-        inv_s = 1.0 / np.maximum(s, 1.0)
-        for k, name in enumerate(names):
-            if name == "b/s":
-                np.multiply(f[..., 2], inv_s, out=out[..., k])
-            elif name == "r/s":
-                np.multiply(f[..., 0], inv_s, out=out[..., k])
-            elif name == "g/s":
-                np.multiply(f[..., 1], inv_s, out=out[..., k])
-            else:
-                np.multiply(s, 1.0 / 765.0, out=out[..., k])
-                np.multiply(out[..., k], out[..., k], out=out[..., k])
+    names = [n for k, n in (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2")) if k in features]
+    if not names:
+        return f, np.zeros(zone.shape[:2] + (1,), np.float32), names
+    s = cv2.transform(f, np.ones((1, 3), np.float32))  # R+G+B in one SIMD pass
+    planes = []
+    for name in names:
+        if name == "i2":
+            planes.append(cv2.multiply(s, s, scale=1.0 / (765.0 * 765.0)))
+        else:
+            channel = {"r/s": 0, "g/s": 1, "b/s": 2}[name]
+            planes.append(cv2.divide(cv2.extractChannel(f, channel), s))  # x/0 -> 0
+    out = planes[0][..., None] if len(planes) == 1 else cv2.merge(planes)
     return f, out, names
 
 
@@ -169,16 +158,25 @@ class ZoneFeatures:
     def __init__(self, zone: np.ndarray, features: tuple[str, ...]) -> None:
         self.features = features
         self._f, self._ratio, self._names = _ratio_planes(zone, features)
+        self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self.windows = _assemble(_area_mean(self._f, (GRID_COLS, GRID_ROWS)), _area_mean(self._ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
 
+    def _bands(self) -> tuple[np.ndarray, np.ndarray]:
+        """Band means (12, 320, ·) of the RGB and ratio planes, computed once per frame."""
+        if self._band_cache is None:
+            self._band_cache = (_area_mean(self._f, (WIDTH, GRID_ROWS)), _area_mean(self._ratio, (WIDTH, GRID_ROWS)))
+        return self._band_cache
+
+    def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
+        columns ``cols[k, :]``."""
+        return self._bands()[0][rows[:, None], cols]
+
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Features of the 10-row band of window row ``rows[k]`` at pixel columns ``cols[k, :]``:
-        (K, M, D), each the mean over the band's 10 pixel rows of one pixel column."""
-        r = (WIN * rows[:, None, None] + np.arange(WIN)[None, :, None])  # (K, 10, 1)
-        c = cols[:, None, :]  # (K, 1, M)
-        rgb = self._f[r, c].mean(axis=1)
-        ratio = self._ratio[r, c].mean(axis=1)
-        return _assemble(rgb, ratio, self._names, self.features)
+        """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
+        ``cols[k, :]``, each the mean over the band's 10 pixel rows of one pixel column."""
+        rgb, ratio = self._bands()
+        return _assemble(rgb[rows[:, None], cols], ratio[rows[:, None], cols], self._names, self.features)
 
 
 def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
@@ -304,11 +302,12 @@ class VergeTracker:
         m, cov = GaussianBayes.class_stats(x[seed])
         cov = cov + self.config.classifier.regularisation * np.eye(len(m))
         d = x - m
-        maha = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov), d)
+        maha = ((d @ np.linalg.inv(cov)) * d).sum(axis=1)
         others = np.nonzero(~seed)[0]
         k = max(self.config.classifier.min_samples, int(round(self.config.prior.nonroad_fraction * len(others))))
+        k = min(k, len(others) - 1)
         non = np.zeros_like(seed)
-        non[others[np.argsort(-maha[others])[:k]]] = True
+        non[others[np.argpartition(-maha[others], k)[:k]]] = True
         labels = seed.copy()
         train = seed | non
         c.fit(x[train], labels[train], 2)
@@ -540,10 +539,7 @@ class VergeTracker:
         return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
 
     def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        zf = self._zf
-        c = (WIDTH - 1) - cols if self._mirrored else cols
-        r = WIN * rows[:, None, None] + np.arange(WIN)[None, :, None]
-        return zf._f[r, c[:, None, :]].mean(axis=1)
+        return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)
 
     def _band(self, zf: "ZoneFeatures", rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return zf.band(rows, (WIDTH - 1) - cols if self._mirrored else cols)

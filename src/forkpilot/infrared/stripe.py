@@ -284,11 +284,15 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     floor = win.min(axis=1)
     contrast = win[idx, centre] - floor
     above = win > (floor + 0.5 * contrast)[:, None]
-    # run above half height containing the peak
-    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
-    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
-    width = 1 + left + right
-    touches = (centre - left <= 0) | (centre + right >= 2 * w)
+    # run above half height through the window's middle (the ridge peak, next to the intensity
+    # peak): samples up to the first one below half on each side; a run reaching the window's end
+    # is wider than the window
+    fwd = above[:, w:]
+    back = above[:, w::-1]
+    n_fwd = np.argmin(fwd, axis=1)
+    n_back = np.argmin(back, axis=1)
+    touches = fwd.all(axis=1) | back.all(axis=1)
+    width = np.where(above[:, w], n_fwd + n_back - 1, 1)
     ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
     ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
     return ok, win, centre, contrast, floor

@@ -61,6 +61,9 @@ def test_obstacle_ahead_stop_and_avoid(rng):
         assert centre == pytest.approx(dist, abs=0.02)
         refl = out["sonar/reflectors"][0]
         assert refl.valid and any(r.sensor == 2 for r in refl.reflectors)
+        # every echo names its emitter: R1 or R4 of the receiving channel's sensor
+        echoes = out["sonar/echoes"][0].echoes
+        assert echoes and all(e.emitter in (4 * (e.channel // 4), 4 * (e.channel // 4) + 3) for e in echoes)
 
 
 def test_clear_road_gives_an_invalid_proposal(rng):

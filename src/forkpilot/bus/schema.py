@@ -184,6 +184,7 @@ class Echo(msgspec.Struct, frozen=True):
     tof_s: float
     range_m: float
     amplitude: float
+    emitter: int = -1  # emitting channel whose code this echo carries (-1: not known)
 
 
 class Echoes(Message, frozen=True, kw_only=True):

@@ -59,6 +59,8 @@ class SonarPipeline:
         self.grid = HamGrid(self.cfg.ham, self.templates)
         self.ends = point_poses(self.spec)  # (sensors, 2, 3) truck frame
         sig = self.cfg.signal
+        #: (sensor, code) -> the emitting channel of that sensor sending the code
+        self.emitter_of_code = {(e // TRANSDUCERS_PER_SENSOR, code_index(e, sig)): e for e in range(self.n_channels) if e % TRANSDUCERS_PER_SENSOR in sig.emitter_slots}
         self.codes_per_channel = []
         for ch in range(self.n_channels):
             base = (ch // TRANSDUCERS_PER_SENSOR) * TRANSDUCERS_PER_SENSOR
@@ -172,9 +174,10 @@ class SonarNode(NodeCore):
             reason = why or res.reason
             det = res.echoes
             c = res.speed_of_sound_mps
+            emitter_of_code = self.pipeline.emitter_of_code
             echoes = tuple(
-                s.Echo(channel=int(ch), tof_s=float(t), range_m=float(0.5 * c * t), amplitude=float(a))
-                for ch, t, a in zip(det.channel, det.tof_s, det.amplitude)
+                s.Echo(channel=int(ch), tof_s=float(t), range_m=float(0.5 * c * t), amplitude=float(a), emitter=emitter_of_code.get((int(ch) // TRANSDUCERS_PER_SENSOR, int(k)), -1))
+                for ch, k, t, a in zip(det.channel, det.code, det.tof_s, det.amplitude)
             )
             out["sonar/echoes"].append(s.Echoes(t_ns=sw.t_ns, valid=not det.reasons, echoes=echoes, pose=pose, seq=self.seq))
             refl = tuple(

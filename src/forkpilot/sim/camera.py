@@ -270,7 +270,7 @@ class ColourCamera:
             noise = self._bank[oy : oy + h, ox : ox + w]
             sigma = np.sqrt(np.float32(cfg.noise_std**2) + np.float32(cfg.shot_noise**2) * np.maximum(dn, 0.0))
             dn = dn + sigma * noise
-        img = np.clip(dn, 0.0, 255.0).astype(np.uint8)
+        img = np.clip(dn + 0.5, 0.0, 255.0).astype(np.uint8)  # nearest code, then saturation
         if cfg.exposure == "auto":
             lower = radiance[h // 2 :]
             m = float(lower.mean()) * self.gain

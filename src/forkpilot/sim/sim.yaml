@@ -47,8 +47,8 @@ camera:
   k2: 0.0
 ir:
   laser_peak: 12000.0        # stripe peak [DN] on albedo 1 at 1 m, before speckle and saturation
-  sheet_sigma_m: 0.003       # Gaussian half-thickness of the laser sheet
-  divergence_rad: 0.001      # growth of the sheet thickness with distance
+  sheet_sigma_m: 0.002       # Gaussian half-thickness of the laser sheet
+  divergence_rad: 0.0005     # growth of the sheet thickness with distance
   min_sigma_px: 0.7          # optics blur: the stripe is never thinner than this in the image
   speckle_looks: 6.0         # gamma-distributed speckle: contrast 1 / sqrt(looks)
   sun_gain: 60.0             # background [DN] of albedo 1 in full sun through the band-pass filter

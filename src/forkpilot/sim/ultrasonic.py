@@ -214,7 +214,8 @@ def sonar_arrivals(world: World, pose: Pose2D | tuple, t_s: float = 0.0, spec: V
     # occlusion: both legs clear of every face (but the reflecting one) and every cylinder
     if len(ie) and len(faces):
         # pull the reflection point back a hair towards each transducer so its own face/vertex is not hit
-        for leg in (E[ie], R[ir]):
+        for side in ("emitter", "receiver"):
+            leg = E[ie] if side == "emitter" else R[ir]
             qq = q + 1e-4 * (leg - q) / np.maximum(np.linalg.norm(leg - q, axis=1, keepdims=True), 1e-12)
             blocked = _segments_cross(leg, qq, faces[:, 0], faces[:, 1])
             if np.any(own >= 0):
@@ -225,7 +226,8 @@ def sonar_arrivals(world: World, pose: Pose2D | tuple, t_s: float = 0.0, spec: V
             if not len(ie):
                 break
     if len(ie) and len(circ):
-        for leg in (E[ie], R[ir]):
+        for side in ("emitter", "receiver"):
+            leg = E[ie] if side == "emitter" else R[ir]
             clear = ~_seg_hits_circle(leg, q, circ).any(axis=1)
             ie, ir, L, amp, q, own = ie[clear], ir[clear], L[clear], amp[clear], q[clear], own[clear]
     # strongest max_paths per pair

@@ -251,9 +251,19 @@ class World:
         x0, y0, x1, y1 = bounds or self.road.bounds(self.config.world.margin_m)
         w, h = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
         grid = np.zeros((h, w), np.uint8)
+        from matplotlib.path import Path as _Path
+
         for poly in self.obstacle_polygons(t_s):
-            pts = np.round((poly - (x0, y0)) / res * 16 - 8).astype(np.int32)  # cell centres, 4 fractional bits
-            cv2.fillConvexPoly(grid, pts, 1, lineType=cv2.LINE_8, shift=4)
+            # cells whose centre lies inside the outline
+            c0 = max(0, int(math.floor((poly[:, 0].min() - x0) / res)))
+            c1 = min(w, int(math.ceil((poly[:, 0].max() - x0) / res)) + 1)
+            r0 = max(0, int(math.floor((poly[:, 1].min() - y0) / res)))
+            r1 = min(h, int(math.ceil((poly[:, 1].max() - y0) / res)) + 1)
+            if c0 >= c1 or r0 >= r1:
+                continue
+            cx, cy = np.meshgrid(x0 + (np.arange(c0, c1) + 0.5) * res, y0 + (np.arange(r0, r1) + 0.5) * res)
+            inside = _Path(poly).contains_points(np.stack([cx.ravel(), cy.ravel()], axis=1)).reshape(cx.shape)
+            grid[r0:r1, c0:c1] |= inside.astype(np.uint8)
         return grid, x0, y0, res
 
     # ------------------------------------------------------------------ ground rasters

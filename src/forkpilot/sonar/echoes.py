@@ -116,6 +116,10 @@ class EchoProcessor:
         self.drive_len = int(math.ceil((len(signal.codes[0]) * signal.cycles_per_bit / fc + float(self.delay_s.max())) / self.dt_s))
         self.margin = int(math.ceil(processing.blind_margin_s / self.dt_s))
         self.n_out = int(math.ceil(self.n_samples / (self.dt_s * fs)))
+        # spectrum of the all-ones record of n samples on the band bins (the DC offset's footprint)
+        kb = np.arange(k_lo, k_lo + self.n_bins)
+        w = np.exp(-2j * np.pi * kb / self.nfft)
+        self.rect_band = (1 - w**self.n_samples) / (1 - w)
         self.last_lag = int((self.n_samples - self.template_len) / (self.dt_s * fs))
         # pulse compression: envelope of each code's autocorrelation at ±side lags (2 chips) relative
         # to its peak; a coded echo shows that narrow peak, an uncoded burst of another carrier not
@@ -132,17 +136,22 @@ class EchoProcessor:
     # ------------------------------------------------------------ filter bank
 
     def spectra(self, x: np.ndarray) -> np.ndarray:
-        """Band of the real FFT of every channel: complex64 (channels, n_bins)."""
-        return sfft.rfft(np.asarray(x, dtype=np.float32), self.nfft, axis=-1)[:, self.k0 : self.k0 + self.n_bins]
+        """Band of the real FFT of every channel with its mean removed: complex64 (channels,
+        n_bins). A DC offset (ADC counts) would otherwise leave, through the record's edges, the
+        spectrum of a rectangle in the band; it is subtracted there (mean = DC bin / n), which
+        costs no pass over the samples. A channel with NaN or inf samples is non-finite in every bin."""
+        X = sfft.rfft(np.asarray(x, dtype=np.float32), self.nfft, axis=-1)
+        mean = X[:, 0].real / self.n_samples
+        return X[:, self.k0 : self.k0 + self.n_bins] - (mean[:, None] * self.rect_band[None, :]).astype(np.complex64)
 
     def filter_bank(self, band: np.ndarray) -> np.ndarray:
         """Decimated complex baseband matched-filter outputs: complex64 (channels, codes, n_out)."""
         z = band[:, None, :] * self.conj_spec[None, :, :]
-        return sfft.ifft(z, self.m, axis=-1)[..., : self.n_out]
+        return sfft.ifft(z, None if self.n_bins == self.m else self.m, axis=-1, overwrite_x=True)[..., : self.n_out]
 
     def raw_envelope(self, band: np.ndarray) -> np.ndarray:
         """Decimated envelope of the band-limited received signal (input units): (channels, n_out)."""
-        return np.abs(sfft.ifft(band, self.m, axis=-1)[:, : self.n_out]) * self.scale
+        return np.abs(sfft.ifft(band, self.m, axis=-1)[:, : self.n_out]) * np.float32(self.scale)
 
     # ------------------------------------------------------------ blind zone
 
@@ -169,15 +178,12 @@ class EchoProcessor:
         if x.shape[1] != self.n_samples:
             raise ValueError(f"sweep of {x.shape[1]} samples, processor built for {self.n_samples}")
         reasons: list[str] = []
-        finite = np.isfinite(x).all(axis=1)
+        band = self.spectra(x)
+        finite = np.isfinite(band[:, 0])
         if not finite.all():
             bad = np.nonzero(~finite)[0]
             reasons.append(f"channels {bad.tolist()} hold NaN or infinite samples and were dropped")
-            x = np.where(finite[:, None], x, 0.0)
-        # the mean goes before the FFT: a DC offset (ADC counts) would otherwise end in a step at
-        # the record's end, whose broadband energy reaches the carrier band
-        x = x - x.mean(axis=1, keepdims=True)
-        band = self.spectra(x)
+            band = self.spectra(np.where(finite[:, None], x, 0.0))
         y = self.filter_bank(band)
         power = y.real**2 + y.imag**2
         env = self.raw_envelope(band)

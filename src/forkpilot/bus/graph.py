@@ -298,12 +298,14 @@ def check_graph(graph: Graph, instantiate: bool = True) -> CheckReport:
             if i.min_rate_hz is not None and i.min_rate_hz > supply * (1 + 1e-9):
                 src = f"node {producers[t][0]!r}" if t in producers else "its external source"
                 rep.add("error", "rate", f"node {name!r} needs {t!r} at {i.min_rate_hz:g} Hz; {src} delivers {supply:g} Hz")
-            if i.mode == "latest" and name in rates and rates[name] > supply * 4 and TOPICS[t].type.__name__ not in ("OccupancyGrid",):
+            # an arbiter stepping a few times faster than its proposals is normal; 10x is a smell
+            if i.mode == "latest" and name in rates and rates[name] > supply * 10:
                 rep.add("warning", "rate", f"node {name!r} steps at {rates[name]:g} Hz on {t!r} delivered at {supply:g} Hz (it reuses stale values)")
     for t, who in producers.items():
         if t in TOPICS and who[0] in rates and rates[who[0]] * (1 + 1e-9) < TOPICS[t].rate_hz:
             rep.add("error", "rate", f"node {who[0]!r} steps at {rates[who[0]]:g} Hz, below the registry rate {TOPICS[t].rate_hz:g} Hz of {t!r}")
-        if t in TOPICS and t not in consumed and not TOPICS[t].logged:
+        # sim/clock is read by every clock-paced node shell without being declared as an input
+        if t in TOPICS and t not in consumed and not TOPICS[t].logged and t != "sim/clock":
             rep.add("warning", "unused", f"topic {t!r} is produced by {who[0]!r} but neither consumed nor logged")
     for t in consumed:
         if t in TOPICS and not TOPICS[t].logged:

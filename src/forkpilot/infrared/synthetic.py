@@ -152,3 +152,37 @@ def render_scene_truck(mount, plane_truck: tuple[np.ndarray, float], boxes: list
     if rng is not None:
         img = img + rng.normal(0.0, noise, img.shape)
     return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def render_circles(
+    camera: CameraModel,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    cols: int,
+    rows: int,
+    spacing_m: float,
+    radius_m: float,
+    noise: float = 1.0,
+    rng: np.random.Generator | None = None,
+    ss: int = 2,
+) -> np.ndarray:
+    """uint8 grey image of a symmetric grid of dark circles (centres at OpenCV's object points,
+    ``spacing_m`` apart) on a white board with a margin of one spacing, on a mid-grey background."""
+    w, h = camera.image_size
+    r = rodrigues(rvec)
+    t = np.asarray(tvec, dtype=np.float64).reshape(3)
+    n = r[:, 2]
+    rays = pixel_rays(camera, w, h, ss)
+    s = (n @ t) / (rays @ n)
+    local = (rays * s[..., None] - t) @ r
+    bx, by = local[..., 0] / spacing_m, local[..., 1] / spacing_m
+    on_board = (bx > -1) & (bx < cols) & (by > -1) & (by < rows) & (s > 0)
+    gx = np.clip(np.round(bx), 0, cols - 1)
+    gy = np.clip(np.round(by), 0, rows - 1)
+    in_circle = np.hypot(bx - gx, by - gy) * spacing_m < radius_m
+    val = np.where(on_board, 230.0, 110.0)
+    val = np.where(on_board & in_circle, 25.0, val)
+    img = val.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    if rng is not None and noise > 0:
+        img = img + rng.normal(0.0, noise, img.shape)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)

@@ -98,6 +98,8 @@ def test_no_stripe_is_invalid_not_a_crash():
     assert not out["ir/proposal"].valid
     out = _run(node, np.zeros((0, 640), np.uint8))
     assert not out["ir/proposal"].valid
+    out = _run(node, np.zeros((240, 320), np.uint8))  # not the size of the camera model
+    assert not out["ir/proposal"].valid and "320x240" in out["ir/proposal"].reason
     assert node.update(6, {"sensors/laser": [], "vehicle/odometry": None}) == {}
 
 

@@ -131,6 +131,9 @@ class InfraredNode(NodeCore):
         img = self._image(msg)
         if img is None:
             return self._invalid(t_ns, "laser image is not a single-channel numeric array")
+        w, h = self.camera.image_size
+        if w and h and img.shape != (h, w):
+            return self._invalid(t_ns, f"laser image is {img.shape[1]}x{img.shape[0]}, the IR camera model is {w}x{h}")
         off = self._laser_off if self._laser_off is not None and self._laser_off.shape == img.shape else None
         stripe = extract_stripe(img, self.config.stripe, laser_off=off)
         if len(stripe) < self.config.stripe.min_segment_px:

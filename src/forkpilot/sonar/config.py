@@ -85,7 +85,6 @@ class ProcessingConfig(BaseModel):
     blind_margin_s: float = Field(ge=0.0, le=0.05)
     leakage_margin: float = Field(ge=1.0, le=3.0)
     leakage_noise_sigmas: float = Field(ge=0.0, le=10.0)
-    sidelobe_ratio: float = Field(ge=0.0, lt=1.0)
     compression_margin: float = Field(ge=0.0, le=2.0)
 
 

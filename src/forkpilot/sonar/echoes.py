@@ -3,16 +3,20 @@
 One real FFT per channel gives everything: the band around the carrier is cut out of the spectrum,
 multiplied by the conjugate spectrum of each code's echo template and inverse-transformed at a
 reduced length, which yields the *complex baseband* output of every matched filter (envelope and
-carrier phase) already decimated, in one pass. DC offsets and out-of-band interference never enter
-(the band excludes DC). A filter bank of all the codes of the sweep separates the emitters: a peak
-belongs to the code whose filter answers strongest there, so echoes of other emitters' codes are
-rejected.
+carrier phase) already decimated, in one pass. Out-of-band interference never enters and a DC
+offset is removed in the spectrum. All the codes of the sweep form a filter bank, so that the
+echoes of other emitters can be told from ours.
 
-Detection: smallest-of cell-averaging CFAR on the filter output power (leading and lagging
-reference windows beyond guard cells), an absolute SNR floor from a robust (median) noise estimate, local maxima,
-range-sidelobe suppression around strong echoes, the blind zone (ringing / saturation after the
-emission, measured on the raw signal's envelope, and a minimum time of flight), the first
-``max_echoes`` per transducer and code.
+Detection, per transducer and code: local maxima above an absolute SNR floor (robust median noise
+estimate) and a smallest-of cell-averaging CFAR (leading and lagging reference windows beyond
+guard cells); after the blind zone (ringing / saturation after the emissions, measured on the raw
+signal's envelope) and a minimum time of flight; the strongest within ``min_separation_s``; not
+*explained* by a stronger echo nearby — an echo of code j answers in filter i, δ lags away, with a
+known fraction profile[j, i, δ] of its amplitude (range sidelobes for i = j, cross-code leakage
+otherwise, precomputed from the templates), so a peak within ``leakage_margin`` × that plus
+``leakage_noise_sigmas`` noise sigmas is that echo's, not a new one; and pulse-compressed (the
+envelope two chips away at most the code's own autocorrelation there plus ``compression_margin``:
+an uncoded burst at another carrier fails this). The first ``max_echoes`` are kept.
 
 Sub-sample time of flight: the envelope peak (parabolic fit) places the echo within a fraction of a
 carrier cycle; the carrier phase of the matched filter output then refines it. For a known echo
@@ -89,14 +93,6 @@ class EchoProcessor:
         energy = np.array([float(t @ t) for t in templates])
         self.conj_spec = np.conj(spectra).astype(np.complex64)
         self.energy = energy
-        # leak[j, i]: peak envelope of filter i on a unit echo of code j, relative to filter j's peak
-        leak = np.zeros((len(templates), len(templates)))
-        for j, tj in enumerate(templates):
-            for i, ti in enumerate(templates):
-                if i != j:
-                    cc = np.correlate(np.concatenate([tj, np.zeros(len(ti))]), ti, "full")
-                    leak[j, i] = _envelope(cc).max() / energy[j]
-        self.leak = leak
         freqs = (k_lo + np.arange(self.n_bins)) * fs / self.nfft
         w = np.abs(spectra) ** 2
         self.f_centroid = (w @ freqs) / w.sum(axis=1)  # per code
@@ -120,6 +116,7 @@ class EchoProcessor:
         kb = np.arange(k_lo, k_lo + self.n_bins)
         w = np.exp(-2j * np.pi * kb / self.nfft)
         self.rect_band = (1 - w**self.n_samples) / (1 - w)
+        self.profile = self._explain_profile(spectra)
         self.last_lag = int((self.n_samples - self.template_len) / (self.dt_s * fs))
         # pulse compression: envelope of each code's autocorrelation at ±side lags (2 chips) relative
         # to its peak; a coded echo shows that narrow peak, an uncoded burst of another carrier not
@@ -132,6 +129,27 @@ class EchoProcessor:
             lag = int(round(self.side * self.dt_s * fs))
             auto.append(0.5 * (env[k0 - lag] + env[k0 + lag]) / env[k0])
         self.side_ratio = np.array(auto)
+
+    def _explain_profile(self, spectra: np.ndarray) -> np.ndarray:
+        """profile[j, i, span + δ]: envelope of filter i at δ decimated lags from the peak of a unit
+        echo of code j, relative to filter j's peak (the worst of four sub-sample positions). For
+        i = j it is the code's range sidelobes (the main lobe, |δ| < min_separation, left out)."""
+        span, n_c = self.sidelobe_span, len(self.codes)
+        out = np.zeros((n_c, n_c, 2 * span + 1))
+        fs = self.signal.fs_hz
+        freqs = (self.k0 + np.arange(self.n_bins)) * fs / self.nfft
+        mid = self.m // 2  # the transforms are circular over m lags
+        for frac in (0.0, 0.25, 0.5, 0.75):
+            t0 = (mid + frac) * self.dt_s
+            for j in range(n_c):
+                x = spectra[j] * np.exp(-2j * np.pi * freqs * t0)
+                y = np.abs(sfft.ifft(x[None, :] * np.conj(spectra), self.m, axis=-1))
+                mj = int(np.argmax(y[j]))
+                seg = y[:, mj - span : mj + span + 1] / y[j, mj]
+                out[j] = np.maximum(out[j], seg)
+        for i in range(n_c):
+            out[i, i, span - self.sep + 1 : span + self.sep] = 0.0
+        return out
 
     # ------------------------------------------------------------ filter bank
 
@@ -242,20 +260,19 @@ class EchoProcessor:
             keep = p >= pw[r_idx[:, None], win].max(axis=1)
             r_idx, m_idx, p = r_idx[keep], m_idx[keep], p[keep]
         if r_idx.size:
-            # strongest power of every filter within ±span (a template length) of each candidate
+            # every filter's output within ±span (a template length) of each candidate
             ch_c, ci_c = np.divmod(rows[r_idx], n_codes)
             span_off = np.arange(-span, span + 1)
             win = np.clip(m_idx[:, None] + span_off[None, :], 0, n - 1)
-            near_all = power[ch_c[:, None, None], np.arange(n_codes)[None, :, None], win[:, None, :]].max(axis=-1)
-            # range sidelobes: weaker than sidelobe_ratio of the strongest echo of our code nearby
-            keep = p >= self.processing.sidelobe_ratio**2 * near_all[np.arange(p.size), ci_c]
-            # another emitter's echo leaks into our filter at most leak[j, ci] of its amplitude: a
-            # peak whose amplitude that leakage (with margin) plus a few noise sigmas explains is
-            # that echo's leakage, not an echo of ours
-            if n_codes > 1:
-                sigma = np.sqrt(0.5 * noise[r_idx])
-                explained = np.sqrt(near_all) * (self.processing.leakage_margin * self.leak[:, ci_c].T)
-                keep &= np.sqrt(p) > explained.max(axis=1) + self.processing.leakage_noise_sigmas * sigma
+            # explained by a stronger echo nearby: an echo of code j δ lags away answers in our
+            # filter with profile[j, ci, δ] of its amplitude (range sidelobes for j = ci, the other
+            # emitters' leakage otherwise); a peak that this (× leakage_margin) plus a few noise
+            # sigmas explains is not an echo of ours
+            amp_near = np.sqrt(power[ch_c[:, None, None], np.arange(n_codes)[None, :, None], win[:, None, :]])  # (K, codes, 2span+1)
+            prof = self.profile[:, ci_c, ::-1].transpose(1, 0, 2)  # (K, codes, 2span+1): index by m' - m = -δ
+            explained = (amp_near * prof).reshape(p.size, -1).max(axis=1) * self.processing.leakage_margin
+            sigma = np.sqrt(0.5 * noise[r_idx])
+            keep = np.sqrt(p) > explained + self.processing.leakage_noise_sigmas * sigma
             # pulse compression test: the mean envelope at ±2 chips may exceed the code's own
             # autocorrelation there by at most compression_margin (noise, model mismatch)
             sides = 0.5 * (np.sqrt(pw[r_idx, np.clip(m_idx - self.side, 0, n - 1)]) + np.sqrt(pw[r_idx, np.clip(m_idx + self.side, 0, n - 1)]))

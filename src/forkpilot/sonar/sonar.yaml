@@ -25,10 +25,9 @@ processing:
   min_snr_db: 16.0            # absolute floor on the post-filter SNR (~1e-9 false alarms per cell)
   min_separation_s: 0.0003    # two echoes closer than this are one echo (code main lobe ~ 2 chips)
   blind_margin_s: 0.0002      # extra dead time after the ringing has decayed below the threshold
-  leakage_margin: 1.1         # a peak within margin × the cross-correlation leakage of another code's echo
-  leakage_noise_sigmas: 3.0   # ... plus this many noise sigmas is that echo's leakage
+  leakage_margin: 1.1         # a peak within margin × the sidelobe / cross-code leakage of a nearby echo
+  leakage_noise_sigmas: 3.0   # ... plus this many noise sigmas is that echo's, not a new one
   compression_margin: 0.35    # envelope ±2 chips off the peak may exceed the code's autocorrelation by this (of the peak)
-  sidelobe_ratio: 0.3         # peaks weaker than this (amplitude) within a template length of a stronger one are its sidelobes
 sensor:
   grouping_margin: 1.5        # echoes grouped when |Δtof| <= margin × d / c · sin α (+ 2 samples)
   max_angle_rad: 0.2618       # listening angles beyond ±α are discarded as mis-paired

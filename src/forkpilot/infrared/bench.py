@@ -5,7 +5,8 @@
 - the virtual-space update for 640 stripe points (goal <= 2 ms), against the same arc decisions
   made the direct way (shapely footprint polygons placed along every arc, intersected with every
   obstacle outline);
-- one node update (image in, points + obstacles + proposal out), for information.
+- one node update (image in, points + obstacles + proposal out) on the spec camera's view of flat
+  ground and a box, for information.
 """
 
 from __future__ import annotations
@@ -58,6 +59,21 @@ def _shapely_arcs(hulls: list[np.ndarray], footprint: np.ndarray, cfg, safety_m:
     return free
 
 
+def _cpu_ms(fn, calls: int) -> float:
+    """Median process CPU time per call [ms] over 5 batches: on a shared machine the wall clock
+    also counts the time other processes hold the cores, the CPU time does not."""
+    import time
+
+    fn()
+    out = []
+    for _ in range(5):
+        t0 = time.process_time()
+        for _ in range(calls):
+            fn()
+        out.append((time.process_time() - t0) / calls * 1e3)
+    return float(np.median(out))
+
+
 def run(quick: bool = False) -> list[BenchRow]:
     from forkpilot.bus.schema import Array, LaserImage
     from forkpilot.infrared.config import default_config
@@ -100,7 +116,7 @@ def run(quick: bool = False) -> list[BenchRow]:
             p99_s=percentile(t_ours, 99),
             goal="<= 2 ms median",
             goal_met=median(t_ours) <= 2e-3,
-            extra={"points": len(s), "centre_error_std_px": err, "baseline_centre_error_std_px": berr},
+            extra={"points": len(s), "centre_error_std_px": err, "baseline_centre_error_std_px": berr, "cpu_ms": _cpu_ms(ours, 20 if quick else 100)},
         )
     ]
 
@@ -121,12 +137,23 @@ def run(quick: bool = False) -> list[BenchRow]:
             p99_s=percentile(t_vs, 99),
             goal="<= 2 ms median",
             goal_met=median(t_vs) <= 2e-3,
-            extra={"obstacles": len(vs.obstacles), "arcs": len(vs.arcs), "arc_decisions_agreeing_with_baseline": agree},
+            extra={
+                "obstacles": len(vs.obstacles),
+                "arcs": len(vs.arcs),
+                "arc_decisions_agreeing_with_baseline": agree,
+                "cpu_ms": _cpu_ms(lambda: build_virtual_space(pts, footprint, cfg.virtual_space), 20 if quick else 100),
+            },
         )
     )
 
+    from forkpilot.infrared.synthetic import render_scene_truck
+    from forkpilot.vehicle.mounts import laser_plane_truck
+
+    # the spec's IR camera over flat ground and a 0.6 m box 1.5 m ahead of the truck's front
+    front = float(footprint[:, 0].max())
+    scene = render_scene_truck(mount, laser_plane_truck(spec.sensors.laser), [(front + 1.5, -0.3, front + 2.0, 0.3, 0.5)], rng=rng)
     node = InfraredNode(spec, cfg)
-    msg = LaserImage(t_ns=0, image=Array.from_numpy(img))
+    msg = LaserImage(t_ns=0, image=Array.from_numpy(scene))
     t_node = time_call(lambda: node.update(0, {"sensors/laser": [msg], "vehicle/odometry": None}), repeat=repeat)
     rows.append(BenchRow(stage="ir", case="node update (frame -> points, obstacles, proposal)", median_s=median(t_node), p99_s=percentile(t_node, 99)))
     return rows

@@ -354,13 +354,16 @@ def build_virtual_space(
         gap = np.min(np.stack([separation(poses, rect, h) for h in hulls]), axis=0).reshape(len(ks), -1)
     else:
         gap = np.full((len(ks), len(s)), np.inf)
-    for i, k in enumerate(ks):
-        bad = np.flatnonzero(gap[i] < cfg.min_clearance_m)
-        free = len(bad) == 0
-        free_len = safety if free else float(s[bad[0]])
-        clear = float(gap[i].min())
-        score = min(clear, cfg.clearance_cap_m) - cfg.curvature_weight_m2 * abs(float(k) - preferred_curvature_1pm)
-        arcs.append(ArcCheck(float(k), free_len, clear, free, float(score) if free else float("-inf")))
+    bad = gap < cfg.min_clearance_m
+    free = ~bad.any(axis=1)
+    free_len = np.where(free, safety, s[np.argmax(bad, axis=1)])
+    clear = gap.min(axis=1)
+    score = np.minimum(clear, cfg.clearance_cap_m) - cfg.curvature_weight_m2 * np.abs(ks - preferred_curvature_1pm)
+    score = np.where(free, score, -np.inf)
+    arcs = [
+        ArcCheck(k, fl, c, f, sc)
+        for k, fl, c, f, sc in zip(ks.tolist(), free_len.tolist(), clear.tolist(), free.tolist(), score.tolist())
+    ]
     free_arcs = [a for a in arcs if a.free]
     chosen = max(free_arcs, key=lambda a: (a.score, -abs(a.curvature_1pm))) if free_arcs else None
     return VirtualSpace(hulls, grown, sectors, nearest, arcs, chosen, int((~obst).sum()), int(len(oxy)), oxy)

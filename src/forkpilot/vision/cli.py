@@ -255,8 +255,9 @@ def overlay_demo(
     out: Path = typer.Option(Path("docs/img/vision_overlay.png"), "--out", help="PNG to write."),
     seed: int = typer.Option(3, "--seed", help="Seed of the synthetic frames."),
 ) -> None:
-    """The README figure: overlays of the tracker (right verge) on synthetic frames rendered through
-    the vehicle's camera mount, with a shadow band, next to the P image."""
+    """The README figure: the last of six synthetic frames (rendered through the vehicle's camera
+    mount, with a shadow band), its P image, and the overlays of both methods tracking the right verge:
+    road windows green, non-road red, verge points white, fitted curve cyan, ground truth magenta."""
     import cv2
     import numpy as np
 
@@ -266,20 +267,24 @@ def overlay_demo(
     from forkpilot.vision.truth import verge_truth
 
     rng = np.random.default_rng(seed)
-    tracker = VergeTracker("right", "enhanced")
-    tiles = []
+    trackers = {m: VergeTracker("right", m) for m in ("paper", "enhanced")}
+    results = {}
     for k in range(6):
         scene = RoadScene(offset_m=0.3, curvature_1pm=-0.02 + 0.008 * k, shadow=(5.0 + 0.3 * k, 6.2 + 0.3 * k))
         rgb, mask = render(scene, rng)
-        res = tracker.process(rgb)
+        results = {m: t.process(rgb) for m, t in trackers.items()}
     p = preprocess(rgb)
     lo, hi = np.percentile(p, [1, 99])
     p8 = np.clip((p - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
-    tiles = [rgb, draw_overlay(rgb, res, verge_truth(mask, "right")), np.repeat(p8[..., None], 3, axis=2)]
+    truth = verge_truth(mask, "right")
+    tiles = [rgb, np.repeat(p8[..., None], 3, axis=2)] + [draw_overlay(rgb, results[m], truth) for m in ("paper", "enhanced")]
+    for tile, label in zip(tiles, ("frame", "P = B/255 + B/(R+G+B)", "--method paper", "--method enhanced")):
+        cv2.putText(tile, label, (4, 232), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    grid = np.vstack([np.hstack(tiles[:2]), np.hstack(tiles[2:])])
     out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), cv2.cvtColor(np.hstack(tiles), cv2.COLOR_RGB2BGR)):
+    if not cv2.imwrite(str(out), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR)):
         raise InputError(f"cannot write {out}")
-    typer.echo(f"wrote {out} (frame | overlay: windows, points, curve; truth in magenta | P)")
+    typer.echo(f"wrote {out} (frame | P / paper overlay | enhanced overlay; truth in magenta)")
 
 
 def register(root: typer.Typer) -> None:

@@ -29,11 +29,10 @@ class MethodConfig(BaseModel):
     self_train_iters: int = Field(ge=0, le=10)
     refine_subwindow: bool
     fill_holes: bool
-    seed_gate: float = Field(ge=0.0, le=1e6)
-    road_bias: float = Field(ge=-50.0, le=50.0)
     edge_snap_px: int = Field(ge=0, le=100)
     edge_snap_rel: float = Field(gt=0.0, le=1.0)
     prior_weight: float = Field(ge=0.0, le=1.0)
+    adapt_gate: float = Field(ge=0.0, le=1e6)
 
     @field_validator("features")
     @classmethod
@@ -58,6 +57,7 @@ class PriorConfig(BaseModel):
     rows: int = Field(ge=1, le=12)
     centre_fraction: float = Field(gt=0.0, le=1.0)
     nonroad_fraction: float = Field(gt=0.0, lt=1.0)
+    agree_chi2: float = Field(gt=0.0, le=1e6)
 
 
 class TrackerConfig(BaseModel):

@@ -313,21 +313,9 @@ class VergeTracker:
         c.fit(x[train], labels[train], 2)
         return c
 
-    def _seed_distance(self, feats: np.ndarray) -> np.ndarray | None:
-        """Squared Mahalanobis distance (12, 32) of every window to this frame's road seed."""
-        if self.method.seed_gate <= 0:
-            return None
-        x = feats.reshape(-1, feats.shape[-1])
-        m, cov = GaussianBayes.class_stats(x[self.prior.ravel()])
-        cov = cov + self.config.classifier.regularisation * np.eye(len(m))
-        d = feats - m
-        return np.einsum("...i,ij,...j->...", d, np.linalg.inv(cov), d)
-
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
-        score = classifier.score(feats) + self.method.road_bias
+        score = classifier.score(feats)
         road = score > 0
-        if self._seed_d2 is not None:
-            road &= self._seed_d2 <= self.method.seed_gate * feats.shape[-1]
         comp = _ego_component(road, self.prior, self.method.fill_holes)
         return comp, score
 
@@ -413,7 +401,7 @@ class VergeTracker:
             comp, score = self._segment(feats, classifier)
         if not comp.any():
             return comp, score, None, "no road region found", float("nan"), classifier
-        band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols)) + self.method.road_bias) if band is not None else None
+        band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols))) if band is not None else None
         t = self.config.tracker
         if tracking:
             predicted = self.rls.predict(ROW_CENTRES)
@@ -454,7 +442,6 @@ class VergeTracker:
         self._zf = zf
         self._mirrored = mirrored
 
-        self._seed_d2 = self._seed_distance(feats)
         reinit = False
         result = None
         was_tracking = self.tracking and self.classifier.fitted
@@ -462,7 +449,13 @@ class VergeTracker:
         if was_tracking:
             clf = self.classifier
             if self.method.prior_weight > 0:
-                clf = clf.blended(self._prior_classifier(feats), self.method.prior_weight)
+                prior = self._prior_classifier(feats)
+                # trust this frame's bottom-centre prior only when it looks like the tracked road
+                # (a shadow or a vehicle over the seed would otherwise flip the classes)
+                d = prior.means[1] - clf.means[1]
+                cov = clf.covs[1] + self.config.classifier.regularisation * np.eye(len(d))
+                if float(d @ np.linalg.solve(cov, d)) <= self.config.prior.agree_chi2:
+                    clf = clf.blended(prior, self.method.prior_weight)
             result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved
@@ -550,7 +543,15 @@ class VergeTracker:
         x_verge = self.rls.predict(ROW_CENTRES)
         road_side = COL_CENTRES[None, :] > x_verge[:, None]
         road = (comp & road_side).ravel()
+        x = feats.reshape(-1, feats.shape[-1])
+        gate = self.method.adapt_gate
+        if gate > 0 and classifier.fitted and road.any():
+            # only windows that the current road model explains: a shadow band or a vehicle inside
+            # the road component must not drag the road statistics towards it
+            m, cov = classifier.means[1], classifier.covs[1] + self.config.classifier.regularisation * np.eye(x.shape[1])
+            d = x - m
+            road &= ((d @ np.linalg.inv(cov)) * d).sum(axis=1) <= gate * x.shape[1]
         c = classifier.copy()
         cc = self.config.classifier
-        c.fit(feats.reshape(-1, feats.shape[-1]), road, cc.min_samples, cc.adapt_rate)
+        c.fit(x, road, cc.min_samples, cc.adapt_rate)
         return c

@@ -8,22 +8,20 @@ methods:
     self_train_iters: 0       # no within-frame re-estimation beyond the per-frame adaptation
     refine_subwindow: false   # verge points at window boundaries (10 px grid)
     fill_holes: false
-    seed_gate: 0.0            # off
-    road_bias: 0.0            # log-odds added to the road discriminant
     edge_snap_px: 0           # off
     edge_snap_rel: 1.0
     prior_weight: 0.0         # the classifier is only the one adapted from the previous verge (paper)
+    adapt_gate: 0.0           # every road window of the estimate adapts the classifier (paper)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, g, b, p, std]
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
     self_train_iters: 0       # classify -> re-estimate -> classify again, inside the frame
     refine_subwindow: true    # place each verge point inside its window from a 10-row band profile
     fill_holes: true          # lane paint and small blobs enclosed by road are road
-    road_bias: 0.0            # log-odds added to the road discriminant before the decision
     edge_snap_px: 30          # snap each point to a colour step up to this far on the non-road side (bottom row; 0 = off)
     edge_snap_rel: 0.5        # the outermost step at least this fraction of the strongest in the span
-    prior_weight: 1.0         # blend of this frame's road-prior statistics into the adapted classifier
-    seed_gate: 0.0            # road also needs squared Mahalanobis to the frame's road seed <= gate x D (0 = off)
+    prior_weight: 0.25        # blend of this frame's road-prior statistics into the adapted classifier
+    adapt_gate: 9.0           # road windows farther than gate x D (squared Mahalanobis) from the road model do not adapt it (0 = off)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
   adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics
@@ -31,6 +29,7 @@ classifier:
 prior:
   rows: 3                     # bottom window rows of the active zone taken as road at initialisation
   centre_fraction: 0.4        # central fraction of the columns taken as road at initialisation
+  agree_chi2: 3.0             # the per-frame prior is blended in only if its road mean is this close (squared Mahalanobis) to the tracked road
   nonroad_fraction: 0.25      # this fraction of the other windows, farthest (Mahalanobis) from the road seed, seeds non-road
 tracker:
   forgetting: 0.6             # λ of the weighted RLS with exponential forgetting (per frame)

@@ -72,6 +72,10 @@ def test_box_ahead_is_an_obstacle_and_is_avoided(box_img):
     ys = np.array(obs.obstacles[0].ys)
     assert xs.min() == pytest.approx(FRONT + 1.5, abs=0.03)
     assert ys.min() == pytest.approx(-0.3, abs=0.03) and ys.max() == pytest.approx(0.3, abs=0.03)
+    sec = obs.sectors.to_numpy()
+    ahead = (sec[:, 0] <= 0.0) & (sec[:, 1] > 0.0)  # the sector straight ahead of the front edge
+    assert sec[ahead, 2][0] == 1.0 and sec[ahead, 3][0] == pytest.approx(1.5, abs=0.03)
+    assert (sec[:, 2] == 0.0).any()  # and the ground beside the box is vacant
     prop = out["ir/proposal"]
     assert prop.valid and not prop.stop and abs(prop.curvature_1pm) > 0.2
     assert prop.speed_mps == pytest.approx(node.config.node.slow_speed_mps)

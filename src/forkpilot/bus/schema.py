@@ -244,6 +244,9 @@ class VirtualObstacles(Message, frozen=True, kw_only=True):
     grown: tuple[Polygon, ...] = ()
     safety_distance_m: float = 0.0
     nearest_m: float = float("inf")
+    # float32 (K, 4) per sector of bearings from the middle of the truck's front edge: start_rad,
+    # end_rad, state (0 vacant, 1 obstructed within the safety distance), nearest obstacle [m]
+    sectors: Array | None = None
 
 
 # ---------------------------------------------------------------- guidance

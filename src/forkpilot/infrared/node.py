@@ -34,6 +34,13 @@ def _polygon(vertices: np.ndarray) -> Polygon:
     return Polygon(xs=tuple(float(v) for v in vertices[:, 0]), ys=tuple(float(v) for v in vertices[:, 1]))
 
 
+def _sectors(sectors) -> Array | None:
+    if not sectors:
+        return None
+    rows = [(x.start_rad, x.end_rad, 1.0 if x.state == "obstructed" else 0.0, x.nearest_m) for x in sectors]
+    return Array.from_numpy(np.array(rows, dtype=np.float32))
+
+
 class InfraredNode(NodeCore):
     """Pure core of the infrared node. ``plane``: [A, B, C] of the laser plane in the IR camera frame
     (default: from the spec's mounts, :func:`plane_camera_from_spec`); ``camera``: intrinsics and
@@ -175,6 +182,7 @@ class InfraredNode(NodeCore):
                 grown=tuple(_polygon(g) for g in vs.grown),
                 safety_distance_m=safety,
                 nearest_m=float(vs.nearest_m),
+                sectors=_sectors(vs.sectors),
             ),
             "ir/proposal": CommandProposal(
                 t_ns=t_ns,

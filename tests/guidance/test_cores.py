@@ -51,7 +51,10 @@ def test_stopping_distance_closed_form():
 @settings(max_examples=200, deadline=None)
 def test_speed_for_gap_inverts_stopping_distance(v, a, t_r, margin):
     gap = stopping_distance_m(v, a, t_r, margin)
-    assert speed_for_gap_mps(gap, a, t_r, margin) == pytest.approx(v, abs=1e-9)
+    back = speed_for_gap_mps(gap, a, t_r, margin)
+    # exact up to the rounding of gap − margin (which dominates only below ~1e-6 m/s)
+    assert back == pytest.approx(v, rel=1e-9, abs=1e-6)
+    assert stopping_distance_m(back, a, t_r, margin) == pytest.approx(gap, abs=1e-12)
 
 
 def test_safety_fields_scale_with_speed():

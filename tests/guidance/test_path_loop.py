@@ -167,3 +167,28 @@ def test_loop_skirts_an_obstacle_and_returns():
     assert rows[:, 6].min() >= 0.3  # footprint clearance [m]
     assert np.max(rows[:, 4]) > 0.8  # it moved out of the way
     assert np.max(np.abs(rows[-300:, 4])) < 0.05  # and back on the road path
+
+
+def test_a_jumping_verge_is_gated_then_reacquired():
+    gen = PathGenerationNode(SPEC, CFG)
+    good, bad = straight_verge(-2.0), straight_verge(-0.5)  # the tracker jumps 1.5 m to a wrong edge
+    k = 0
+
+    def step(verge):
+        nonlocal k
+        t = k * 100 * MS
+        pose = (0.1 * k, 0.0, 0.0)
+        k += 1
+        return gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": [odo(t, *pose, dist=pose[0])], "ir/obstacles": None, "sonar/grid": None})["guidance/path"]
+
+    for _ in range(20):
+        step(good)
+    n_jump = int(CFG.path.reacquire_s / 0.1)  # frames of the wrong edge before the memory gives way
+    for _ in range(n_jump - 1):
+        out = step(bad)
+    assert gen.rejected_frames == n_jump - 1
+    np.testing.assert_allclose(out.ys, -2.0 + CFG.path.verge_offset_m, atol=1e-6)  # the path did not move
+    for _ in range(5):
+        out = step(bad)
+    assert gen.reacquisitions == 1
+    assert np.asarray(out.ys)[-1] == pytest.approx(-0.5 + CFG.path.verge_offset_m, abs=1e-6)

@@ -37,6 +37,9 @@ path:
   horizon_m: 8.0                # length of the published path ahead of P
   spacing_m: 0.25
   min_path_m: 1.0               # shorter valid path than this -> stop
+  gate_m: 0.35                  # a verge frame whose path points stray further from the remembered path is left out
+  gate_curvature_1pm: 0.1       # ... the gate widening ½·κ·d² beyond the remembered stretch (roads bend no sharper than R 10 m)
+  reacquire_s: 1.5              # frames rejected for this long: the memory is cleared and the vision trusted again
   extrapolate_m: 1.0            # the path may run this far beyond the farthest remembered verge point
   cruise_speed_mps: 1.0
   lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
@@ -56,7 +59,7 @@ tracking:
   period_s: 0.05
   preeminence: vision           # path following from the verge is road following (see docs/guidance.md)
   method: pure_pursuit          # pure_pursuit | stanley (measured: see docs/guidance.md)
-  lookahead_min_m: 1.2
+  lookahead_min_m: 2.0
   lookahead_gain_s: 0.6         # look-ahead = max(min, gain x speed)
   stanley_gain: 1.5
   stanley_soft_mps: 0.5

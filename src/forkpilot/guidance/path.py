@@ -19,6 +19,11 @@ the verge as "the robot's fundamental reference" while tolerating frames where v
 the path then shortens (it never runs further than ``extrapolate_m`` past the farthest remembered
 point) and its speed profile brings the truck to a stop at its end, instead of driving blind.
 
+A verge frame that disagrees with the remembered road (see :meth:`PathGenerationNode._consistent`)
+is left out: a tracker that jumps to a wrong edge for a few frames then bends the path no more
+than the gate allows, and one that drifts away for good leaves the truck to stop at the end of
+its memory (a vision-loss stop) rather than steer it off the road.
+
 Obstacles. Outlines of the infrared virtual obstacles (truck frame at their time, moved to the
 world frame and remembered for ``obstacle_memory_s`` or until they are behind the truck) and the
 occupied cells of the sonar grid (world frame, CV above ``grid_occupied_cv``). Candidate paths are
@@ -122,6 +127,9 @@ class PathGenerationNode(NodeCore):
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
         self._last_verge_ns: int | None = None
+        self._rejecting_since: int | None = None
+        self.rejected_frames = 0
+        self.reacquisitions = 0
         self._last_ir_ns: int | None = None
         self._obstacles: dict[tuple[int, int], int] = {}  # world 0.1 m cell -> last seen [ns]
         self._offset_now = 0.0  # lateral offset of the planned path from the road path, at P
@@ -160,7 +168,9 @@ class PathGenerationNode(NodeCore):
                 pose = self._pose_at(verge.t_ns)
                 pts = path_points_from_verge(verge, self.cfg.verge_offset_m)
                 if pose is not None and len(pts):
-                    self._verge_pts.append((world_from_truck(pose, pts), verge.t_ns, float(verge.confidence)))
+                    world = world_from_truck(pose, pts)
+                    if self._consistent(t_ns, world):
+                        self._verge_pts.append((world, verge.t_ns, float(verge.confidence)))
         ir = inputs.get("ir/obstacles")
         if ir is not None and ir.valid and ir.t_ns != self._last_ir_ns:
             self._last_ir_ns = ir.t_ns
@@ -176,6 +186,39 @@ class PathGenerationNode(NodeCore):
         self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
         obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
         self._obstacles = {k: v for k, v in self._obstacles.items() if t_ns - v <= obs_ns}
+
+    def _consistent(self, t_ns: int, world: np.ndarray) -> bool:
+        """Gate a new verge frame against the remembered road path.
+
+        Where memory covers the frame's points, the new path points must lie within ``gate_m`` of
+        the fitted path; beyond the farthest remembered point the road may bend, so the gate
+        widens by ½·κ_max·d² (d: distance beyond memory, κ_max = ``gate_curvature_1pm``). A frame
+        that fails is rejected (counted in ``rejected_frames``). If frames keep failing for
+        ``reacquire_s`` the memory is judged wrong instead and cleared, so a stale or mistaken
+        memory cannot lock the vision out for good."""
+        cfg = self.cfg
+        if not self._verge_pts or not self._poses:
+            return True
+        pose = self._poses[-1][1:4]
+        p = truck_from_world(pose, world)
+        fit = self.road_fit(t_ns, pose, p[:, 0])
+        if fit is None:
+            return True
+        y_fit, _, x_support = fit
+        beyond = np.maximum(p[:, 0] - x_support, 0.0)
+        allowed = cfg.gate_m + 0.5 * cfg.gate_curvature_1pm * beyond**2
+        if np.all(np.abs(p[:, 1] - y_fit) <= allowed):
+            self._rejecting_since = None
+            return True
+        self.rejected_frames += 1
+        if self._rejecting_since is None:
+            self._rejecting_since = t_ns
+        elif t_ns - self._rejecting_since >= cfg.reacquire_s * 1e9:
+            self._verge_pts.clear()
+            self._rejecting_since = None
+            self.reacquisitions += 1
+            return True
+        return False
 
     def _obstacle_points_truck(self, pose, grid: s.OccupancyGrid | None) -> np.ndarray:
         parts = []

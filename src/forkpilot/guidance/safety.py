@@ -57,7 +57,8 @@ def speed_for_gap_mps(gap_m: float, decel_mps2: float, response_time_s: float, m
     if room <= 0.0:
         return 0.0
     a, t = decel_mps2, response_time_s
-    return a * (-t + math.sqrt(t * t + 2.0 * room / a))
+    # the same root written without the cancellation of −t + √(t² + ...) at small gaps
+    return 2.0 * room / (t + math.sqrt(t * t + 2.0 * room / a))
 
 
 class SafetyNode(NodeCore):

@@ -79,9 +79,12 @@ class EchoProcessor:
         fs, fc = signal.fs_hz, signal.carrier_hz
         templates = [echo_template(c, signal) for c in self.codes]
         self.template_len = max(len(t) for t in templates)
-        self.nfft = sfft.next_fast_len(self.n_samples + self.template_len, real=True)
-        # band kept around the carrier: ±0.625 fc (the chip rate of 2 cycles/bit is fc/2), never past DC or fs/2
-        half_hz = min(0.625 * fc, 0.98 * fc, 0.98 * (fs / 2 - fc))
+        # circular correlation wraps only at lags whose template runs past the record's end, and
+        # those lags are never searched (last_lag), so the FFT needs no padding
+        self.nfft = sfft.next_fast_len(self.n_samples, real=True)
+        # band kept around the carrier: ±fc/2 (the chip rate at 2 cycles/bit; the transducer pair
+        # passes < 1% of the power beyond), never past DC or fs/2
+        half_hz = min(0.5 * fc, 0.98 * (fs / 2 - fc))
         k_lo = max(1, int(math.floor((fc - half_hz) * self.nfft / fs)))
         k_hi = min(self.nfft // 2, int(math.ceil((fc + half_hz) * self.nfft / fs)))
         self.m = sfft.next_fast_len(k_hi - k_lo + 1)

@@ -20,7 +20,7 @@ from forkpilot.infrared.calibration import (
 )
 from forkpilot.infrared.config import default_config
 from forkpilot.infrared.triangulate import plane_normal_offset
-from tests.infrared.conftest import RIG_BOARD, RIG_CAMERA, RIG_PLANE
+from infrared.conftest import RIG_BOARD, RIG_CAMERA, RIG_PLANE
 
 CFG = default_config()
 CAM = RIG_CAMERA

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from forkpilot.infrared.triangulate import plane_normal_offset
-from tests.infrared.conftest import RIG_CAMERA, RIG_NORMAL, RIG_OFFSET
+from infrared.conftest import RIG_CAMERA, RIG_NORMAL, RIG_OFFSET
 
 
 def ir(*args: str) -> subprocess.CompletedProcess:

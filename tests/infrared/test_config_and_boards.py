@@ -10,7 +10,7 @@ from forkpilot.infrared.calibration import BoardSpec, calibrate_camera, find_boa
 from forkpilot.infrared.config import config_from_dict, default_config, load_config, with_overrides
 from forkpilot.infrared.synthetic import render_circles
 from forkpilot.infrared.triangulate import CameraModel
-from tests.infrared.conftest import rig_poses
+from infrared.conftest import rig_poses
 
 
 def test_shipped_config_is_valid_and_bad_values_name_the_key(tmp_path):

@@ -133,3 +133,14 @@ def test_help_of_every_command():
     for cmd in ("echoes", "synth", "map", "corridor", "eval"):
         r = fp(cmd, "--help")
         assert r.returncode == 0 and "Usage" in r.stdout
+
+
+def test_corridor_npz_dump_feeds_the_map(tmp_path):
+    npz, png = tmp_path / "grid.npz", tmp_path / "m.png"
+    r = fp("corridor", "--step-m", "1.0", "--npz", str(npz), "--json")
+    assert r.returncode == 0, r.stderr
+    metrics = json.loads(r.stdout)
+    r = fp("map", "--log", str(npz), "--out", str(png), "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["source"] == "npz" and info["occupied_cells"] == metrics["occupied_cells"]

@@ -190,6 +190,7 @@ def map_cmd(
 @app.command("corridor")
 def corridor_cmd(
     out: Optional[Path] = typer.Option(None, "--out", help="Also draw the map with the true outlines."),
+    npz: Optional[Path] = typer.Option(None, "--npz", help="Also dump the grid (.npz: cells, origin_x_m, origin_y_m, resolution_m) for `sonar map --log`."),
     step_m: float = typer.Option(0.1, "--step-m", help="Distance between sweeps [m]."),
     seed: int = typer.Option(1, "--seed", help="Noise seed."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
@@ -206,6 +207,9 @@ def corridor_cmd(
     if out is not None:
         draw_grid(g.cv, g.origin[0], g.origin[1], g.res, out, "HAM map of the corridor (black: true outlines)", world.truth(g.nx, g.ny, g.origin, g.res))
         metrics["out"] = str(out)
+    if npz is not None:
+        g.save_npz(npz)
+        metrics["npz"] = str(npz)
     if as_json:
         typer.echo(_json(metrics))
         return

@@ -190,7 +190,19 @@ def score_map(grid, world: cw.World) -> dict:
         m = np.zeros_like(occ)
         m[max(0, iy0 - 1) : iy1 + 2, max(0, ix0 - 1) : ix1 + 2] = True
         hit = occ & m
-        boxes.append({"box": [x0, y0, x1, y1], "occupied_cells_on_box": int(hit.sum())})
+        # occupied cells within 0.3 m of the box: how many sit on it (within one cell)
+        r = int(round(0.3 / grid.res))
+        around = np.zeros_like(occ)
+        around[max(0, iy0 - r) : iy1 + r + 1, max(0, ix0 - r) : ix1 + r + 1] = True
+        local = occ & around
+        boxes.append(
+            {
+                "box": [x0, y0, x1, y1],
+                "occupied_cells_on_box": int(hit.sum()),
+                "occupied_within_0.3m": int(local.sum()),
+                "of_those_within_1_cell": float(near[local].mean()) if local.any() else math.nan,
+            }
+        )
     out["boxes"] = boxes
     # wall lines: fraction of the true wall cells seen along the driven stretch marked occupied within a cell
     occ_near = binary_dilation(occ, iterations=1, structure=np.ones((3, 3), bool))

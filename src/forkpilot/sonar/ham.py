@@ -259,6 +259,15 @@ class HamGrid:
 
     # ------------------------------------------------------------ reading out
 
+    def save_npz(self, path) -> None:
+        """Dump the grid for ``forkpilot sonar map --log FILE.npz``."""
+        from forkpilot.errors import InputError
+
+        try:
+            np.savez_compressed(path, cells=self.cv, origin_x_m=self.origin[0], origin_y_m=self.origin[1], resolution_m=self.res)
+        except OSError as exc:
+            raise InputError(f"cannot write {path}: {exc.strerror}") from None
+
     def occupied(self) -> np.ndarray:
         return self.cv > self.cfg.occupied_threshold
 

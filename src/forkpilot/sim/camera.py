@@ -77,7 +77,9 @@ class ImagingGeometry:
         self.mount = mount
         self.shape = (mount.height, mount.width)
         self.rays = pixel_rays(mount)
+        self.rays_planes = tuple(np.ascontiguousarray(self.rays[:, i].reshape(mount.height, mount.width).astype(np.float32)) for i in range(3))
         self.origin = np.array([mount.x_m, mount.y_m, mount.z_m])
+        self._r_c2t = rotation_camera2truck(mount)
         dz = self.rays[:, 2]
         with np.errstate(divide="ignore"):
             tg = np.where(dz < -1e-9, -mount.z_m / dz, np.inf)
@@ -103,7 +105,11 @@ class ImagingGeometry:
 
     def rect_of(self, corners_truck: np.ndarray, margin_px: int = 3) -> tuple[int, int, int, int] | None:
         """Pixel rectangle (r0, r1, c0, c1) covering the projection of points, None when behind."""
-        uv, z = project_truck_points(self.mount, corners_truck)
+        m = self.mount
+        pc = (corners_truck - self.origin) @ self._r_c2t
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.stack([m.fx * pc[:, 0] / z + m.cx, m.fy * pc[:, 1] / z + m.cy], axis=1)
         h, w = self.shape
         if np.all(z <= 0.05):
             return None
@@ -187,6 +193,21 @@ class _ShadowWindow:
         return self.buf if self.dirty else None
 
 
+def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool):
+    """Baked ground albedo (uint8, x ``World.ALBEDO_SCALE``; (H, W, 3) or (H, W) for infrared)
+    and sun-lit fraction (H, W) float32 of one view: two perspective warps."""
+    rgb, ir, res, far_rgb, far_ir = world.albedo_maps
+    h_world = pose_matrix(pose) @ geom.h_img2truck
+    ox, oy = world.raster_origin
+    src, far = (ir, far_ir) if infrared else (rgb, far_rgb)
+    alb = cv2.warpPerspective(src, raster_matrix(ox, oy, res) @ h_world, (geom.shape[1], geom.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=far)
+    lit = warp_field(world.lit_field, raster_matrix(ox, oy, world.fine_res) @ h_world, geom.shape, 1.0)
+    dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
+    if dyn is not None:
+        lit = lit * warp_field(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck, geom.shape, 1.0)
+    return alb, lit
+
+
 def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None) -> np.ndarray | None:
     """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids
     (None when nothing falls in it). Shared by the cameras of a world: one drawing per pose."""
@@ -220,31 +241,41 @@ class ColourCamera:
         lut[:, 0, : len(world.material_rgb)] = world.material_rgb.T
         self._albedo_lut = lut
 
-    def radiance(self, pose: Pose2D, t_s: float) -> tuple[np.ndarray, dict]:
+    def radiance(self, pose: Pose2D, t_s: float, layers: bool = True) -> tuple[np.ndarray, dict]:
         """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
         sky), ``lit`` (sun-lit fraction of the ground, 1 elsewhere), ``material`` (ground material id,
-        -1 off the ground), ``solid`` (index into ``solids`` or -1); and ``solids``."""
+        -1 off the ground), ``solid`` (index into ``solids`` or -1); and ``solids``. Without
+        ``layers`` the ground comes from the baked albedo map in one lookup (the running
+        simulator's path) and only ``depth_m`` and ``solid`` are filled."""
         world, g = self.world, self.geom
         solids = world.solids_at(t_s)
         moving = solids[len(world.static_solids) :]
-        mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec, t_s)
         sun = world.sun_rgb_at(t_s).astype(np.float32)
         sun_ground = sun * np.float32(world.sun_dir[2])
         sky = world.sky_rgb.astype(np.float32)
-        # planar arithmetic (one channel at a time) is several times faster than (H, W, 3) broadcasts
-        mat8 = mat.astype(np.uint8)
-        planes = []
-        for c in range(3):
-            albedo = cv2.LUT(mat8, self._albedo_lut[c])
-            planes.append((albedo * tex * (lit * sun_ground[c] + sky[c])) * self._ground_f + self._sky_planes[c])
-        out = cv2.merge(planes)
         gm = g.ground_mask
-        mat = np.where(gm, mat, -1).astype(np.int16)
-        lit = np.where(gm, lit, 1.0).astype(np.float32)
+        if layers:
+            mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec, t_s)
+            # planar arithmetic (one channel at a time) is several times faster than (H, W, 3) broadcasts
+            mat8 = mat.astype(np.uint8)
+            planes = []
+            for c in range(3):
+                albedo = cv2.LUT(mat8, self._albedo_lut[c])
+                planes.append((albedo * tex * (lit * sun_ground[c] + sky[c])) * self._ground_f + self._sky_planes[c])
+            mat = np.where(gm, mat, -1).astype(np.int16)
+            lit = np.where(gm, lit, 1.0).astype(np.float32)
+        else:
+            alb, lit = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)
+            k = np.float32(1.0 / world.ALBEDO_SCALE)
+            planes = []
+            for c, a in enumerate(cv2.split(alb)):
+                light = (lit * (sun_ground[c] * k) + sky[c] * k) * self._ground_f
+                planes.append(cv2.multiply(a, light, dtype=cv2.CV_32F) + self._sky_planes[c])
+            mat = np.full(g.shape, -1, np.int16)
+        out = cv2.merge(planes)
         depth = self.ground_depth.copy()
         solid_idx = np.full(g.shape, -1, np.int32)
-        flat = out.reshape(-1, 3)
-        self._draw_solids(pose, solids, sun, sky, flat, depth.reshape(-1), solid_idx.reshape(-1), mat.reshape(-1))
+        draw_solids(world, g, pose, solids, sun, sky, out, depth, solid_idx, mat, infrared=False)
         layers = {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids}
         if g.distorted:
             mx, my = g.distort_map
@@ -254,9 +285,6 @@ class ColourCamera:
             for k in ("material", "solid"):
                 layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         return out, layers
-
-    def _draw_solids(self, pose, solids, sun, sky, out, depth, solid_idx, mat_full) -> None:
-        draw_solids(self.world, self.geom, pose, solids, sun, sky, out, depth, solid_idx, mat_full, infrared=False)
 
     def expose(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
@@ -283,26 +311,28 @@ class ColourCamera:
         """Put the auto exposure where it would be after many frames at this pose."""
         if self.cfg.exposure != "auto":
             return
-        rad, _ = self.radiance(pose, t_s)
+        rad, _ = self.radiance(pose, t_s, layers=False)
         h, w = self.geom.shape
         m = float(rad[h // 2 :].mean())
         if m > 1e-9:
             self.gain = float(np.clip(self.cfg.target_mean / m, self.cfg.min_gain, self.cfg.max_gain))
 
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, layers: bool = False):
-        rad, lay = self.radiance(pose, t_s)
+        rad, lay = self.radiance(pose, t_s, layers=layers)
         img = self.expose(rad, rng)
         return (img, lay) if layers else img
 
 
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
-    in the depth test (flat views of the frame: ``out`` (H·W, C), the others (H·W,))."""
-    h, w = g.shape
+    in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
+    updated in place through views of each rectangle."""
     cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
     c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     max_view = world.config.world.max_view_m
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
+    rx, ry, rz = g.rays_planes
+    sun_dir = world.sun_dir.astype(np.float32)
     for k, sol in enumerate(solids):
         dx, dy = sol.x_m - cam_w[0], sol.y_m - cam_w[1]
         dxy = math.hypot(dx, dy)
@@ -315,30 +345,33 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
             if bearing - math.asin(min(1.0, r / dxy)) > half_fov:
                 continue
         corners = sol.corners_cached()
-        ct = np.concatenate([world_to_truck(pose, corners[:, :2]), corners[:, 2:3]], axis=1)
+        ct = np.empty((len(corners), 3))
+        ct[:, 0] = c * (corners[:, 0] - pose.x_m) + s_ * (corners[:, 1] - pose.y_m)
+        ct[:, 1] = -s_ * (corners[:, 0] - pose.x_m) + c * (corners[:, 1] - pose.y_m)
+        ct[:, 2] = corners[:, 2]
         rect = g.rect_of(ct)
         if rect is None:
             continue
         r0, r1, c0, c1 = rect
-        idx = (np.arange(r0, r1)[:, None] * w + np.arange(c0, c1)[None, :]).ravel()
-        rt = g.rays[idx]
-        dw = np.empty_like(rt)
-        dw[:, 0] = c * rt[:, 0] - s_ * rt[:, 1]
-        dw[:, 1] = s_ * rt[:, 0] + c * rt[:, 1]
-        dw[:, 2] = rt[:, 2]
+        brx, bry, brz = rx[r0:r1, c0:c1], ry[r0:r1, c0:c1], rz[r0:r1, c0:c1]
+        dw = np.empty((brx.size, 3), np.float32)
+        dw[:, 0] = (c * brx - s_ * bry).ravel()
+        dw[:, 1] = (s_ * brx + c * bry).ravel()
+        dw[:, 2] = brz.ravel()
         t, nrm = intersect(sol, cam_w, dw)
-        hit = t < depth[idx]
-        if not np.any(hit):
+        dview = depth[r0:r1, c0:c1]
+        t = t.reshape(dview.shape)
+        hit = t < dview
+        if not hit.any():
             continue
-        hi = idx[hit]
-        nh = nrm[hit]
-        cos_sun = np.clip(nh @ world.sun_dir, 0.0, None).astype(np.float32)
-        sky_f = (0.5 + 0.5 * nh[:, 2]).astype(np.float32)
+        nh = nrm.reshape(dview.shape + (3,))[hit].astype(np.float32)
+        cos_sun = np.maximum(nh @ sun_dir, 0.0)
+        sky_f = 0.5 + 0.5 * nh[:, 2]
         albedo = np.array([sol.ir], np.float32) if infrared else sol.rgb.astype(np.float32)
-        out[hi] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
-        depth[hi] = t[hit]
-        solid_idx[hi] = k
-        mat_full[hi] = -1
+        out[r0:r1, c0:c1][hit] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
+        dview[hit] = t[hit]
+        solid_idx[r0:r1, c0:c1][hit] = k
+        mat_full[r0:r1, c0:c1][hit] = -1
 
 
 def render_camera(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, layers: bool = False, settle: bool = True):

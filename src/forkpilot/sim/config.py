@@ -38,6 +38,8 @@ class WorldCfg(BaseModel):
     margin_m: float = Field(ge=5.0, le=500.0)
     max_view_m: float = Field(gt=5.0, le=2000.0)
     texture_cell_m: float = Field(gt=0.001, le=0.5)
+    albedo_raster_m: float = Field(gt=0.005, le=1.0)
+    albedo_max_cells: int = Field(ge=10_000, le=200_000_000)
     occupancy_resolution_m: float = Field(gt=0.01, le=2.0)
 
 

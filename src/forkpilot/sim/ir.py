@@ -29,12 +29,13 @@ import numpy as np
 from forkpilot.bus.schema import Pose2D
 from forkpilot.sim.camera import (
     ImagingGeometry,
+    albedo_image,
     draw_solids,
     ground_layers_image,
     truck_to_world,
     world_to_truck,
 )
-from forkpilot.sim.world import World
+from forkpilot.sim.world import World, remap_flat
 from forkpilot.vehicle.mounts import laser_plane_truck, project_truck_points
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -72,8 +73,7 @@ class IrCamera:
         self.fan_truck = np.cos(beta)[:, None] * f + np.sin(beta)[:, None] * np.array([0.0, 1.0, 0.0])
         self.cam_origin = np.array([self.mount.x_m, self.mount.y_m, self.mount.z_m])
         self._bank: np.ndarray | None = None
-        self._ir_lut = np.zeros((1, 256), np.float32)
-        self._ir_lut[0, : len(world.material_ir)] = world.material_ir
+        self._ground_f = self.bg_geom.ground_mask.astype(np.float32)
 
     # ------------------------------------------------------------------ stripe
 
@@ -112,8 +112,11 @@ class IrCamera:
         albedo = np.zeros(len(pts))
         if np.any(on_ground & ok):
             gi = np.flatnonzero(on_ground & ok)
-            mat, _, tex = world.ground_layers(pts[gi, 0], pts[gi, 1])
-            albedo[gi] = world.material_ir[mat] * tex
+            _, ir_map, res, _, far_ir = world.albedo_maps
+            ox, oy = world.raster_origin
+            mx = ((pts[gi, 0] - ox) / res).astype(np.float32)
+            my = ((pts[gi, 1] - oy) / res).astype(np.float32)
+            albedo[gi] = remap_flat(ir_map, mx, my, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, far_ir).astype(float) / world.ALBEDO_SCALE
         for k in np.unique(idx[(idx >= 0) & ok]):
             albedo[idx == k] = near[k].ir
         cos_inc = np.abs(np.einsum("ij,ij->i", nrm, d_w))
@@ -164,14 +167,13 @@ class IrCamera:
     def background(self, pose: Pose2D, t_s: float, solids) -> np.ndarray:
         world, g = self.world, self.bg_geom
         moving = solids[len(world.static_solids) :]
-        mat, lit, _ = ground_layers_image(world, g, pose, moving, self.spec, t_s)
+        alb, lit = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=True)
         sun = np.float32(self.cfg.sun_gain * world.cloud_factor(t_s) * world.scenario.sun.irradiance)
         sky = np.float32(self.cfg.sun_gain * 0.1 * world.scenario.sky.irradiance)
-        ir = cv2.LUT(mat.astype(np.uint8), self._ir_lut)
-        bg = ir * (lit * (sun * np.float32(world.sun_dir[2])) + sky) * g.ground_mask
-        flat = bg.reshape(-1, 1)
-        depth = np.where(g.ground_mask, g.ground_t.reshape(g.shape), np.inf).reshape(-1)
-        draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), flat, depth, np.full(depth.shape, -1, np.int32), np.zeros(depth.shape, np.int16), infrared=True)
+        k = np.float32(1.0 / world.ALBEDO_SCALE)
+        bg = cv2.multiply(alb, (lit * (sun * np.float32(world.sun_dir[2]) * k) + sky * k) * self._ground_f, dtype=cv2.CV_32F)
+        depth = np.where(g.ground_mask, g.ground_t.reshape(g.shape), np.inf)
+        draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), bg[..., None], depth, np.full(g.shape, -1, np.int32), np.zeros(g.shape, np.int16), infrared=True)
         return cv2.resize(bg, (self.mount.width, self.mount.height), interpolation=cv2.INTER_LINEAR)
 
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, truth: bool = False):

@@ -73,6 +73,8 @@ class SimulatorNode(NodeCore):
         from forkpilot.sim.ir import IrCamera
         from forkpilot.sim.ultrasonic import SweepSynthesizer
 
+        if rates.camera or rates.ir:
+            world.albedo_maps  # bake the maps now, not in the first frame
         self.camera = ColourCamera(world, self.spec.sensors.camera, self.spec) if rates.camera else None
         self.ir = IrCamera(world, self.spec) if rates.ir else None
         self.sonar = None

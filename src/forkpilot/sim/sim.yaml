@@ -14,6 +14,8 @@ world:
   margin_m: 30.0             # rasters extend this far beyond the road
   max_view_m: 120.0          # objects farther than this from the truck are not drawn
   texture_cell_m: 0.02       # cell of the tiled surface texture
+  albedo_raster_m: 0.05      # cell of the baked albedo map the cameras read in one lookup
+  albedo_max_cells: 30000000 # larger worlds get a coarser albedo map (memory bound)
   occupancy_resolution_m: 0.1
 materials:                   # linear albedo (RGB) under white light, near-infrared albedo, texture contrast
   asphalt:      {rgb: [0.13, 0.13, 0.135], ir: 0.16, texture: 0.10}
@@ -53,7 +55,7 @@ ir:
   speckle_looks: 6.0         # gamma-distributed speckle: contrast 1 / sqrt(looks)
   sun_gain: 60.0             # background [DN] of albedo 1 in full sun through the band-pass filter
   noise_std: 2.0             # read noise [DN]
-  background_scale: 4        # the background (sunlight, shadows) is rendered at 1/scale and upsampled
+  background_scale: 8        # the background (sunlight, shadows) is rendered at 1/scale and upsampled
   fan_samples: 1000          # rays traced across the laser fan
   max_range_m: 12.0
 sonar:

@@ -117,7 +117,7 @@ class CollisionChecker:
     """Footprint vs obstacle outlines. Static outlines are indexed once (STRtree); moving ones are
     rebuilt at each query time."""
 
-    def __init__(self, world, search_m: float = 12.0):
+    def __init__(self, world, search_m: float = 6.0):
         import shapely
 
         self.world = world
@@ -129,13 +129,20 @@ class CollisionChecker:
         self.radii = np.array([s.bound_radius_m for s in obst])
 
     def check(self, footprint: np.ndarray, t_s: float) -> tuple[bool, float]:
-        """(collision, clearance to the nearest obstacle [m]; inf when none within ``search_m``)."""
+        """(collision, clearance to the nearest obstacle [m]; inf when none within ``search_m``).
+        Outlines whose bounding circle is farther than ``search_m`` are skipped without polygon
+        tests."""
         import shapely
 
         c = footprint.mean(axis=0)
         reach = float(np.max(np.hypot(*(footprint - c).T)))
         near_static = len(self.radii) and float(np.min(np.hypot(*(self.centres - c).T) - self.radii)) - reach <= self.search_m
-        if not near_static and not self.world.moving_solids:
+        movers = []
+        for s in self.world.moving_solids:
+            m = s.at(t_s)
+            if math.hypot(m.x_m - c[0], m.y_m - c[1]) - m.bound_radius_m - reach <= self.search_m:
+                movers.append(m)
+        if not near_static and not movers:
             return False, math.inf  # nothing within reach: skip the polygon tests
         fp = shapely.Polygon(footprint)
         cands = []
@@ -143,8 +150,7 @@ class CollisionChecker:
             lo, hi = footprint.min(axis=0) - self.search_m, footprint.max(axis=0) + self.search_m
             idx = self.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))
             cands = [self.static[i] for i in idx]
-        for s in self.world.moving_solids:
-            cands.append(shapely.Polygon(s.at(t_s).footprint()))
+        cands.extend(shapely.Polygon(m.footprint()) for m in movers)
         if not cands:
             return False, math.inf
         dist = shapely.distance(fp, np.array(cands, dtype=object))

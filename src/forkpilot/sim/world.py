@@ -315,6 +315,64 @@ class World:
         self.material_texture = np.array([m[k].texture for k in MATERIALS], np.float32)
         self.texture_lut = np.zeros((1, 256), np.float32)
         self.texture_lut[0, : len(MATERIALS)] = self.material_texture
+        self._albedo_bounds = (x0, y0, x1, y1)
+        self._albedo: tuple | None = None
+
+    @property
+    def albedo_maps(self) -> tuple:
+        """(albedo_rgb uint8 (H, W, 3), albedo_ir uint8 (H, W), resolution [m], far RGB, far IR);
+        built on first use."""
+        if self._albedo is None:
+            self._build_albedo(*self._albedo_bounds)
+        return self._albedo
+
+    #: albedo maps store albedo x ALBEDO_SCALE as uint8 (albedo up to 0.6375 in steps of 0.0025)
+    ALBEDO_SCALE = 400.0
+
+    def _build_albedo(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        """Bake material albedo x texture into uint8 maps (RGB and near infrared) so a camera reads
+        the ground's reflectance with one perspective warp. Same rules as :meth:`ground_layers`;
+        the fine grain is drawn at the map's own resolution."""
+        wc = self.config.world
+        res = wc.albedo_raster_m
+        while math.ceil((x1 - x0) / res + 1) * math.ceil((y1 - y0) / res + 1) > wc.albedo_max_cells:
+            res *= 1.25
+        nx, ny = int(math.ceil((x1 - x0) / res)) + 1, int(math.ceil((y1 - y0) / res)) + 1
+        k = res / self.offset_res
+        off = cv2.warpAffine(self.offset_field, np.array([[k, 0, 0], [0, k, 0]], np.float64), (nx, ny), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        mat = self.material_from_offset(off)
+        del off
+        if self.scenario.patches:
+            kp = res / self.fine_res
+            pid = cv2.warpAffine(self.patch_field, np.array([[kp, 0, 0], [0, kp, 0]], np.float64), (nx, ny), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP).astype(np.int16)
+            mat = np.where(pid > 0, pid - 1, mat)
+            del pid
+        tr = np.random.default_rng(self.scenario.texture_seed + 1)
+        grain = cv2.GaussianBlur(tr.standard_normal((ny, nx), dtype=np.float32), (0, 0), max(0.5, self.config.world.texture_cell_m / res))
+        grain /= max(float(grain.std()), 1e-6)
+        kc = res / self.coarse_res
+        coarse = cv2.warpAffine(self.texture_coarse, np.array([[kc, 0, 0], [0, kc, 0]], np.float64), (nx, ny), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        mat8 = mat.astype(np.uint8)
+        del mat
+        tex = 1.0 + cv2.LUT(mat8, self.texture_lut) * (0.6 * grain + 0.8 * coarse)
+        del grain, coarse
+        np.clip(tex, 0.2, 3.0, out=tex)
+        s = np.float32(self.ALBEDO_SCALE)
+        planes = []
+        for c in range(3):
+            lut = np.zeros((1, 256), np.float32)
+            lut[0, : len(MATERIALS)] = self.material_rgb[:, c]
+            planes.append(np.clip(cv2.LUT(mat8, lut) * tex * s + 0.5, 0, 255).astype(np.uint8))
+        rgb = cv2.merge(planes)
+        del planes
+        lut = np.zeros((1, 256), np.float32)
+        lut[0, : len(MATERIALS)] = self.material_ir
+        ir = np.clip(cv2.LUT(mat8, lut) * tex * s + 0.5, 0, 255).astype(np.uint8)
+        # beyond the maps (far away): the right verge's material without texture
+        far = MATERIAL_ID[self.scenario.road.verge_right]
+        far_rgb = tuple(float(np.clip(v * s, 0, 255)) for v in self.material_rgb[far])
+        far_ir = float(np.clip(self.material_ir[far] * s, 0, 255))
+        self._albedo = (rgb, ir, res, far_rgb, far_ir)
 
     def _road_rect(self, s: float, lateral: float, length: float, width: float) -> np.ndarray:
         ss = np.linspace(s, s + length, max(2, int(length / 0.5) + 1))
@@ -475,10 +533,15 @@ def intersect(s: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.nd
             t = (-b - np.sqrt(disc)) / a
             z = oz + t * dz
             side = (disc >= 0) & (t > 1e-6) & (z >= s.z0_m) & (z <= s.z0_m + s.height_m)
+            t_side = np.where(side, t, np.inf)
+            if np.ndim(oz) == 0 and oz <= s.z0_m + s.height_m:
+                # seen from below its top: the cap cannot be hit
+                nrm[:, 0] = (px + t * dx) / s.radius_m
+                nrm[:, 1] = (py + t * dy) / s.radius_m
+                return t_side, nrm
             tt = (s.z0_m + s.height_m - oz) / dz
             qx, qy = px + tt * dx, py + tt * dy
             top = (tt > 1e-6) & (qx * qx + qy * qy <= s.radius_m**2) & (dz < 0)
-            t_side = np.where(side, t, np.inf)
             t_top = np.where(top, tt, np.inf)
             use_top = t_top < t_side
             nrm[:, 0] = np.where(use_top, 0.0, (px + t * dx) / s.radius_m)

@@ -105,7 +105,7 @@ def test_other_emitters_code_is_rejected(rng):
 
 
 def test_uncoded_burst_at_another_carrier_is_rejected(rng):
-    from forkpilot.sonar.recording import Waveform, find_echoes, recording_config, synth_recording
+    from forkpilot.sonar.recording import Waveform, find_echoes, synth_recording
 
     x, cfg = synth_recording([1.0, 2.2], 30.0, 500_000.0, 50_000.0, "barker13", rng, interferer_hz=40_000.0)
     res = find_echoes(Waveform(x, 500_000.0, 0.0), cfg)

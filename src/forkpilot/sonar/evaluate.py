@@ -66,7 +66,8 @@ def _single_sensor_spec(spec):
 
 
 def _reflector_world(kind: str, range_m: float, angle_rad: float) -> cw.World:
-    """A wall whose normal from A... or an edge at (range, angle) from the sensor centre."""
+    """An edge at (range, angle) from the sensor centre, or a long wall whose foot of perpendicular from
+    the sensor centre is there (normal at ``angle_rad``)."""
     ca, sa = math.cos(angle_rad), math.sin(angle_rad)
     if kind == "edge":
         return cw.World((), ((range_m * ca, range_m * sa),))

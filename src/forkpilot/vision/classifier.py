@@ -112,10 +112,11 @@ class GaussianBayes:
 
     def _bhattacharyya(self) -> float:
         d = self.means.shape[1]
-        c0 = self.covs[0] + self.reg * np.eye(d)
-        c1 = self.covs[1] + self.reg * np.eye(d)
+        eye = self.reg * np.eye(d)
+        c0, c1 = self.covs[0] + eye, self.covs[1] + eye
         c = 0.5 * (c0 + c1)
         dm = self.means[1] - self.means[0]
+        logdets = np.linalg.slogdet(np.stack([c, c0, c1]))[1]  # one batched call
         term1 = 0.125 * dm @ np.linalg.solve(c, dm)
-        term2 = 0.5 * (np.linalg.slogdet(c)[1] - 0.5 * (np.linalg.slogdet(c0)[1] + np.linalg.slogdet(c1)[1]))
+        term2 = 0.5 * (logdets[0] - 0.5 * (logdets[1] + logdets[2]))
         return float(term1 + term2)

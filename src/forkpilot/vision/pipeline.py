@@ -449,13 +449,12 @@ class VergeTracker:
         if was_tracking:
             clf = self.classifier
             if self.method.prior_weight > 0:
-                prior = self._prior_classifier(feats)
-                # trust this frame's bottom-centre prior only when it looks like the tracked road
-                # (a shadow or a vehicle over the seed would otherwise flip the classes)
-                d = prior.means[1] - clf.means[1]
+                # trust this frame's bottom-centre prior only when its seed looks like the tracked
+                # road (a shadow or a vehicle over the seed would otherwise flip the classes)
+                d = feats.reshape(-1, feats.shape[-1])[self.prior.ravel()].mean(axis=0) - clf.means[1]
                 cov = clf.covs[1] + self.config.classifier.regularisation * np.eye(len(d))
                 if float(d @ np.linalg.solve(cov, d)) <= self.config.prior.agree_chi2:
-                    clf = clf.blended(prior, self.method.prior_weight)
+                    clf = clf.blended(self._prior_classifier(feats), self.method.prior_weight)
             result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved

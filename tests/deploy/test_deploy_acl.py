@@ -174,3 +174,77 @@ def test_forbidden_puts_are_not_delivered_over_mutual_tls(tmp_path):
     assert not (tmp_path / "tls" / "ca.key").exists()  # no process can mint identities
     assert bundle.acl["subjects"][0].keys() == {"id", "cert_common_names"}
     _check_lockdown(bundle, "tls")
+
+
+@pytest.mark.zenoh
+def test_router_star_blocks_forged_puts_between_user_password_clients(tmp_path):
+    """The topology forkpilot launch uses with usrpwd: every process a client of the router, which
+    authenticates each of them and filters their puts."""
+    import zenoh
+
+    bundle = make_bundle(tmp_path / "sec", VEHICLE, PRODUCERS, extra=["launcher"], mode="usrpwd")
+    hub = f"tcp/127.0.0.1:{free_port()}"
+
+    def open_as(name, router=False):
+        conf = bundle.session_config(name, listen=[hub] if router else [], connect=[] if router else [hub])
+        conf["mode"] = "router" if router else "client"
+        return zenoh.open(zenoh.Config.from_json5(__import__("json").dumps(conf)))
+
+    router = open_as("launcher", router=True)
+    motor, vision, central = open_as("motor_control"), open_as("vision"), open_as("central_unit")
+    got: list[bytes] = []
+    act, prop = topic_key(VEHICLE, "vehicle/actuator_command"), topic_key(VEHICLE, "vision/proposal")
+    markers: list[bytes] = []
+    lock = threading.Lock()
+
+    def on(sample):
+        with lock:
+            (markers if str(sample.key_expr) == prop else got).append(sample.payload.to_bytes())
+
+    sub = motor.declare_subscriber(f"forkpilot/{VEHICLE}/**", on)
+    try:
+        ok = False
+        for _ in range(50):
+            vision.put(act, b"forged")
+            vision.put(prop, b"marker")
+            central.put(act, b"legit")
+            time.sleep(0.1)
+            with lock:
+                if markers and b"legit" in got:
+                    ok = True
+                    break
+        assert ok, "the permitted traffic never arrived"
+        with lock:
+            assert set(got) == {b"legit"}
+    finally:
+        sub.undeclare()
+        for s_ in (motor, vision, central, router):
+            s_.close()
+
+
+@pytest.mark.zenoh
+@pytest.mark.skipif(not openssl_available(), reason="TLS certificates are made with the openssl command line, which is not installed")
+def test_mutual_tls_blocks_forged_puts_whichever_side_opened_the_link(tmp_path):
+    """With user/password only the side that opens a link is authenticated; with mutual TLS both
+    are, so a receiver that itself connected to the rogue process still knows who it is."""
+    import zenoh
+
+    bundle = make_bundle(tmp_path / "tls", VEHICLE, PRODUCERS, mode="tls")
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    rogue = zenoh.open(bundle.zenoh_config("vision", listen=[endpoint], connect=[]))
+    motor = zenoh.open(bundle.zenoh_config("motor_control", listen=[], connect=[endpoint]))  # the receiver dials
+    got: list[bytes] = []
+    act, prop = topic_key(VEHICLE, "vehicle/actuator_command"), topic_key(VEHICLE, "vision/proposal")
+    sub = motor.declare_subscriber(f"forkpilot/{VEHICLE}/**", lambda s_: got.append(s_.payload.to_bytes()))
+    try:
+        for _ in range(50):
+            rogue.put(act, b"forged")
+            rogue.put(prop, b"marker")
+            time.sleep(0.1)
+            if b"marker" in got:
+                break
+        assert b"marker" in got and b"forged" not in got
+    finally:
+        sub.undeclare()
+        motor.close()
+        rogue.close()

@@ -8,7 +8,8 @@ actuator command), the path by which a camera frame reaches the motors.
 - **distributed**: each core in its own process, event-driven (a core steps the moment its input
   arrives), over Zenoh peers on loopback; this process puts a frame and times the arrival of the
   actuator command stamped with that frame's time. With ``locked`` the three processes run the
-  locked-down bus (user/password authentication and the graph-derived ACL).
+  locked-down bus of ``forkpilot launch`` (user/password authentication, the graph-derived ACL,
+  every process a client of an authenticating router: one more hop).
 
 Both add the same work; the difference is what distribution costs (encode, two loopback hops,
 decode, and the callbacks). In the launched system each node also waits for its next period
@@ -140,8 +141,16 @@ def distributed_latencies(frames: list, locked: bool, warmup: int = 3) -> tuple[
         bundle = make_bundle(tmp / "sec", VEHICLE, producers, mode="usrpwd")
 
     def conf(n):
-        listen, connect = [eps[n]], [e for m, e in eps.items() if m != n]
-        return bundle.session_config(n, listen, connect) if bundle else plain_config(listen, connect)
+        if bundle is None:
+            return plain_config([eps[n]], [e for m, e in eps.items() if m != n])
+        # the locked-down topology of forkpilot launch: clients of an authenticating router
+        if n == "driver":
+            c = bundle.session_config(n, [eps[n]], [])
+            c["mode"] = "router"
+        else:
+            c = bundle.session_config(n, [], [eps["driver"]])
+            c["mode"] = "client"
+        return c
 
     procs = []
     for role in ("vision", "central"):

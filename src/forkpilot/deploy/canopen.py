@@ -362,6 +362,11 @@ class CommandGate:
         return self._last_decision
 
     @property
+    def accepted(self) -> s.ActuatorCommand | None:
+        """The last command that passed every check (the one the drives may execute)."""
+        return self._accepted
+
+    @property
     def refused_total(self) -> int:
         return sum(self.refused.values())
 
@@ -421,12 +426,12 @@ class CanDriveNode(NodeCore):
         measured_steer = steer_drive.position_count * self.spec.steer_rad_per_count if steer_drive.last_tpdo1_ns is not None else None
         decision = self.gate.check(t_ns, inputs.get("vehicle/drive_command"), measured_steer)
         if decision.accepted:
-            cmd = self.gate._accepted
+            cmd = self.gate.accepted
             steer_count = int(round(cmd.steer_rad / self.spec.steer_rad_per_count))
             vel_count_s = int(round(cmd.wheel_radps / self.spec.drive_rad_per_count))
             self._steer_hold_count = steer_count
         else:
-            steer_count = self._steer_hold_count if self.gate._accepted is not None else steer_drive.position_count
+            steer_count = self._steer_hold_count if self.gate.accepted is not None else steer_drive.position_count
             vel_count_s = 0
         self._send(t_ns, self.master.cycle(t_ns, steer_count, vel_count_s))
 

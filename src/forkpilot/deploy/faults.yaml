@@ -6,6 +6,7 @@
 #   recover_within_s    speed back to recover_fraction of the pre-fault speed within this time of the fault's end
 #   reaction            a message on `topic` after the fault's start whose limits/level/reason/state holds `contains`
 # Always checked: no collision, never faster than the vehicle's maximum speed, the fault is in the log.
+# expect_locked: the reaction instead when launched on the locked-down bus (forged traffic is never delivered).
 thresholds:
   stop_speed_mps: 0.02
   recover_fraction: 0.9
@@ -69,6 +70,8 @@ scenarios:
       stop_within_s: 2.0
       recover_within_s: 3.0
       reaction: {topic: vehicle/drive_command, contains: "refused:speed"}
+    expect_locked:
+      keep_moving_mps: 0.8
   forged-full-lock:
     description: a rogue process sends a steering angle beyond the mechanical limit
     graph: drive-loop
@@ -80,6 +83,8 @@ scenarios:
       stop_within_s: 2.0
       recover_within_s: 3.0
       reaction: {topic: vehicle/drive_command, contains: "refused:steer"}
+    expect_locked:
+      keep_moving_mps: 0.8
   wheel-state-spikes:
     description: spikes of 0.5 rad on the measured steering angle (a noisy encoder) slow the truck only briefly
     graph: drive-loop
@@ -131,6 +136,8 @@ scenarios:
       stop_within_s: 2.0
       recover_within_s: 4.0
       reaction: {topic: vehicle/drive_command, contains: "refused:speed"}
+    expect_locked:
+      keep_moving_mps: 0.5
   truck-camera-lossy:
     description: 30 % of camera frames lost; road following goes on
     graph: truck

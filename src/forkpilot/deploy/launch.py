@@ -95,7 +95,7 @@ def _parse_kills(kills: list[str], names: list[str]) -> list[tuple[str, float]]:
 
 
 class Supervisor:
-    def __init__(self, graph_path: Path, *, sim: str | None, seed: int, duration_s: float, time_scale: float, secure: str, kills: list[tuple[str, float]], restart: bool, run_dir: Path, config=None, scoring=None):
+    def __init__(self, graph_path: Path, *, sim: str | None, seed: int, duration_s: float, time_scale: float, secure: str, kills: list[tuple[str, float]], restart: bool, run_dir: Path, config=None, scoring=None, fault: str | None = None):
         from forkpilot.bus.graph import load_graph
         from forkpilot.deploy.config import default_config
 
@@ -120,6 +120,12 @@ class Supervisor:
         # (RunOptions, Scorer, summarise) of forkpilot run when the truck graph is launched: the
         # distributed run is scored by the very code that scores the in-process one
         self.scoring = scoring
+        self.fault_name = fault
+        self.fault = None
+        if fault is not None:
+            from forkpilot.deploy.scenarios import get_scenario
+
+            self.fault = get_scenario(fault)
 
     # ------------------------------------------------------------------ setup
     def _node_params(self, node) -> dict:
@@ -149,6 +155,11 @@ class Supervisor:
         if self.clock_node is None:
             names.append("clock")
             periods["clock"] = min(periods.values())
+        forged = [f for f in (self.fault.faults if self.fault else ()) if f.get("kind") == "forge"]
+        streamed = [f for f in (self.fault.faults if self.fault else ()) if f.get("kind") != "forge"]
+        if forged:
+            names.append("forger")  # a process of its own, authenticated but owning no topic
+            periods["forger"] = min(f.get("period_s", 0.02) for f in forged)
         clock_name = self.clock_node or "clock"
         if clock_name not in producers.setdefault("sim/clock", []):
             producers["sim/clock"].append(clock_name)
@@ -156,23 +167,35 @@ class Supervisor:
         for n in names:
             if n not in producers["system/status"]:
                 producers["system/status"].append(n)
+        producers_by_node: dict[str, set[str]] = {}
+        for topic, ps in producers.items():
+            for p in ps:
+                producers_by_node.setdefault(p, set()).add(topic)
         self.periods = periods
-        # a full mesh of peers on loopback: each process listens on its own port and connects to
-        # every other one (explicit endpoints, no scouting), so messages take one hop and every
-        # receiver enforces the access control itself
         self.bundle = None
         if self.secure != "none":
-            self.bundle = make_bundle(self.run_dir / "security", self.vehicle, producers, extra=["launcher"], mode=self.secure)
+            self.bundle = make_bundle(self.run_dir / "security", self.vehicle, producers, extra=["launcher"] + (["forger"] if forged else []), mode=self.secure)
         scheme = self.bundle.scheme if self.bundle is not None else "tcp"
+        # Topology. With mutual TLS (or no security) a full mesh of peers: each process listens on
+        # its own port and connects to every other one, one hop per message, every receiver
+        # enforcing the ACL. User/password authenticates only the side that opens a link, so in a
+        # mesh half the links would carry unauthenticated identities that no ACL subject matches:
+        # there every process is a client of the launcher's router, which authenticates them all
+        # and enforces the ACL on everything (one more hop).
+        self.topology = "star" if self.secure == "usrpwd" else "mesh"
         self.endpoints = {n: f"{scheme}/127.0.0.1:{free_port()}" for n in [*names, "launcher"]}
         self.hub = self.endpoints["launcher"]
         for name in names:
-            listen = [self.endpoints[name]]
-            connect = [e for n, e in self.endpoints.items() if n != name]
+            if self.topology == "star":
+                listen, connect = [], [self.hub]
+            else:
+                listen, connect = [self.endpoints[name]], [e for n, e in self.endpoints.items() if n != name]
             if self.bundle is not None:
                 conf = self.bundle.session_config(name, listen=listen, connect=connect)
             else:
                 conf = plain_config(listen, connect)
+            if self.topology == "star":
+                conf["mode"] = "client"
             conf_path = self.run_dir / f"{name}.zenoh.json"
             conf_path.write_text(json.dumps(conf))
             os.chmod(conf_path, 0o600)
@@ -182,14 +205,16 @@ class Supervisor:
                 "vehicle": self.vehicle,
                 "connect": connect,
                 "zenoh_config": str(conf_path),
-                "params": self._node_params(self.graph.node(name)) if name != "clock" else {},
+                "params": self._node_params(self.graph.node(name)) if name not in ("clock", "forger") else {},
                 "clock_source": name == (self.clock_node or "clock"),
                 "clock_period_s": periods.get("clock", 0.01),
                 "time_scale": self.time_scale,
                 "duration_s": self.duration_s,
                 "startup_timeout_s": self.cfg.launch.startup_timeout_s,
                 "heartbeat_s": HEARTBEAT_S,
-                "all_nodes": names,
+                "all_nodes": [n for n in names if n != "forger"],
+                "faults": forged if name == "forger" else [f for f in streamed if set(f.get("topics", ())) & set(producers_by_node.get(name, ()))],
+                "fault_seed": self.seed,
             }
             spec_path = self.run_dir / f"{name}.spec.json"
             spec_path.write_text(json.dumps(spec))
@@ -200,11 +225,13 @@ class Supervisor:
 
         from forkpilot.deploy.worker import plain_config
 
-        connect = [e for n, e in self.endpoints.items() if n != "launcher"]
+        connect = [] if self.topology == "star" else [e for n, e in self.endpoints.items() if n != "launcher"]
         if self.bundle is not None:
             conf = self.bundle.session_config("launcher", listen=[self.hub], connect=connect)
         else:
             conf = plain_config([self.hub], connect)
+        if self.topology == "star":
+            conf["mode"] = "router"
         return zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
 
     def _spawn(self, child: Child) -> None:
@@ -226,7 +253,7 @@ class Supervisor:
         log = EventLog("launch")
         # heartbeats come once per heartbeat_s; a node is stale after stale_periods of the slower of
         # its own period and the heartbeat period (a vanished process is seen at once by its token)
-        health = HealthMonitor({n: max(p, HEARTBEAT_S) for n, p in self.periods.items()}, self.cfg.health.stale_periods, log)
+        health = HealthMonitor({n: max(p, HEARTBEAT_S) for n, p in self.periods.items() if n != "forger"}, self.cfg.health.stale_periods, log)
         session = self._open_hub()
         subs = []
 
@@ -274,12 +301,25 @@ class Supervisor:
         end_ns = int(self.duration_s * 1e9)
         interrupted = False
         end_wall = None
+        fault_state = {"started": False, "ended": False}
+        if self.fault is not None:
+            from forkpilot.deploy.scenarios import _fault_window
+
+            fault_window = _fault_window(self.fault)
         try:
             while time.monotonic() < wall_limit:
                 time.sleep(0.02)
                 with self.lock:
                     now_ns = self.clock_ns
                     health.check(now_ns)
+                if self.fault is not None:
+                    t0, t1 = fault_window
+                    if not fault_state["started"] and now_ns >= t0 * 1e9:
+                        fault_state["started"] = True
+                        log.record(now_ns, "fault_start", f"scenario {self.fault_name}: {self.fault.description}")
+                    if fault_state["started"] and not fault_state["ended"] and now_ns >= t1 * 1e9:
+                        fault_state["ended"] = True
+                        log.record(now_ns, "fault_end", f"scenario {self.fault_name}")
                 while pending_kills and now_ns >= pending_kills[0][1] * 1e9 and now_ns > 0:
                     node, _ = pending_kills.pop(0)
                     c = self.children[node]
@@ -390,6 +430,7 @@ class Supervisor:
             "graph": str(self.graph_path),
             "bus": "zenoh",
             "hub": self.hub,
+            "topology": self.topology,
             "secure": self.secure,
             "time_scale": self.time_scale,
             "simulated_s": clock_ns / 1e9,
@@ -400,6 +441,25 @@ class Supervisor:
             "events": [e.__dict__ for e in log.events],
             "run_dir": str(self.run_dir),
         }
+        if self.fault is not None:
+            from forkpilot.deploy.scenarios import evaluate
+
+            with self.lock:
+                rec = [(m.t_ns, "sim/truth", m) for m in truth] + [(m.t_ns, "vehicle/actuator_command", m) for m in commands] + [(m.t_ns, "vehicle/drive_command", m) for m in drive] + [(m.t_ns, "safety/demand", m) for m in self.demands]
+            rec.sort(key=lambda r: r[0])
+            sc = self.fault
+            locked = self.secure != "none" and sc.expect_locked is not None
+            if locked:
+                sc = sc.model_copy(update={"expect": sc.expect_locked})
+            verdict = evaluate(self.fault_name, sc, rec, list(log.events))
+            checks = [c.__dict__ for c in verdict.checks]
+            passed = verdict.passed
+            if locked:
+                # the forged commands must not have reached any node: the motor gate never saw one
+                n = sum(1 for m in drive if any(l.startswith("refused") for l in m.limits))
+                checks.append({"name": "forged_never_delivered", "passed": n == 0, "value": float(n), "limit": 0.0, "detail": "drive commands showing a refusal"})
+                passed = passed and n == 0
+            summary["launch"]["fault"] = {"scenario": self.fault_name, "bus": "locked" if locked else "open", "passed": passed, "checks": checks}
         return summary
 
 
@@ -443,7 +503,7 @@ def truck_graph_like_run(scenario: str, seed: int, duration_s: float | None, run
     return path, duration_s, (opts, scorer, run_mod.summarise)
 
 
-def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float | None = None, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None) -> dict:
+def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float | None = None, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None, fault: str | None = None) -> dict:
     """Run a graph distributed and return the summary (see the module docstring)."""
     from forkpilot.errors import InputError
 
@@ -454,6 +514,16 @@ def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, 
     rd = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix="forkpilot-launch-"))
     rd.mkdir(parents=True, exist_ok=True)
     scoring = None
+    scenario_graph = None
+    if fault is not None:
+        from forkpilot.deploy.scenarios import get_scenario, graph_path
+
+        sc = get_scenario(fault)
+        duration_s = sc.duration_s if duration_s is None else duration_s
+        scenario_graph = sc.graph
+        if graph is None and sc.graph != "truck":
+            graph = graph_path(sc.graph)
+        sim = sim or sc.sim
     if graph is None:
         gpath, duration_s, scoring = truck_graph_like_run(sim or "campus", seed, duration_s, rd)
     else:
@@ -464,7 +534,7 @@ def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, 
             duration_s = 30.0
     if not (0 < duration_s <= 24 * 3600):
         raise InputError(f"--duration must be in (0, 86400] s, got {duration_s}")
-    sup = Supervisor(gpath, sim=sim, seed=seed, duration_s=duration_s, time_scale=time_scale, secure=secure, kills=[], restart=restart, run_dir=rd, scoring=scoring)
+    sup = Supervisor(gpath, sim=sim, seed=seed, duration_s=duration_s, time_scale=time_scale, secure=secure, kills=[], restart=restart, run_dir=rd, scoring=scoring, fault=fault)
     sup.kills = _parse_kills(list(kills), [n.name for n in sup.graph.nodes])
     return sup.run()
 
@@ -479,10 +549,11 @@ def launch_command(
     kill: list[str] = typer.Option([], "--kill", help="Kill NODE at simulated SECONDS (NODE@SECONDS, repeatable)."),
     no_restart: bool = typer.Option(False, "--no-restart", help="Leave a dead node down instead of restarting it."),
     run_dir: Path = typer.Option(None, "--run-dir", help="Where process logs and configs go (default: a new temp dir)."),
+    fault: str = typer.Option(None, "--fault", help="Inject a named fault scenario live (forkpilot fault list) and check its reaction."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
 ) -> None:
     """Run the graph with one process per node over Zenoh on loopback, supervised, and summarise."""
-    summary = launch(graph, sim=sim, seed=seed, duration_s=duration, time_scale=time_scale, secure=secure, kills=kill, restart=not no_restart, run_dir=run_dir)
+    summary = launch(graph, sim=sim, seed=seed, duration_s=duration, time_scale=time_scale, secure=secure, kills=kill, restart=not no_restart, run_dir=run_dir, fault=fault)
     if as_json:
         from forkpilot.deploy.cli import _clean
 

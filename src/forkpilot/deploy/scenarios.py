@@ -61,6 +61,9 @@ class ScenarioSpec(BaseModel):
     duration_s: float = Field(gt=0.0, le=3600.0)
     faults: tuple[dict[str, Any], ...] = Field(min_length=1)
     expect: Expect
+    # the reaction when the scenario is launched on the locked-down bus (forkpilot launch --fault):
+    # forged traffic from a process that owns no topic never reaches a node
+    expect_locked: Expect | None = None
 
 
 class Thresholds(BaseModel):

@@ -47,6 +47,52 @@ class ConfiguredZenohBus(ZenohBus):
         self.rejected = 0
 
 
+class FaultyPublisher:
+    """Stands in for a :class:`ZenohPublisher` inside a node shell: what the node publishes goes
+    through the fault injector; :meth:`pump` sends what is due (corrupted payloads as raw bytes)."""
+
+    def __init__(self, real, injector, topic: str):
+        self.real, self.injector, self.topic = real, injector, topic
+        self._t_ns = 0
+
+    def put(self, msg):
+        self.injector.feed(msg.t_ns, self.topic, msg)
+        return b""
+
+    @staticmethod
+    def pump(pubs: dict, injector, now_ns: int) -> None:
+        for it in injector.due(now_ns):
+            pub = pubs.get(it.topic)
+            if pub is None:
+                continue
+            if isinstance(it.payload, bytes):
+                pub.real._pub.put(it.payload)
+            else:
+                pub.real.put(it.payload)
+
+
+class ForgerNode:
+    """A rogue process: publishes the forged messages of its faults on the simulated clock."""
+
+    name = "forger"
+    inputs: dict = {}
+
+    def __init__(self, injector, period_s: float = 0.01):
+        self.injector = injector
+        self.period_s = period_s
+        self.outputs = tuple(sorted({t for f in injector.faults for t in f.topics}))
+
+    @property
+    def period_ns(self) -> int:
+        return int(round(self.period_s * 1e9))
+
+    def update(self, t_ns, inputs):
+        out: dict = {}
+        for it in self.injector.due(t_ns):
+            out.setdefault(it.topic, []).append(it.payload)
+        return out
+
+
 def plain_config(listen: list[str], connect: list[str]) -> dict:
     return {
         "mode": "peer",
@@ -98,8 +144,7 @@ def run_clock_source(shell: NodeShell, bus: ZenohBus, spec: dict, stop: threadin
     t_start_ns = int(spec.get("start_ns", 0))
     if not _wait_for_tokens(bus, spec["all_nodes"], spec["startup_timeout_s"], stop):
         print(f"worker {spec['node']}: not every node came up within {spec['startup_timeout_s']} s; starting anyway", file=sys.stderr)
-    # the resumed clock: a restarted simulator continues where the last clock left off is not
-    # possible (its state is gone), so a clock source always starts at t_start
+    # the clock source is never restarted (its world state would be gone), so it always starts at t_start
     wall0 = time.monotonic_ns()
     k = 0
     while not stop.is_set():
@@ -129,8 +174,22 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     config = json.loads(Path(spec["zenoh_config"]).read_text()) if spec.get("zenoh_config") else plain_config([], spec["connect"])
     bus = ConfiguredZenohBus(spec["vehicle"], config)
+    import logging
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(message)s")
+    injector = None
+    if spec.get("faults"):
+        import numpy as np
+
+        from forkpilot.deploy.events import EventLog
+        from forkpilot.deploy.faults import FaultInjector, fault_from_dict
+
+        injector = FaultInjector([fault_from_dict(f) for f in spec["faults"]], np.random.default_rng(spec.get("fault_seed", 0)), EventLog(f"faults@{spec['node']}"))
     if spec["node"] == "clock":
         core = ClockNode(spec["clock_period_s"])
+    elif spec["node"] == "forger":
+        core = ForgerNode(injector)
+        injector = None  # its items are published as the node's outputs
     else:
         g = load_graph(spec["graph"])
         node_spec = g.node(spec["node"])
@@ -138,6 +197,10 @@ def main(argv: list[str] | None = None) -> int:
             node_spec = node_spec.model_copy(update={"params": {**node_spec.params, **spec["params"]}})
         core = build_node(node_spec)
     shell = NodeShell(core, bus, pacing="clock")
+    if injector is not None:
+        hit = {t for f in injector.faults for t in f.topics}
+        shell._pubs = {t: (FaultyPublisher(p, injector, t) if t in hit else p) for t, p in shell._pubs.items()}
+        faulty = {t: p for t, p in shell._pubs.items() if isinstance(p, FaultyPublisher)}
     status_pub = bus.publisher("system/status")
     beat = {"n": 0, "last_ns": None}
     heartbeat_ns = int(spec["heartbeat_s"] * 1e9)
@@ -145,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def step_with_heartbeat(t_ns: int) -> None:
         original_step(t_ns)
+        if injector is not None:
+            FaultyPublisher.pump(faulty, injector, t_ns)
         if beat["last_ns"] is None or t_ns - beat["last_ns"] >= heartbeat_ns:
             beat["n"] += 1
             beat["last_ns"] = t_ns

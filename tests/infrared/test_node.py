@@ -154,3 +154,22 @@ def test_latest_mode_and_proposal_expiry(ground_img):
     prop = out["ir/proposal"][0]
     assert isinstance(prop, CommandProposal)
     assert prop.expiry_ns == 7 + int(cfg.node.expiry_s * 1e9)
+
+
+def test_graph_style_construction_from_paths(tmp_path, box_img):
+    from forkpilot.infrared.config import default_config_text
+    from forkpilot.vehicle.spec import default_spec_text
+
+    (tmp_path / "truck.yaml").write_text(default_spec_text())
+    (tmp_path / "ir.yaml").write_text(default_config_text().replace("safety_distance_m: 2.5", "safety_distance_m: 1.0"))
+    laser = tmp_path / "laser.json"
+    laser.write_text(json.dumps({"plane": list(plane_camera_from_spec(SPEC))}))
+    node = InfraredNode(spec=str(tmp_path / "truck.yaml"), config=str(tmp_path / "ir.yaml"), laser_file=str(laser))
+    out = _run(node, box_img)
+    # the box 1.5 m ahead is outside a 1.0 m safety distance: clear
+    assert out["ir/obstacles"].safety_distance_m == 1.0
+    assert out["ir/proposal"].reason.startswith("clear")
+    from forkpilot.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        InfraredNode(config=str(tmp_path / "missing.yaml"))

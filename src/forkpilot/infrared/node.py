@@ -51,13 +51,26 @@ class InfraredNode(NodeCore):
 
     def __init__(
         self,
-        spec: VehicleSpec | None = None,
-        config: InfraredConfig | None = None,
-        plane: np.ndarray | None = None,
+        spec: VehicleSpec | str | Path | None = None,
+        config: InfraredConfig | str | Path | None = None,
+        plane: np.ndarray | list[float] | None = None,
         camera: CameraModel | None = None,
+        laser_file: str | Path | None = None,
+        camera_file: str | Path | None = None,
     ) -> None:
-        self.spec = spec or default_spec()
-        self.config = config or default_config()
+        """``spec`` / ``config`` may be given as YAML paths (graph files do); ``laser_file`` /
+        ``camera_file`` (from ``forkpilot ir calibrate-laser`` / ``calibrate-camera``) replace the
+        plane and the intrinsics of the mounts."""
+        from forkpilot.infrared.calibration import load_camera, load_laser
+        from forkpilot.infrared.config import load_config
+        from forkpilot.vehicle.spec import load_spec
+
+        self.spec = spec if isinstance(spec, VehicleSpec) else (load_spec(spec) if spec is not None else default_spec())
+        self.config = config if isinstance(config, InfraredConfig) else (load_config(config) if config is not None else default_config())
+        if laser_file is not None:
+            plane = load_laser(laser_file)
+        if camera_file is not None:
+            camera = load_camera(camera_file)
         self.mount = self.spec.sensors.ir_camera
         self.camera = camera or CameraModel.from_mount(self.mount)
         self.plane = check_plane(plane) if plane is not None else plane_camera_from_spec(self.spec)
@@ -77,11 +90,7 @@ class InfraredNode(NodeCore):
         camera_file: str | Path | None = None,
     ) -> "InfraredNode":
         """A node using a laser calibration file (and optionally a camera file) instead of the mounts."""
-        from forkpilot.infrared.calibration import load_camera, load_laser
-
-        plane = load_laser(laser_file) if laser_file is not None else None
-        camera = load_camera(camera_file) if camera_file is not None else None
-        return cls(spec, config, plane, camera)
+        return cls(spec, config, laser_file=laser_file, camera_file=camera_file)
 
     # ------------------------------------------------------------ update
 

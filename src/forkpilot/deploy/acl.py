@@ -15,7 +15,10 @@ at all, so "everyone else" in a rule is the complete list of the other principal
 
 - ``usrpwd``: Zenoh's user/password authentication; each principal gets a random password
   (:mod:`secrets`) and every process reads the same dictionary file (mode 0600). ACL subjects match
-  ``usernames``.
+  ``usernames``. Only the side that *opens* a link presents credentials, so the ACL can judge a
+  remote only on links the remote dialled: ``forkpilot launch`` therefore runs user/password as a
+  star, every process a client of the launcher's router (tested: a receiver that dials a rogue
+  peer itself does receive its forged puts).
 - ``tls``: mutual TLS with a private CA (made with the ``openssl`` command line when it is
   installed); each principal gets a certificate whose common name is its node name; ACL subjects
   match ``cert_common_names``. Links are encrypted as well as authenticated.

@@ -45,3 +45,31 @@ class StatusTally(NodeCore):
     def update(self, t_ns, inputs):
         seen = inputs["system/status"]
         return {"vehicle/wheel_state": s.WheelState(t_ns=t_ns, steer_rad=float(len(seen)), wheel_radps=float(sum(m.heartbeat for m in seen)))}
+
+
+class RaisingTally(StatusTally):
+    """A StatusTally that raises at its fourth step: a regression replay must report, not crash on."""
+
+    def __init__(self, period_s: float = 0.01):
+        super().__init__(period_s)
+        self.k = 0
+
+    def update(self, t_ns, inputs):
+        self.k += 1
+        if self.k == 4:
+            raise ZeroDivisionError("bad step")
+        return super().update(t_ns, inputs)
+
+
+class TickingClock(NodeCore):
+    """Publishes sim/clock (never logged) and a status (logged) every step."""
+
+    outputs = ("sim/clock", "system/status")
+
+    def __init__(self, period_s: float = 0.01):
+        self.period_s = period_s
+        self.k = 0
+
+    def update(self, t_ns, inputs):
+        self.k += 1
+        return {"sim/clock": s.Clock(t_ns=t_ns), "system/status": s.NodeStatus(t_ns=t_ns, node="clk", state="ok", heartbeat=self.k)}

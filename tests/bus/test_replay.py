@@ -154,3 +154,15 @@ def test_replay_of_driver_published_topics(tmp_path):
     assert (first.steer_rad, first.wheel_radps) == (1.0, 1.0)
     rep = replay(path, "tally")
     assert rep.ok and rep.compared == 50 and rep.identical == 50
+
+
+def test_replay_reports_a_raising_node_and_skips_unlogged_outputs(tmp_path):
+    text = "graph: r\nvehicle: r\nnodes:\n  - name: clk\n    class: tests.bus.helpers:TickingClock\n  - name: tally\n    class: tests.bus.helpers:StatusTally\n"
+    path = tmp_path / "r.mcap"
+    run_graph(graph_from_text(text), 100_000_000, log=str(path))
+    clk = replay(path, "clk")
+    assert clk.ok and clk.unlogged_outputs == ["sim/clock"] and clk.compared == 11
+    raising = graph_from_text(text.replace("tests.bus.helpers:StatusTally", "tests.bus.helpers:RaisingTally"))
+    rep = replay(path, "tally", graph=raising)
+    assert not rep.ok and rep.steps == 3
+    assert "ZeroDivisionError" in rep.error and "t=30000000" in rep.error

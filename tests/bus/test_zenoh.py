@@ -142,8 +142,14 @@ def test_node_shell_paced_by_sim_clock_steps_on_schedule():
         for k in range(7):
             t = 1_000_000_000 + k * 10_000_000
             ticks.put(s.EncoderTicks(t_ns=t, drive_count=100 * k, steer_count=0, seq=k))
+            # different subscriptions' callbacks are not ordered with each other: let the tick land
+            # before the clock that releases the step (a simulator paces itself the same way)
+            deadline = time.monotonic() + 10
+            while shell.received < k + 1 and time.monotonic() < deadline:
+                time.sleep(0.001)
             clock.put(s.Clock(t_ns=t))
-            time.sleep(0.05)
+            while k < 6 and shell.steps < k + 1 and time.monotonic() < deadline:  # and the step run
+                time.sleep(0.001)
         th.join(10)
         stop.set()
         deadline = time.monotonic() + 10  # a loaded machine may take a while to deliver the last ones
@@ -154,7 +160,7 @@ def test_node_shell_paced_by_sim_clock_steps_on_schedule():
         assert shell.steps == 6
         # straight ahead: x grows by 100 counts of wheel per step
         per_step = 100 * core.spec.drive_rad_per_count * core.spec.geometry.wheel_radius_m
-        assert odo[-1].pose.x_m == pytest.approx(5 * per_step, rel=1e-9)
+        assert [o.pose.x_m for o in odo] == pytest.approx([k * per_step for k in range(6)], rel=1e-9, abs=1e-12)
     finally:
         nb.close()
         drv.close()

@@ -211,6 +211,10 @@ def replay_command(
             typer.echo(f"  mismatch {d['topic']}[{d['index']}] t={d['t_ns']} {d['field']}: recorded {d['recorded']} replayed {d['replayed']}")
         if rep.unlogged_inputs:
             typer.echo(f"  warning: inputs not in the log: {', '.join(rep.unlogged_inputs)}")
+        if rep.unlogged_outputs:
+            typer.echo(f"  not compared (never logged): {', '.join(rep.unlogged_outputs)}")
+        if rep.error:
+            typer.echo(f"  error: {rep.error}")
         typer.echo("OK" if rep.ok else "FAILED")
     if not rep.ok:
         raise typer.Exit(1)

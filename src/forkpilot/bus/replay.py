@@ -28,7 +28,7 @@ import numpy as np
 
 from forkpilot.bus.codec import DecodeError, encode
 from forkpilot.bus.graph import Graph, build_node, graph_from_text
-from forkpilot.bus.local import BusError
+from forkpilot.bus.registry import TOPICS
 from forkpilot.bus.logread import iter_raw, metadata
 from forkpilot.bus.schema import Array, Message
 from forkpilot.errors import InputError
@@ -65,10 +65,12 @@ class ReplayReport:
     undecodable: int = 0
     unlogged_inputs: list[str] = field(default_factory=list)
     truncated: bool = False  # the log was cut short; its last instant was left out
+    unlogged_outputs: list[str] = field(default_factory=list)  # outputs the log cannot hold: not compared
+    error: str | None = None  # the node raised: replay stopped there
 
     @property
     def ok(self) -> bool:
-        return self.mismatch_count == 0 and self.recorded_outputs == self.replayed_outputs
+        return self.error is None and self.mismatch_count == 0 and self.recorded_outputs == self.replayed_outputs
 
     def to_dict(self) -> dict:
         return {
@@ -85,6 +87,8 @@ class ReplayReport:
             "undecodable": self.undecodable,
             "unlogged_inputs": self.unlogged_inputs,
             "truncated": self.truncated,
+            "unlogged_outputs": self.unlogged_outputs,
+            "error": self.error,
         }
 
 
@@ -184,8 +188,10 @@ def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: 
                 producer_rank[t] = rank[n.name]
     me = rank[node]
     in_topics = set(core.inputs)
-    out_topics = set(core.outputs)
     report = ReplayReport(node=node)
+    # topics the registry does not log (sim/clock) cannot be compared: say so, do not fail on them
+    report.unlogged_outputs = sorted(t for t in core.outputs if t in TOPICS and not TOPICS[t].logged)
+    out_topics = set(core.outputs) - set(report.unlogged_outputs)
 
     records = list(iter_raw(path))
     logged = {r.topic for r in records}
@@ -240,8 +246,9 @@ def replay(path: str | Path, node: str, graph: Graph | None = None, tolerances: 
                 queues[tp] = []
         try:
             out = core.update(t, inputs) or {}
-        except Exception as exc:
-            raise BusError(f"node {node!r} raised in replay at t={t} ns: {type(exc).__name__}: {exc}") from exc
+        except Exception as exc:  # a node that raises on its recorded inputs is a regression to report
+            report.error = f"node {node!r} raised at t={t} ns: {type(exc).__name__}: {exc}"
+            break
         for tp, value in out.items():
             if tp not in out_topics or value is None:
                 continue

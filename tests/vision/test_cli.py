@@ -136,3 +136,25 @@ def test_preprocess_figure(seq, tmp_path):
     r = fp("preprocess", str(seq / "s1" / "images" / "f000.png"), "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert cv2.imread(str(out)).shape == (240, 960, 3)
+
+
+def test_huge_and_16bit_images_are_handled(monkeypatch, rng):
+    from forkpilot.vision import frames
+
+    monkeypatch.setattr(frames, "MAX_PIXELS", 1000)
+    rgb, problem = frames._to_rgb8(np.zeros((100, 100, 3), np.uint8))
+    assert rgb is None and "too large" in problem
+    monkeypatch.setattr(frames, "MAX_PIXELS", 100_000_000)
+    img16 = (rng.integers(0, 65535, (240, 320, 3))).astype(np.uint16)
+    rgb, problem = frames._to_rgb8(img16)
+    assert problem is None and rgb.dtype == np.uint8 and np.array_equal(rgb[..., ::-1], (img16 >> 8).astype(np.uint8))
+
+
+def test_synth_sequence_is_scored_by_eval(tmp_path):
+    r = fp("synth", "--out", str(tmp_path), "--frames", "20", "--seed", "4")
+    assert r.returncode == 0, r.stderr
+    assert len(list((tmp_path / "synthetic" / "images").glob("*.png"))) == 20
+    d = json.loads(fp("eval", str(tmp_path), "--verge", "right", "--method", "paper", "--json").stdout)
+    o = d["methods"]["paper"]["overall"]
+    # a road that swings through a full period in 20 frames: the RLS lags a few pixels behind it
+    assert o["frames"] == 20 and o["lost_frames"] == 0 and o["verge_mean_px"] < 8.0 and o["window_f1"] > 0.9

@@ -130,7 +130,7 @@ def drivers_camera(
 def drivers_canopen(
     channel: str = typer.Option("vcan0", "--channel", help="CAN channel (socketcan: can0/vcan0; virtual: any name)."),
     interface: str = typer.Option("socketcan", "--interface", help="python-can interface: socketcan, virtual, pcan, kvaser, ..."),
-    duration: float = typer.Option(2.0, "--duration", help="How long to run the master [s]."),
+    duration: float = typer.Option(2.0, "--duration", help="How long to run the master, in seconds."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
 ) -> None:
     """Bring the drives up (NMT start, CiA 402 enable) with a zero command and report their state.

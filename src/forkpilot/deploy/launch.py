@@ -543,7 +543,7 @@ def launch_command(
     graph: Path = typer.Argument(None, help="Graph YAML (default: the shipped truck graph)."),
     sim: str = typer.Option(None, "--sim", help="Simulator scenario (e.g. campus), passed to the simulator node."),
     seed: int = typer.Option(0, "--seed", help="Seed passed to every node that takes one."),
-    duration: float = typer.Option(None, "--duration", help="Simulated time to run [s] (default: as forkpilot run, the route's length at cruise speed + 60 s; 30 s for a GRAPH file)."),
+    duration: float = typer.Option(None, "--duration", help="Simulated time to run, in seconds (default: as forkpilot run, the route's length at cruise speed + 60 s; 30 s for a GRAPH file)."),
     time_scale: float = typer.Option(1.0, "--time-scale", help="Run K times faster than real time (when the machine keeps up)."),
     secure: str = typer.Option("usrpwd", "--secure", help="Locked-down bus: usrpwd, tls (needs openssl) or none."),
     kill: list[str] = typer.Option([], "--kill", help="Kill NODE at simulated SECONDS (NODE@SECONDS, repeatable)."),

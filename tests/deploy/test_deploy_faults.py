@@ -201,3 +201,57 @@ def test_whole_truck_scenarios_show_their_reaction(name):
     assert res.passed, [(c.name, c.value, c.limit) for c in res.checks if not c.passed]
     reaction = next(c for c in res.checks if c.name == "reaction")
     assert reaction.value is not None and reaction.value < 0.5
+
+
+def _record_drive_loop(path, duration_s: float) -> None:
+    from forkpilot.bus.graph import build_nodes, load_graph
+    from forkpilot.bus.local import LocalBus, node_name
+    from forkpilot.bus.recorder import Recorder
+
+    gpath = sc_mod.graph_path("drive-loop")
+    nodes = build_nodes(load_graph(gpath))
+    with Recorder(path, viz=False, graph_text=gpath.read_text(), node_order=[node_name(n) for n in nodes]) as rec:
+        bus = LocalBus(nodes, recorder=rec)
+        bus.run(int(duration_s * 1e9))
+        rec.end_ns = bus.now_ns
+
+
+def test_faults_on_a_recorded_log_and_replay_of_the_faulty_log(tmp_path):
+    """On logs: drop the central unit's commands from a recorded run, then replay the faulty log
+    through motor control: its outputs depart from the recording exactly when the command goes stale."""
+    from forkpilot.bus.logread import iter_raw
+    from forkpilot.bus.replay import replay
+    from forkpilot.deploy.faults import apply_to_log
+
+    src, out = tmp_path / "run.mcap", tmp_path / "faulty.mcap"
+    _record_drive_loop(src, 7.0)
+    sc = sc_mod.get_scenario("kill-central-unit")  # drop vehicle/actuator_command from 5 s to 9 s
+    counts = apply_to_log(src, out, [fault_from_dict(f) for f in sc.faults], np.random.default_rng(0))
+    before = [r.log_time_ns for r in iter_raw(src, {"vehicle/actuator_command"})]
+    after = [r.log_time_ns for r in iter_raw(out, {"vehicle/actuator_command"})]
+    in_window = [t for t in before if 5_000_000_000 <= t < 9_000_000_000]
+    assert len(after) == len(before) - len(in_window) and in_window
+    assert counts["read"] - counts["written"] == len(in_window)
+    rep = replay(out, "motor_control")
+    assert rep.error is None and rep.mismatch_count > 0
+    first = min(m.t_ns for m in rep.mismatches if m.t_ns is not None)
+    # the last command before the gap is at 4.98 s; motor control calls it stale 0.2 s later
+    assert 5.18e9 <= first <= 5.25e9
+
+
+def test_corrupted_log_records_are_refused_on_replay(tmp_path):
+    from forkpilot.bus.logread import iter_raw
+    from forkpilot.deploy.faults import apply_to_log
+
+    src, out = tmp_path / "run.mcap", tmp_path / "corrupt.mcap"
+    _record_drive_loop(src, 6.0)
+    sc = sc_mod.get_scenario("corrupt-commands")
+    counts = apply_to_log(src, out, [fault_from_dict(f) for f in sc.faults], np.random.default_rng(1))
+    assert counts["corrupted"] > 0 and counts["written"] == counts["read"]
+    bad = 0
+    for r in iter_raw(out, {"vehicle/actuator_command"}):
+        try:
+            r.decode()
+        except codec.DecodeError:
+            bad += 1
+    assert 0 < bad <= counts["corrupted"]

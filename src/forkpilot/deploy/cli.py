@@ -95,6 +95,33 @@ def fault_run(
         raise typer.Exit(1)
 
 
+@fault_app.command("apply")
+def fault_apply(
+    log: Path = typer.Argument(..., help="MCAP log written by forkpilot (forkpilot run --log, forkpilot bus demo --log)."),
+    name: str = typer.Argument(..., help="Fault scenario whose faults to apply (forkpilot fault list)."),
+    out: Path = typer.Option(..., "--out", help="Faulty log to write."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the fault draws."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
+) -> None:
+    """Write the faulty version of a log; feed it through a node with forkpilot replay OUT --node NAME."""
+    import numpy as np
+
+    from forkpilot.deploy.faults import apply_to_log, fault_from_dict
+    from forkpilot.deploy.scenarios import get_scenario
+    from forkpilot.errors import InputError
+
+    if not log.is_file():
+        raise InputError(f"log {log} not found")
+    if out.resolve() == log.resolve():
+        raise InputError("--out must differ from the input log")
+    sc = get_scenario(name)
+    counts = apply_to_log(log, out, [fault_from_dict(f) for f in sc.faults], np.random.default_rng(seed))
+    if as_json:
+        _echo_json(counts)
+    else:
+        typer.echo(f"{counts['read']} messages read, {counts['written']} written ({counts['corrupted']} corrupted) to {out}: {'; '.join(counts['faults'])}")
+
+
 @drivers_app.command("camera")
 def drivers_camera(
     device: int = typer.Option(None, "--device", help="Camera device index (e.g. 0 for /dev/video0)."),

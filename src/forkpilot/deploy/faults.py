@@ -47,6 +47,8 @@ class Item:
     t_ns: int
     topic: str
     payload: s.Message | bytes
+    #: the message a corrupted payload was made from (a log writer needs its type and stamp)
+    original: s.Message | None = None
 
 
 def _ns(seconds: float | None) -> int | None:
@@ -142,7 +144,7 @@ class Delay(Fault):
         if self.keep_order:
             t = max(t, self._last.get(item.topic, t))
             self._last[item.topic] = t
-        return [Item(t, item.topic, item.payload)]
+        return [Item(t, item.topic, item.payload, item.original)]
 
 
 def _spike_value(value, magnitude: float, rng: np.random.Generator):
@@ -230,7 +232,8 @@ class Corrupt(Fault):
         raw = bytearray(item.payload if isinstance(item.payload, bytes) else codec.encode(item.payload))
         for bit in rng.integers(0, len(raw) * 8, size=self.n_bits):
             raw[int(bit) // 8] ^= 1 << (int(bit) % 8)
-        return [Item(item.t_ns, item.topic, bytes(raw))]
+        original = item.original if isinstance(item.payload, bytes) else item.payload
+        return [Item(item.t_ns, item.topic, bytes(raw), original)]
 
 
 @dataclass
@@ -440,3 +443,43 @@ class ForgerNode(NodeCore):
 
     def update(self, t_ns, inputs):
         return _collect(self.injector.due(t_ns), self)
+
+
+def apply_to_log(path_in, path_out, faults: Sequence[Fault], rng: np.random.Generator) -> dict:
+    """Write the faulty version of an MCAP log made by :class:`forkpilot.bus.recorder.Recorder`:
+    every raw message goes through the faults (corrupted ones are written as their corrupted
+    bytes, so a replay meets them as a receiver would); the graph metadata is kept, so
+    ``forkpilot replay`` can feed the faulty inputs through any node. Returns counts."""
+    from forkpilot.bus.logread import iter_raw, metadata
+    from forkpilot.bus.recorder import Recorder
+
+    meta = metadata(path_in).get("forkpilot.graph", {})
+    end = metadata(path_in).get("forkpilot.end", {})
+    items: list[Item] = []
+    unreadable = 0
+    for rec in iter_raw(path_in):
+        try:
+            msg = rec.decode()
+        except codec.DecodeError:
+            unreadable += 1
+            continue
+        items.append(Item(rec.log_time_ns, rec.topic, msg))
+    inj = FaultInjector(faults, rng)
+    out = inj.apply(items)
+    counts: dict[str, int] = {"read": len(items), "unreadable": unreadable, "written": 0, "corrupted": 0}
+    node_order = meta.get("node_order")
+    with Recorder(path_out, viz=False, graph_text=meta.get("graph"), node_order=node_order.split(",") if node_order else None, start_ns=int(meta.get("start_ns", 0))) as rec:
+        if "end_ns" in end:
+            rec.end_ns = int(end["end_ns"])
+        for it in out:
+            if isinstance(it.payload, bytes):
+                if it.original is None:
+                    continue
+                rec.write(it.topic, it.original, it.t_ns, data=it.payload)
+                counts["corrupted"] += 1
+            else:
+                rec.write(it.topic, it.payload, it.t_ns)
+            counts["written"] += 1
+    counts["faults"] = [f.describe() for f in faults]
+    counts["events"] = [e.__dict__ for e in inj.log.events]
+    return counts

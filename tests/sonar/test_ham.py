@@ -124,3 +124,20 @@ def test_mirror_symmetry_flips_the_listening_angle():
     a.update_end(*CENTRE, math.radians(12.0), 2.5, math.radians(6.0), "edge")
     b.update_end(*CENTRE, math.radians(78.0), 2.5, math.radians(-6.0), "edge")
     assert np.allclose(a.cv.T, b.cv, atol=1e-6)
+
+
+def test_follow_scrolls_the_grid_by_whole_cells():
+    g = _grid()
+    g.update_end(*CENTRE, 0.0, 2.0, 0.0, "edge")
+    before = g.cv.copy()
+    ix, iy = g.cell_of(2.025, 0.025)
+    assert not g.follow(0.0, 0.0, 5.0)  # already well inside
+    assert g.follow(4.0, -1.0, 5.0)  # 2 m from the edge: recentred
+    # the same world cell holds the same value after the shift
+    jx, jy = g.cell_of(2.025, 0.025)
+    assert g.cv[jy, jx] == before[iy, ix] != 0.0
+    # the shift (80 cells in x, -20 in y) keeps the whole reading (x 0..2.1 m, |y| < 0.6 m) inside
+    assert g.origin == pytest.approx((HAM.origin_x_m + 4.0, HAM.origin_y_m - 1.0))
+    assert np.abs(g.cv).sum() == pytest.approx(np.abs(before).sum(), rel=1e-6)
+    cx, cy = g.cell_of(4.0, -1.0)
+    assert (cx, cy) == (g.nx // 2, g.ny // 2)

@@ -101,6 +101,7 @@ class HamConfig(BaseModel):
     height_m: float = Field(gt=0.5, le=2000.0)
     origin_x_m: float = Field(ge=-1e5, le=1e5)
     origin_y_m: float = Field(ge=-1e5, le=1e5)
+    follow_truck: bool
     m_full: float = Field(gt=0.0, le=1.0)
     m_vacant: float = Field(gt=0.0, le=1.0)
     sigma_full_deg: float = Field(gt=0.0, le=90.0)

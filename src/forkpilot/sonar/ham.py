@@ -158,6 +158,24 @@ class HamGrid:
         self._flat: dict[tuple[int, bool, int], np.ndarray] = {}
         self.updates = 0
 
+    def follow(self, x_m: float, y_m: float, margin_m: float) -> bool:
+        """Keep (x, y) at least ``margin_m`` inside the grid: when it comes nearer to an edge, shift the
+        grid by whole cells to centre it (the map scrolls with the truck; what leaves it is
+        forgotten). Returns whether the grid moved."""
+        ix, iy = self.cell_of(x_m, y_m)
+        m = int(math.ceil(margin_m / self.res))
+        if m <= ix < self.nx - m and m <= iy < self.ny - m:
+            return False
+        sx, sy = ix - self.nx // 2, iy - self.ny // 2
+        moved = np.zeros_like(self.cv)
+        xs0, xs1 = max(0, sx), min(self.nx, self.nx + sx)
+        ys0, ys1 = max(0, sy), min(self.ny, self.ny + sy)
+        if xs0 < xs1 and ys0 < ys1:
+            moved[ys0 - sy : ys1 - sy, xs0 - sx : xs1 - sx] = self.cv[ys0:ys1, xs0:xs1]
+        self.cv = moved
+        self.origin = (self.origin[0] + sx * self.res, self.origin[1] + sy * self.res)
+        return True
+
     def cell_of(self, x_m: float, y_m: float) -> tuple[int, int]:
         return int(math.floor((x_m - self.origin[0]) / self.res)), int(math.floor((y_m - self.origin[1]) / self.res))
 

@@ -80,6 +80,9 @@ class SonarPipeline:
         if pose is not None:
             pts = self._place(readings, pose)
             if update_map:
+                if self.cfg.ham.follow_truck:
+                    # keep every beam of this sweep inside the grid
+                    self.grid.follow(pose.x_m, pose.y_m, self.spec.sensors.sonar.max_range_m + self.spec.geometry.length_m + 1.0)
                 self._update_map(readings, pose)
         elif update_map:
             reason = "no odometry pose at emission: map not updated"

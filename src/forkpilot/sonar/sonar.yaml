@@ -35,8 +35,9 @@ ham:
   resolution_m: 0.05          # world-grid cell size
   width_m: 40.0               # grid extent (x)
   height_m: 40.0              # grid extent (y)
-  origin_x_m: -20.0           # world x of the grid's corner
+  origin_x_m: -20.0           # world x of the grid's corner (initially)
   origin_y_m: -20.0
+  follow_truck: true          # scroll the grid by whole cells to keep the truck's beams inside it
   m_full: 0.4                 # CV(k) = m·f + (1 − m)·CV(k−1) in the full zone
   m_vacant: 0.2               # ... and in the vacant zone
   sigma_full_deg: 5.0         # angular spread of the full zone (not a wall)

@@ -283,20 +283,21 @@ class PathGenerationNode(NodeCore):
 
     def body_clearance(self, xy: np.ndarray, obst: np.ndarray) -> np.ndarray:
         """Per path sample: the distance [m] from the footprint rectangle (P at the sample, heading
-        along the path) to the nearest obstacle point; inf without obstacles."""
+        along the path) to the nearest obstacle point; inf without obstacles. ``xy`` is (J, 2) or a
+        batch of candidates (C, J, 2)."""
         if len(obst) == 0:
-            return np.full(len(xy), np.inf)
+            return np.full(xy.shape[:-1], np.inf)
         g = self.spec.geometry
-        d = np.gradient(xy, axis=0)
-        h = np.arctan2(d[:, 1], d[:, 0])
-        c, s_ = np.cos(h)[:, None], np.sin(h)[:, None]
-        dx = obst[None, :, 0] - xy[:, None, 0]
-        dy = obst[None, :, 1] - xy[:, None, 1]
+        d = np.gradient(xy, axis=-2)
+        h = np.arctan2(d[..., 1], d[..., 0])
+        c, s_ = np.cos(h)[..., None], np.sin(h)[..., None]
+        dx = obst[:, 0] - xy[..., 0, None]
+        dy = obst[:, 1] - xy[..., 1, None]
         lx = c * dx + s_ * dy
         ly = -s_ * dx + c * dy
         ex = np.maximum(np.maximum(-g.rear_overhang_m - lx, lx - g.front_m), 0.0)
         ey = np.maximum(np.abs(ly) - g.width_m / 2.0, 0.0)
-        return np.sqrt(ex * ex + ey * ey).min(axis=1)
+        return np.sqrt(ex * ex + ey * ey).min(axis=-1)
 
     def _set_ramp(self, shift: float, ramp: float, driven_m: float) -> None:
         if self._ramp_start_m is None or shift != self._target or ramp != self._ramp:
@@ -349,12 +350,21 @@ class PathGenerationNode(NodeCore):
         chosen = None
         order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for r in (cfg.ramp_m, 0.6 * cfg.ramp_m) for d in shifts]
         clr = None
-        for d, ramp in order:
+        for d, ramp in order[:2]:  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
             clr = self.body_clearance(xy, obst)
             if clr.min() >= need:
                 chosen = (d, ramp, xy)
                 break
+        if chosen is None:  # then every shift at once (one vectorised clearance over all candidates)
+            rest = order[2:]
+            batch = np.stack([self._candidate(x, yroad, dyroad, d, r, dist_m) for d, r in rest])
+            clr_all = self.body_clearance(batch, obst)
+            ok = np.nonzero(clr_all.min(axis=1) >= need)[0]
+            if len(ok):
+                i = int(ok[0])
+                chosen = (rest[i][0], rest[i][1], batch[i])
+                clr = clr_all[i]
         if chosen is None:
             xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m, dist_m)
             clr = self.body_clearance(xy, obst)

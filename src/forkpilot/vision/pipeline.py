@@ -125,24 +125,26 @@ def _assemble(rgb_mean: np.ndarray, ratio_mean: np.ndarray, names: list[str], fe
 
     Means are linear, so mean(P) = mean(B)/255 + mean(B/S) and mean(I) = (mean R + G + B)/765; the
     window std of intensity is sqrt(mean(I²) − mean(I)²)."""
-    cols = []
-    for name in features:
+    out = np.empty(rgb_mean.shape[:-1] + (len(features),))
+    k255 = 1.0 / 255.0
+    for k, name in enumerate(features):
         if name == "r":
-            cols.append(rgb_mean[..., 0] * (1.0 / 255.0))
+            np.multiply(rgb_mean[..., 0], k255, out=out[..., k])
         elif name == "g":
-            cols.append(rgb_mean[..., 1] * (1.0 / 255.0))
+            np.multiply(rgb_mean[..., 1], k255, out=out[..., k])
         elif name == "b":
-            cols.append(rgb_mean[..., 2] * (1.0 / 255.0))
+            np.multiply(rgb_mean[..., 2], k255, out=out[..., k])
         elif name == "p":
-            cols.append(rgb_mean[..., 2] * (1.0 / 255.0) + ratio_mean[..., names.index("b/s")])
+            np.multiply(rgb_mean[..., 2], k255, out=out[..., k])
+            out[..., k] += ratio_mean[..., names.index("b/s")]
         elif name == "rn":
-            cols.append(ratio_mean[..., names.index("r/s")])
+            out[..., k] = ratio_mean[..., names.index("r/s")]
         elif name == "gn":
-            cols.append(ratio_mean[..., names.index("g/s")])
+            out[..., k] = ratio_mean[..., names.index("g/s")]
         elif name == "std":
             i = rgb_mean.sum(axis=-1) * (1.0 / 765.0)
-            cols.append(np.sqrt(np.maximum(ratio_mean[..., names.index("i2")] - i * i, 0.0)))
-    return np.stack(cols, axis=-1).astype(np.float64)
+            out[..., k] = np.sqrt(np.maximum(ratio_mean[..., names.index("i2")] - i * i, 0.0))
+    return out
 
 
 def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:

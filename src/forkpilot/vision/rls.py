@@ -28,7 +28,11 @@ ROW_SCALE = 60.0
 def regressor(y: np.ndarray) -> np.ndarray:
     """φ (3, N) in normalised rows: (1, s, s²)."""
     s = (np.asarray(y, dtype=float) - ROW_CENTRE) / ROW_SCALE
-    return np.stack([np.ones_like(s), s, s * s])
+    phi = np.empty((3,) + s.shape)
+    phi[0] = 1.0
+    phi[1] = s
+    np.multiply(s, s, out=phi[2])
+    return phi
 
 
 def theta_to_coeffs(theta: np.ndarray) -> tuple[float, float, float]:

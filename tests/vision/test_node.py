@@ -72,8 +72,10 @@ def test_bad_inputs_give_invalid_outputs_not_exceptions(rng):
         assert not out[PROPOSAL].valid and out[PROPOSAL].speed_mps == 0.0 and out[PROPOSAL].reason
 
 
-def test_same_frame_twice_publishes_once(rng):
+def test_same_frame_twice_is_not_reprocessed(rng):
     node = VisionNode()
     f = _frame(render(RoadScene(width_m=3.5), rng)[0], 0, 7)
-    assert node.update(0, {"sensors/camera": f})
-    assert node.update(100_000_000, {"sensors/camera": f}) == {}
+    first = node.update(0, {"sensors/camera": f})
+    again = node.update(100_000_000, {"sensors/camera": f})
+    assert again == first and node.tracker.rls.updates == 1
+    assert again[PROPOSAL].expiry_ns == first[PROPOSAL].expiry_ns

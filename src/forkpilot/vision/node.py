@@ -9,7 +9,8 @@ Interpretation (proposal): the path to follow runs parallel to the verge at ``of
 road (left of a right verge, right of a left verge); the proposal is the pure-pursuit curvature to
 that path's point ``pursuit_lookahead_m`` ahead of P, and a speed between ``min_speed_mps`` and
 ``speed_mps`` proportional to the verge confidence. A lost verge, an unusable or stale frame give
-``valid=False`` and speed 0 with the reason; the node never raises on bad input.
+``valid=False`` and speed 0 with the reason; the node never raises on bad input. The same frame seen
+again yields the same outputs (not reprocessed).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class VisionNode(NodeCore):
         self.mount = mount or default_spec().sensors.camera
         self.tracker = VergeTracker(self.side, method or n.method, self.config)
         self._last_frame: tuple[int, int] | None = None
+        self._last_out: Outputs | None = None
 
     def _invalid(self, t_ns: int, reason: str) -> Outputs:
         n = self.config.node
@@ -79,9 +81,17 @@ class VisionNode(NodeCore):
         if t_ns - frame.t_ns > n.stale_s * 1e9:
             return self._invalid(t_ns, f"camera frame stale ({(t_ns - frame.t_ns) / 1e9:.2f} s old)")
         key = (frame.t_ns, frame.seq)
-        if key == self._last_frame:
-            return {}  # nothing new; the last proposal stays until its expiry
+        if key == self._last_frame and self._last_out is not None:
+            # the same frame again: the same estimate (its expiry is tied to the frame, so
+            # re-publishing never extends a proposal's life)
+            return dict(self._last_out)
         self._last_frame = key
+        out = self._process(t_ns, frame)
+        self._last_out = out
+        return out
+
+    def _process(self, t_ns: int, frame: CameraFrame) -> Outputs:
+        n = self.config.node
         rgb, problem = self._rgb(frame)
         if problem is not None:
             return self._invalid(t_ns, problem)

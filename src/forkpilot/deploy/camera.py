@@ -95,8 +95,9 @@ class CameraDriverNode(NodeCore):
     inputs: dict = {}
     outputs = ("sensors/camera",)
 
-    def __init__(self, source: FrameSource, mount: CameraMount | None = None, config: CameraConfig | None = None):
-        self.source = source
+    def __init__(self, source: FrameSource | None = None, mount: CameraMount | None = None, config: CameraConfig | None = None, device: int | None = None, video: str | None = None):
+        # from a graph file: params {device: 0} or {video: path}
+        self.source = source if source is not None else open_capture(device=device, video=video)
         self.mount = mount or default_spec().sensors.camera
         self.cfg = config or default_config().camera
         self.period_s = self.cfg.period_s

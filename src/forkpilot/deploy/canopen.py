@@ -386,10 +386,20 @@ class CanDriveNode(NodeCore):
     inputs = {"vehicle/drive_command": "latest"}
     outputs = ("vehicle/wheel_state", "sensors/encoders")
 
-    def __init__(self, can_bus, spec: VehicleSpec | None = None, config: CanopenConfig | None = None):
+    def __init__(self, can_bus=None, spec: VehicleSpec | None = None, config: CanopenConfig | None = None, interface: str | None = None, channel: str | None = None):
         import can
 
+        from forkpilot.errors import ConfigError
+
         self._can = can
+        if can_bus is None:
+            # from a graph file: params {interface: socketcan, channel: can0}
+            if not interface or not channel:
+                raise ConfigError("CanDriveNode needs a python-can bus or the params interface and channel (e.g. socketcan, can0)")
+            try:
+                can_bus = can.Bus(interface=interface, channel=channel)
+            except (can.CanError, OSError, ValueError, ImportError) as exc:
+                raise ConfigError(f"CanDriveNode: cannot open CAN interface {interface!r} channel {channel!r}: {exc}") from None
         self.bus = can_bus
         self.spec = spec or default_spec()
         self.cfg = config or default_config().canopen

@@ -17,6 +17,7 @@ pacing). The worker:
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import threading
@@ -172,6 +173,16 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
+    parent = os.getppid()
+
+    def orphan_watch() -> None:
+        # a worker whose launcher died must not run on unsupervised
+        while not stop.wait(0.5):
+            if os.getppid() != parent:
+                print(f"worker {spec['node']}: the launcher is gone; stopping", file=sys.stderr)
+                stop.set()
+
+    threading.Thread(target=orphan_watch, daemon=True).start()
     config = json.loads(Path(spec["zenoh_config"]).read_text()) if spec.get("zenoh_config") else plain_config([], spec["connect"])
     bus = ConfiguredZenohBus(spec["vehicle"], config)
     import logging

@@ -81,6 +81,10 @@ def test_bad_inputs_degrade_safely(rng):
     out = node.update(10, {"sensors/sonar": [bad], "vehicle/odometry": None})
     assert out["sonar/echoes"][0].valid is False
     assert out["sonar/proposal"].valid is False
+    # a sampling rate too low for the carrier
+    slow = s.SonarSweep(t_ns=6, waveforms=s.Array.from_numpy(np.zeros((20, 1000), np.float32)), fs_hz=50000.0)
+    out = node.update(11, {"sensors/sonar": [slow], "vehicle/odometry": None})
+    assert out["sonar/echoes"][0].valid is False
     # NaN samples on a channel: the other channels still measure
     sw = _sweep(cw.corridor(10, 4), (1.0, 0.0, 0.0), rng, 20)
     wf = sw.waveforms.to_numpy().copy()

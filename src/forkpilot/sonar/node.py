@@ -69,6 +69,8 @@ class SonarPipeline:
     def process(self, waveforms: np.ndarray, fs_hz: float, temperature_c: float, pose: s.Pose2D | None, update_map: bool = True) -> SweepResult:
         if waveforms.ndim != 2 or waveforms.shape[0] != self.n_channels:
             raise ValueError(f"sweep of shape {waveforms.shape}, expected ({self.n_channels}, samples)")
+        if not (math.isfinite(fs_hz) and 2.5 * self.cfg.signal.carrier_hz <= fs_hz <= 10e6):
+            raise ValueError(f"sampling rate {fs_hz} Hz unusable for a {self.cfg.signal.carrier_hz:g} Hz carrier (needs 2.5 × carrier .. 10 MHz)")
         sig = self.cfg.signal if fs_hz == self.cfg.signal.fs_hz else self.cfg.signal.model_copy(update={"fs_hz": float(fs_hz)})
         proc = processor_for(sig, self.cfg.processing, int(waveforms.shape[1]))
         c = speed_of_sound_mps(temperature_c)

@@ -56,8 +56,10 @@ def test_horizon_row_matches_closed_form(pitch, height):
     _, lay = cam.radiance(Pose2D(0.0, 0.0, 0.0), 0.0)
     v_h = mount.cy - mount.fy * math.tan(pitch)
     ground_rows = np.flatnonzero(np.isfinite(lay["depth_m"][:, 160]))
-    # the first ground row is the first pixel centre below the horizon (ground kept to 3 km)
-    assert ground_rows[0] == math.floor(v_h + height / 3000.0 * mount.fy) + 1
+    # ground is kept to 3 km along the ray: depression asin(h / 3000) below the horizon
+    v_cut = mount.cy - mount.fy * math.tan(pitch - math.asin(height / 3000.0))
+    assert v_h < v_cut < v_h + 0.5
+    assert ground_rows[0] == math.floor(v_cut) + 1
 
 
 def test_straight_verge_projects_to_the_expected_line():

@@ -30,6 +30,9 @@ from forkpilot.sim.world import Solid, World, intersect, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
+#: beyond this ground distance a camera reads the coarse albedo maps
+FAR_GROUND_M = 12.0
+
 _DYN_X0, _DYN_Y0, _DYN_RES, _DYN_W, _DYN_H = -4.0, -12.0, 0.05, 640, 480  # truck-frame window of moving shadows
 
 
@@ -86,6 +89,11 @@ class ImagingGeometry:
         tg = np.where(tg <= max_ground_m, tg, np.inf)
         self.ground_t = tg
         self.ground_mask = np.isfinite(tg).reshape(self.shape)
+        rows_with_ground = np.flatnonzero(self.ground_mask.any(axis=1))
+        self.first_ground_row = int(rows_with_ground[0]) if len(rows_with_ground) else self.shape[0]
+        # first row whose every ground pixel is nearer than FAR_GROUND_M (flat ground, no roll)
+        far = np.where(self.ground_mask, tg.reshape(self.shape), 0.0).max(axis=1) > FAR_GROUND_M
+        self.split_row = int(max(self.first_ground_row, np.flatnonzero(far)[-1] + 1 if far.any() else 0))
         self.sky_idx = np.flatnonzero(~np.isfinite(tg))
         # ground point of pixel (u, v): [X w, Y w, w] = M R K^-1 [u, v, 1] with M = [[-z,0,ox],[0,-z,oy],[0,0,1]]
         m = np.array([[-mount.z_m, 0.0, mount.x_m], [0.0, -mount.z_m, mount.y_m], [0.0, 0.0, 1.0]])
@@ -195,16 +203,31 @@ class _ShadowWindow:
 
 def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool):
     """Baked ground albedo (uint8, x ``World.ALBEDO_SCALE``; (H, W, 3) or (H, W) for infrared)
-    and sun-lit fraction (H, W) float32 of one view: two perspective warps."""
+    and sun-lit fraction (H, W) float32 of one view. Only rows below the horizon are warped: rows
+    that see ground farther than ``FAR_GROUND_M`` read the 1/8-resolution maps (each of their
+    pixels covers decimetres to metres of ground), the nearer rows the full-resolution ones."""
     rgb, ir, res, far_rgb, far_ir = world.albedo_maps
+    c_rgb, c_ir, c_res, c_lit, c_lit_res = world.albedo_maps_coarse
+    h, w = geom.shape
     h_world = pose_matrix(pose) @ geom.h_img2truck
     ox, oy = world.raster_origin
     src, far = (ir, far_ir) if infrared else (rgb, far_rgb)
-    alb = cv2.warpPerspective(src, raster_matrix(ox, oy, res) @ h_world, (geom.shape[1], geom.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=far)
-    lit = warp_field(world.lit_field, raster_matrix(ox, oy, world.fine_res) @ h_world, geom.shape, 1.0)
+    csrc = c_ir if infrared else c_rgb
+    alb = np.zeros((h, w) if infrared else (h, w, 3), np.uint8)
+    lit = np.ones((h, w), np.float32)
     dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
-    if dyn is not None:
-        lit = lit * warp_field(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck, geom.shape, 1.0)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    bands = ((geom.first_ground_row, geom.split_row, csrc, c_res, c_lit, c_lit_res), (geom.split_row, h, src, res, world.lit_field, world.fine_res))
+    for r0, r1, a_src, a_res, l_src, l_res in bands:
+        if r1 <= r0:
+            continue
+        shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(r0)], [0.0, 0.0, 1.0]])
+        m = h_world @ shift
+        size = (w, r1 - r0)
+        alb[r0:r1] = cv2.warpPerspective(a_src, raster_matrix(ox, oy, a_res) @ m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=far).reshape(alb[r0:r1].shape)
+        lit[r0:r1] = cv2.warpPerspective(l_src, raster_matrix(ox, oy, l_res) @ m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+        if dyn is not None:
+            lit[r0:r1] *= cv2.warpPerspective(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck @ shift, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
     return alb, lit
 
 

@@ -373,6 +373,24 @@ class World:
         far_rgb = tuple(float(np.clip(v * s, 0, 255)) for v in self.material_rgb[far])
         far_ir = float(np.clip(self.material_ir[far] * s, 0, 255))
         self._albedo = (rgb, ir, res, far_rgb, far_ir)
+        # a coarse level for the far ground: fewer, nearer texels (cache) and less aliasing
+        f = 8
+        cw, ch = max(1, rgb.shape[1] // f), max(1, rgb.shape[0] // f)
+        lit_c = cv2.resize(self.lit_field, (max(1, self.lit_field.shape[1] // f), max(1, self.lit_field.shape[0] // f)), interpolation=cv2.INTER_AREA)
+        self._albedo_coarse = (
+            cv2.resize(rgb, (cw, ch), interpolation=cv2.INTER_AREA),
+            cv2.resize(ir, (cw, ch), interpolation=cv2.INTER_AREA),
+            res * rgb.shape[1] / cw,
+            lit_c,
+            self.fine_res * self.lit_field.shape[1] / lit_c.shape[1],
+        )
+
+    @property
+    def albedo_maps_coarse(self) -> tuple:
+        """(albedo_rgb, albedo_ir, their cell [m], lit fraction, its cell [m]) at 1/8 resolution,
+        area-averaged; for ground seen from afar."""
+        self.albedo_maps
+        return self._albedo_coarse
 
     def _road_rect(self, s: float, lateral: float, length: float, width: float) -> np.ndarray:
         ss = np.linspace(s, s + length, max(2, int(length / 0.5) + 1))

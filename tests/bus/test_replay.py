@@ -166,3 +166,12 @@ def test_replay_reports_a_raising_node_and_skips_unlogged_outputs(tmp_path):
     rep = replay(path, "tally", graph=raising)
     assert not rep.ok and rep.steps == 3
     assert "ZeroDivisionError" in rep.error and "t=30000000" in rep.error
+
+
+def test_replay_all_nodes_cli(demo_log):
+    res = subprocess.run([sys.executable, "-m", "forkpilot", "replay", str(demo_log), "--all", "--json"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["ok"] and [n["node"] for n in doc["nodes"]] == ["driver", "motor_control", "truck", "dead_reckoning"]
+    both = subprocess.run([sys.executable, "-m", "forkpilot", "replay", str(demo_log), "--all", "--node", "truck"], capture_output=True, text=True)
+    assert both.returncode == 2 and "exactly one" in both.stderr

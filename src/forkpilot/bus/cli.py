@@ -185,21 +185,43 @@ def _parse_tols(items: list[str]) -> dict[str, float]:
 
 def replay_command(
     file: str = typer.Argument(..., help="MCAP log recorded by forkpilot."),
-    node: str = typer.Option(..., "--node", help="Node to replay (its name in the log's graph)."),
+    node: Optional[str] = typer.Option(None, "--node", help="Node to replay (its name in the log's graph)."),
+    all_nodes: bool = typer.Option(False, "--all", help="Replay every node of the log's graph, one after the other."),
     graph: Optional[str] = typer.Option(None, "--graph", help="Graph to take the node from (default: the one stored in the log)."),
     tol: list[str] = typer.Option([], "--tol", help="Per-field absolute tolerance FIELD=VALUE (fnmatch, e.g. 'pose.*=1e-6'); repeatable."),
     abs_tol: Optional[float] = typer.Option(None, "--abs-tol", help="Default absolute tolerance of float fields (default: replay.abs_tol of bus.yaml)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
 ) -> None:
-    """Feed a log's recorded inputs through one node and diff its outputs with the recorded ones;
-    exit 1 on any mismatch."""
+    """Feed a log's recorded inputs through one node (or --all) and diff its outputs with the
+    recorded ones; exit 1 on any mismatch."""
     from forkpilot.bus.graph import load_graph
     from forkpilot.bus.replay import replay
 
     if abs_tol is not None and not (abs_tol >= 0 and math.isfinite(abs_tol)):
         raise InputError(f"--abs-tol must be a finite number >= 0, got {abs_tol}")
     g = load_graph(graph) if graph else None
-    rep = replay(file, node, graph=g, tolerances=_parse_tols(tol), abs_tol=abs_tol)
+    if all_nodes == (node is not None):
+        raise InputError("give exactly one of --node NAME or --all")
+    tols = _parse_tols(tol)
+    if all_nodes:
+        from forkpilot.bus.logread import metadata
+
+        order = metadata(file).get("forkpilot.graph", {}).get("node_order", "")
+        names = order.split(",") if order else ([n.name for n in g.nodes] if g else [])
+        if not names:
+            raise InputError(f"log {file} names no nodes; pass --graph")
+        reports = [replay(file, n, graph=g, tolerances=tols, abs_tol=abs_tol) for n in names]
+        if as_json:
+            _echo_json({"ok": all(r.ok for r in reports), "nodes": [r.to_dict() for r in reports]})
+        else:
+            for r in reports:
+                state = "OK" if r.ok else ("ERROR " + r.error if r.error else f"FAILED ({r.mismatch_count} mismatches)")
+                typer.echo(f"{r.node:<20} {r.compared:6d} compared {r.identical:6d} identical  {state}")
+            typer.echo("OK" if all(r.ok for r in reports) else "FAILED")
+        if not all(r.ok for r in reports):
+            raise typer.Exit(1)
+        return
+    rep = replay(file, node, graph=g, tolerances=tols, abs_tol=abs_tol)
     if as_json:
         _echo_json(rep.to_dict())
     else:

@@ -14,6 +14,10 @@ ground truth. Interpretation of the summary:
 - ``collisions``: separate contacts of the footprint with an obstacle (rising edges);
 - ``min_clearance_m``: least distance between the footprint and any obstacle over the run;
 - ``emergency_stops``: latched emergency stops of the safety node;
+- ``unanswered_hazards``: times a true obstacle stood inside the stopping distance on the arc being
+  driven (checked every 0.1 s from ground truth) and the safety node had not demanded a stop within
+  its response time — the "a stop whenever an obstacle appears closer than the stopping distance"
+  target, which wants 0;
 - ``mean_speed_mps``: distance / duration; ``real_time_factor``: simulated / wall-clock seconds.
 
 Mission parameters the truck is given, not perceives: its start pose (dead reckoning starts
@@ -172,6 +176,12 @@ class Scorer:
     levels: Counter = field(default_factory=Counter)
     stops: list = field(default_factory=list)  # (t_s, cause)
     paths: list = field(default_factory=list)
+    hazard: object = None  # callable(t_s, pose, speed, yaw_rate) -> (gap_m, stop_m) from the true obstacles
+    hazard_events: int = 0  # obstacle inside the stopping distance, not answered by a stop in time
+    hazard_checks: int = 0
+    response_s: float = 0.3
+    _hazard_since: float | None = None
+    _prev_th: float | None = None
     _in_collision: bool = False
     _estop: bool = False
     _last_s: float | None = None
@@ -229,12 +239,31 @@ class Scorer:
             self.collisions += 1
             self.collision_points.append((g.pose.x_m, g.pose.y_m))
         self._in_collision = bool(g.collision)
+        if self.hazard is not None and len(self.t) % 10 == 0 and self._prev_th is not None:
+            self._check_hazard(ts, g)
+        self._prev_th = g.pose.theta_rad
         moving = abs(g.speed_mps) > 0.2
         if self._moving and abs(g.speed_mps) < 0.05:
             self.stops.append((ts, self._stop_cause(ts)))
             self._moving = False
         elif moving:
             self._moving = True
+
+    def _check_hazard(self, ts: float, g: s.GroundTruth) -> None:
+        """Every 0.1 s: is a true obstacle inside the stopping distance on the arc being driven?
+        If so, the safety node must demand a stop (or an emergency stop) within its response time."""
+        yaw_rate = math.remainder(g.pose.theta_rad - self._prev_th, 2 * math.pi) / 0.01
+        gap, d_stop = self.hazard(ts, g.pose, g.speed_mps, yaw_rate)
+        self.hazard_checks += 1
+        answered = self._last_demand is not None and self._last_demand.level in ("stop", "estop")
+        if gap < d_stop and abs(g.speed_mps) > 0.1 and not answered:
+            if self._hazard_since is None:
+                self._hazard_since = ts
+            elif ts - self._hazard_since > self.response_s and self._hazard_since >= 0:
+                self.hazard_events += 1
+                self._hazard_since = -1.0  # counted; wait for the hazard to clear
+        else:
+            self._hazard_since = None
 
     def _stop_cause(self, ts: float) -> str:
         cmd, dem = self._last_cmd, self._last_demand
@@ -261,7 +290,7 @@ def run(opts: RunOptions, progress=None) -> dict:
     ``"_scorer"`` and ``"_mission"``, what the report needs."""
     from forkpilot.bus.graph import build_nodes, graph_from_text
     from forkpilot.bus.local import LocalBus, node_name
-    from forkpilot.guidance.config import resolve_spec
+    from forkpilot.guidance.config import resolve, resolve_spec
     from forkpilot.sim.scenario import load_scenario
 
     spec = resolve_spec(opts.spec)
@@ -277,7 +306,10 @@ def run(opts: RunOptions, progress=None) -> dict:
     text = build_graph_text(opts, mission)
     graph = graph_from_text(text, "truck graph (filled in by forkpilot run)")
     nodes = build_nodes(graph)
-    scorer = Scorer(route_m=mission.route_m, closed=mission.closed)
+    scorer = Scorer(route_m=mission.route_m, closed=mission.closed, response_s=spec.safety.response_time_s)
+    sim_node = next((n for n in nodes if hasattr(n, "world")), None)
+    if sim_node is not None:
+        scorer.hazard = _hazard_probe(sim_node.world, spec, resolve(opts.config))
     until_ns = int(round(duration * 1e9))
     rec = None
     if opts.log:
@@ -319,6 +351,34 @@ def run(opts: RunOptions, progress=None) -> dict:
     return summary
 
 
+def _hazard_probe(world, spec, cfg):
+    """Scoring only: the gap from the footprint's front edge to the nearest *true* obstacle inside
+    the corridor of the arc being driven, and the stopping distance at the true speed (the same
+    fields the safety node uses, fed with ground truth instead of perception)."""
+    from forkpilot.guidance.geometry import densify_polygon, truck_from_world
+    from forkpilot.guidance.safety import SafetyNode
+
+    probe = SafetyNode(spec, cfg)
+
+    def hazard(t_s, pose, speed, yaw_rate):
+        pts = []
+        for solid in world.solids_at(t_s):
+            if not solid.obstacle:
+                continue
+            fp = solid.footprint()
+            c = fp.mean(axis=0)
+            if math.hypot(c[0] - pose.x_m, c[1] - pose.y_m) > 12.0 + solid.bound_radius_m:
+                continue
+            pts.append(truck_from_world((pose.x_m, pose.y_m, pose.theta_rad), densify_polygon(tuple(fp[:, 0]), tuple(fp[:, 1]), 0.1)))
+        if not pts:
+            return math.inf, 0.0
+        k = yaw_rate / speed if abs(speed) > 0.05 else 0.0
+        gap = probe.nearest_gap_m(0, speed, k, [(np.concatenate(pts), 0)])
+        return gap, probe.fields(abs(speed))[1]
+
+    return hazard
+
+
 def _default_speed(opts: RunOptions) -> float:
     from forkpilot.guidance.config import resolve
 
@@ -348,6 +408,7 @@ def summarise(opts: RunOptions, sc: Scorer, duration_s: float, wall_s: float) ->
         "mean_speed_mps": round(distance / duration_s, 3) if duration_s > 0 else 0.0,
         "real_time_factor": round(duration_s / wall_s, 2) if wall_s > 0 else None,
         "route_m": round(sc.route_m, 3),
+        "unanswered_hazards": int(sc.hazard_events),
         "stops": int(len(sc.stops)),
         "vision_loss_stops": int(stops.get("vision lost", 0)),
         "stop_causes": dict(stops),

@@ -20,7 +20,7 @@ def _in_process_distance(duration_s: float) -> float:
 
 
 def test_distributed_run_matches_the_in_process_run(tmp_path):
-    res = launch(graph_path("drive-loop"), duration_s=3.0, time_scale=2.0, secure="usrpwd", run_dir=tmp_path)
+    res = launch(graph_path("drive-loop"), duration_s=4.0, time_scale=1.5, secure="usrpwd", run_dir=tmp_path)
     la = res["launch"]
     assert la["completed"], la["events"]
     assert la["secure"] == "usrpwd"
@@ -30,7 +30,7 @@ def test_distributed_run_matches_the_in_process_run(tmp_path):
     # the same nodes in one process: the distributed truck drives the same distance but for its
     # start-up (the first commands reach the truck once every subscription has propagated, up to
     # 0.3 s late on a loaded machine: 0.3 m at 1 m/s), and reaches the same cruise speed
-    ref = _in_process_distance(3.0)
+    ref = _in_process_distance(4.0)
     assert ref - 0.35 <= res["distance_m"] <= ref + 0.02
     assert res["final_speed_mps"] == pytest.approx(1.0, abs=0.02)
     assert res["collisions"] == 0

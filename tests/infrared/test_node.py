@@ -173,3 +173,15 @@ def test_graph_style_construction_from_paths(tmp_path, box_img):
 
     with pytest.raises(ConfigError):
         InfraredNode(config=str(tmp_path / "missing.yaml"))
+
+
+def test_obstacle_beside_the_course_leaves_road_following_in_charge():
+    # 2.3 m ahead of the front and 0.4 m clear of its side: inside the safety distance, off the course
+    img = render_scene_truck(MOUNT, PLANE_T, [(FRONT + 2.3, 0.95, FRONT + 2.7, 1.4, 0.5)], rng=np.random.default_rng(4))
+    out = _run(InfraredNode(), img, _odo())
+    obs = out["ir/obstacles"]
+    assert len(obs.obstacles) == 1 and obs.nearest_m < obs.safety_distance_m
+    prop = out["ir/proposal"]
+    assert prop.valid and not prop.stop
+    assert prop.reason.startswith("clear: present course free")
+    assert prop.curvature_1pm == pytest.approx(0.0)

@@ -192,3 +192,16 @@ def test_garbage_points_are_ignored():
     pts[1::7] = [1e6, 0, 5]
     vs = build_virtual_space(pts, FOOTPRINT, VS)
     assert vs.chosen is not None and not vs.obstacles
+
+
+def test_present_course_is_checked_like_a_candidate():
+    pts = _stripe_scene([(-0.3, 0.3, 3.0)])
+    vs = build_virtual_space(pts, FOOTPRINT, VS, preferred_curvature_1pm=0.0)
+    straight = [a for a in vs.arcs if abs(a.curvature_1pm) < 1e-9][0]
+    assert vs.current.curvature_1pm == 0.0
+    assert (vs.current.free, vs.current.free_length_m, vs.current.clearance_m) == (straight.free, straight.free_length_m, straight.clearance_m)
+    beside = build_virtual_space(_stripe_scene([(1.2, 1.6, 2.6)]), FOOTPRINT, VS, preferred_curvature_1pm=0.0)
+    assert beside.current.free and beside.nearest_m < VS.safety_distance_m
+    # the clearance of the straight course is the lateral gap to the padded footprint's side
+    pad = VS.footprint_pad_m
+    assert beside.current.clearance_m == pytest.approx(1.2 - FOOTPRINT[:, 1].max() - pad, abs=0.02)

@@ -8,11 +8,12 @@ the world frame (by odometry) and moved into the current truck frame, because a 
 slips under the stripe as the truck approaches it and would otherwise vanish just when it matters.
 Without odometry only the current frame is used.
 
-The proposal (pre-eminence INFRARED) follows the safest free arc; ``stop=True`` when no candidate
-arc is free over the safety distance; ``valid=False`` (never driving the truck) when the image
-holds no usable stripe. With no obstacle inside the safety distance its reason starts with
-``clear`` and it keeps the truck's present curvature, so an arbiter may let a lower pre-eminence
-(road following) steer.
+The proposal (pre-eminence INFRARED) follows the safest free arc when the truck's present course
+(the arc of its present steering) is blocked within the safety distance; ``stop=True`` when no
+candidate arc is free; ``valid=False`` (never driving the truck) when the image holds no usable
+stripe. While the present course is free (no obstacle inside the safety distance, or obstacles
+beside the course) its reason starts with ``clear`` and it keeps the present curvature, so an
+arbiter lets a lower pre-eminence (road following) steer.
 """
 
 from __future__ import annotations
@@ -180,6 +181,9 @@ class InfraredNode(NodeCore):
         elif vs.nearest_m > safety:
             curv, speed, stop = pref_k, ncfg.cruise_speed_mps, False
             reason = f"clear: no obstacle within {safety:.2f} m"
+        elif vs.current is not None and vs.current.free:
+            curv, speed, stop = pref_k, ncfg.slow_speed_mps, False
+            reason = f"clear: present course free, nearest obstacle {vs.nearest_m:.2f} m, clearance {vs.current.clearance_m:.2f} m"
         else:
             curv, speed, stop = vs.chosen.curvature_1pm, ncfg.slow_speed_mps, False
             reason = f"avoiding: obstacle at {vs.nearest_m:.2f} m, arc clearance {vs.chosen.clearance_m:.2f} m"

@@ -213,6 +213,7 @@ class VirtualSpace:
     n_ground: int
     n_obstacle: int
     obstacle_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    current: ArcCheck | None = None  # the present course (preferred curvature), checked like the candidates
 
     @property
     def stop(self) -> bool:
@@ -340,6 +341,8 @@ def build_virtual_space(
 
     arcs: list[ArcCheck] = []
     ks = np.linspace(-cfg.max_curvature_1pm, cfg.max_curvature_1pm, cfg.arc_count) if cfg.arc_count > 1 else np.zeros(1)
+    # the truck's present course is checked too (last row): avoiding is needed only when it is blocked
+    ks = np.append(ks, float(np.clip(preferred_curvature_1pm, -10.0, 10.0)))
     # every arc's poses in one array: one vectorised separation pass per obstacle
     n_steps = max(1, int(np.ceil(safety / cfg.arc_step_m)))
     s = np.linspace(0.0, safety, n_steps + 1)
@@ -360,10 +363,11 @@ def build_virtual_space(
     clear = gap.min(axis=1)
     score = np.minimum(clear, cfg.clearance_cap_m) - cfg.curvature_weight_m2 * np.abs(ks - preferred_curvature_1pm)
     score = np.where(free, score, -np.inf)
-    arcs = [
+    checked = [
         ArcCheck(k, fl, c, f, sc)
         for k, fl, c, f, sc in zip(ks.tolist(), free_len.tolist(), clear.tolist(), free.tolist(), score.tolist())
     ]
+    arcs, current = checked[:-1], checked[-1]
     free_arcs = [a for a in arcs if a.free]
     chosen = max(free_arcs, key=lambda a: (a.score, -abs(a.curvature_1pm))) if free_arcs else None
-    return VirtualSpace(hulls, grown, sectors, nearest, arcs, chosen, int((~obst).sum()), int(len(oxy)), oxy)
+    return VirtualSpace(hulls, grown, sectors, nearest, arcs, chosen, int((~obst).sum()), int(len(oxy)), oxy, current)

@@ -35,10 +35,10 @@ from forkpilot.errors import ConfigError
 PREFIX = "forkpilot"
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now (the OS picks it)."""
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port on ``host`` that is free right now (the OS picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
+        sock.bind((host, 0))
         return int(sock.getsockname()[1])
 
 
@@ -47,11 +47,7 @@ def loopback_endpoint(port: int | None = None) -> str:
     from forkpilot.bus.config import bus_config
 
     host = bus_config().zenoh.listen_host
-    if port is None:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-            sock.bind((host, 0))
-            port = int(sock.getsockname()[1])
-    return f"tcp/{host}:{port}"
+    return f"tcp/{host}:{free_port(host) if port is None else port}"
 
 
 def _check_endpoint(e: str) -> str:

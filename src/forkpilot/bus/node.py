@@ -11,7 +11,14 @@ Inputs are declared per topic with a delivery mode:
 - ``"queue"`` (every message matters: encoder ticks, sonar sweeps): ``inputs[topic]`` is the list of
   messages received since the previous update, oldest first.
 
-``update`` returns ``{topic: message}`` or ``{topic: [messages]}`` for the topics it publishes now.
+``update`` returns ``{topic: message}`` or ``{topic: [messages]}`` for the topics it publishes now
+(``None`` or a missing key: nothing this step).
+
+Optional declarations: ``offset_ns`` (phase of the schedule, set by a graph's ``offset_s``);
+``input_types`` / ``output_types`` ({topic: message class}) which ``forkpilot graph check`` holds
+against the registry. The shells that run a core: :class:`forkpilot.bus.local.LocalBus` (simulated
+time), :class:`forkpilot.bus.zenoh_bus.NodeShell` (one process per node) and
+:func:`forkpilot.bus.replay.replay` (recorded inputs).
 """
 
 from __future__ import annotations
@@ -33,6 +40,9 @@ class NodeCore:
     period_s: float = 0.1
     inputs: Mapping[str, Mode] = {}
     outputs: tuple[str, ...] = ()
+    offset_ns: int = 0
+    input_types: Mapping[str, type] = {}
+    output_types: Mapping[str, type] = {}
 
     def update(self, t_ns: int, inputs: Inputs) -> Outputs:  # pragma: no cover - interface
         raise NotImplementedError

@@ -159,7 +159,8 @@ class SensorProcessor:
                 alt = None
                 if other is not None and other[0].size and other[1].size:
                     xe, xn = other
-                    for v in xe[np.abs(xe - l_mono) <= 2.0 * self.b + tol]:
+                    near_x = xe[np.abs(xe - l_mono) <= 2.0 * self.b + tol]
+                    for v in near_x[np.argsort(np.abs(near_x - l_mono))]:
                         w = xn[np.abs(xn - v - delta) <= 6.0 * quarter_wave]
                         if not w.size:
                             continue

@@ -126,3 +126,12 @@ def test_classification_and_angle_targets_on_waveforms():
     a = ev.angle_stats(trials, D)
     assert a["n"] >= 250
     assert a["std_deg"] <= 0.5
+
+
+def test_two_reflectors_give_two_readings_nearest_first():
+    world = cw.World((), ((1.5, 0.1), (3.0, -0.25)))
+    rds = _processor().readings(_detected(world), C, 1)
+    assert [r.kind for r in rds] == ["edge", "edge"]
+    for rd, (px, py) in zip(rds, ((1.5, 0.1), (3.0, -0.25))):
+        assert rd.a.range_m == pytest.approx(math.hypot(px, py - D), abs=1e-9)
+        assert rd.b.theta_rad == pytest.approx(math.atan2(py + D, px), abs=1e-9)

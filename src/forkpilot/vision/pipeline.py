@@ -348,8 +348,10 @@ class VergeTracker:
             x = (WIN * jj - WIN).astype(float) + nonroad.sum(axis=1) - 0.5
         if self.method.edge_snap_px > 0 and band_score is not None and len(rows):
             x = self._edge_snap(rows, x)
-        p = 1.0 / (1.0 + np.exp(-np.clip(score, -30, 30)))
-        w = np.clip(np.abs(p[rows, jj] - p[rows, jj - 1]), 0.1, 1.0)
+        # weight: the posterior contrast across the step (sigmoid of the two windows' scores)
+        g = np.clip(np.stack([score[rows, jj], score[rows, jj - 1]]), -30, 30)
+        p = 1.0 / (1.0 + np.exp(-g))
+        w = np.clip(np.abs(p[0] - p[1]), 0.1, 1.0)
         return ROW_CENTRES[rows], x, w
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -44,6 +44,37 @@ def _cycle(fn, frames):
     return call
 
 
+def _interleaved(ours, base, rounds: int, repeat: int) -> tuple[list[float], list[float]]:
+    """Per-call samples of both, measured in alternating short rounds so that a load change on a
+    shared machine hits both alike."""
+    a, b = [], []
+    for _ in range(rounds):
+        a += time_call(ours, repeat=repeat)
+        b += time_call(base, repeat=repeat)
+    return a, b
+
+
+def _cpu_per_call(fn, calls: int, rounds: int) -> float:
+    """Median over rounds of the process CPU time per call [s]: on a loaded shared machine the
+    wall-clock medians above include time spent waiting for a core; CPU time does not."""
+    import time
+
+    fn()
+    out = []
+    for _ in range(rounds):
+        t0 = time.process_time()
+        for _ in range(calls):
+            fn()
+        out.append((time.process_time() - t0) / calls)
+    return median(out)
+
+
+def _extra(ours, base, quick: bool) -> dict:
+    calls, rounds = (20, 3) if quick else (40, 7)
+    a, b = _cpu_per_call(ours, calls, rounds), _cpu_per_call(base, calls, rounds)
+    return {"cpu_ms": round(a * 1e3, 4), "baseline_cpu_ms": round(b * 1e3, 4), "cpu_speedup": round(b / a, 3) if a > 0 else None}
+
+
 def run(quick: bool) -> list[BenchRow]:
     import cv2
 
@@ -52,25 +83,27 @@ def run(quick: bool) -> list[BenchRow]:
 
     frames, origin = _frames(12 if quick else 40)
     big = [cv2.resize(f, (480, 360), interpolation=cv2.INTER_LINEAR) for f in frames]
-    repeat = 5 if quick else 15
+    rounds, repeat = (3, 3) if quick else (8, 5)
     rows: list[BenchRow] = []
-    base = time_call(_cycle(lambda f: hough_verge(f, "right"), frames), repeat=repeat)
-    base_big = time_call(_cycle(lambda f: hough_verge(to_working(f), "right"), big), repeat=repeat)
     for method in ("enhanced", "paper"):
         tracker = VergeTracker("right", method)
-        ours = time_call(_cycle(tracker.process, frames), repeat=repeat)
-        t = median(ours)
+        fo, fb = _cycle(tracker.process, frames), _cycle(lambda f: hough_verge(f, "right"), frames)
+        ours, base = _interleaved(fo, fb, rounds, repeat)
+        t, tb = median(ours), median(base)
+        extra = _extra(fo, fb, quick)
         rows.append(BenchRow(
             stage="vision", case=f"320x240 frame -> verge ({method}, {origin})", median_s=t, p99_s=percentile(ours, 99),
-            baseline="OpenCV Canny+Hough", baseline_median_s=median(base),
-            goal=f"<= {GOAL_MS} ms and >= 2x baseline", goal_met=bool(t <= GOAL_MS * 1e-3 and median(base) >= 2 * t),
+            baseline="OpenCV Canny+Hough", baseline_median_s=tb,
+            goal=f"<= {GOAL_MS} ms and >= 2x baseline", goal_met=bool(t <= GOAL_MS * 1e-3 and tb >= 2 * t), extra=extra,
         ))
         tracker = VergeTracker("right", method)
-        ours_big = time_call(_cycle(lambda f: tracker.process(to_working(f)), big), repeat=repeat)
-        tb = median(ours_big)
+        fo, fb = _cycle(lambda f: tracker.process(to_working(f)), big), _cycle(lambda f: hough_verge(to_working(f), "right"), big)
+        ours, base = _interleaved(fo, fb, rounds, repeat)
+        t, tb = median(ours), median(base)
+        extra = _extra(fo, fb, quick)
         rows.append(BenchRow(
-            stage="vision", case=f"480x360 frame incl. scaling -> verge ({method}, {origin})", median_s=tb,
-            p99_s=percentile(ours_big, 99), baseline="OpenCV Canny+Hough (same scaling)", baseline_median_s=median(base_big),
-            goal=">= 2x baseline", goal_met=bool(median(base_big) >= 2 * tb),
+            stage="vision", case=f"480x360 frame incl. scaling -> verge ({method}, {origin})", median_s=t,
+            p99_s=percentile(ours, 99), baseline="OpenCV Canny+Hough (same scaling)", baseline_median_s=tb,
+            goal=">= 2x baseline", goal_met=bool(tb >= 2 * t), extra=extra,
         ))
     return rows

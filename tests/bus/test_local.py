@@ -191,3 +191,19 @@ def test_delivery_matches_reference_model(spec, horizon):
                 last = visible[-1] if visible else last
                 expected.append((t * ms, new))
         assert nodes[rank].seen == expected
+
+
+def test_logs_identical_across_processes_with_different_hash_seeds(tmp_path):
+    """Set/dict iteration order of strings changes with PYTHONHASHSEED; the log must not."""
+    import os
+    import subprocess
+    import sys
+
+    paths = []
+    for seed in ("1", "2"):
+        p = tmp_path / f"demo{seed}.mcap"
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        res = subprocess.run([sys.executable, "-m", "forkpilot", "bus", "demo", "--duration", "3", "--log", str(p)], capture_output=True, text=True, env=env)
+        assert res.returncode == 0, res.stderr
+        paths.append(p)
+    assert paths[0].read_bytes() == paths[1].read_bytes()

@@ -10,6 +10,8 @@ Each row is timed against a baseline measured in the same run:
 - sonar sweep: echo geometry + our sweep synthesiser; the baseline synthesises the same arrivals
   with the sonar room's reference ``synthesize_sweep``;
 - truck step: one 10 ms step with truth and the footprint collision check; no baseline;
+All times are CPU time of this process (one core: OpenCV is set to one thread for the bench).
+
 - whole simulator: CPU seconds per simulated second with every sensor at its rate (camera, IR,
   sonar 10 Hz, encoders 100 Hz), against real time (1 s per simulated second): the speedup is
   the factor faster than real time, goal >= 20x on one core (OpenCV limited to one thread).
@@ -21,7 +23,30 @@ import time
 
 import numpy as np
 
-from forkpilot.benchkit import BenchRow, median, percentile, time_call
+from forkpilot.benchkit import BenchRow, median, percentile
+
+
+def time_call(fn, repeat: int = 15, min_batch_s: float = 2e-3) -> list[float]:
+    """Like :func:`forkpilot.benchkit.time_call` but in CPU time of this process
+    (``time.process_time``), so a machine shared with other jobs does not inflate the numbers;
+    OpenCV runs single-threaded during the bench, so CPU time is one core's time."""
+    fn()
+    number = 1
+    while True:
+        t0 = time.process_time()
+        for _ in range(number):
+            fn()
+        dt = time.process_time() - t0
+        if dt >= min_batch_s or number >= 1 << 20:
+            break
+        number *= 2
+    samples = [dt / number]
+    for _ in range(repeat - 1):
+        t0 = time.process_time()
+        for _ in range(number):
+            fn()
+        samples.append((time.process_time() - t0) / number)
+    return samples
 
 
 def _poses(world, n: int):

@@ -461,3 +461,27 @@ def verge_in_image(world: World, pose: Pose2D | tuple, mount: CameraMount | None
     ok = (rows >= vv.min()) & (rows <= vv.max())
     cols[ok] = np.interp(rows[ok], vv[::-1], uu[::-1])
     return rows, cols
+
+
+def shadow_edge_contrast(img: np.ndarray, layers: dict, material: str = "asphalt", band_px: int = 6) -> dict | None:
+    """Michelson contrast across the shadow edges on one surface of a rendered frame: mean of the
+    sunlit (lit > 0.95) against the shadowed (lit < 0.05) pixels of ``material`` within
+    ``band_px`` of an edge, in RGB luminance (R+G+B) and in the paper's P. None when the frame
+    holds no such edge (fewer than 100 pixels on a side)."""
+    from forkpilot.sim.world import MATERIAL_ID
+
+    surf = layers["material"] == MATERIAL_ID[material]
+    lit = (layers["lit"] > 0.95) & surf
+    shade = (layers["lit"] < 0.05) & surf
+    k = np.ones((2 * band_px + 1, 2 * band_px + 1), np.uint8)
+    near = (cv2.dilate(lit.astype(np.uint8), k) & cv2.dilate(shade.astype(np.uint8), k)).astype(bool)
+    a, b = near & lit, near & shade
+    if a.sum() < 100 or b.sum() < 100:
+        return None
+    lum = img.astype(np.float64).sum(axis=2)
+    p = preprocess_p(img).astype(np.float64)
+
+    def michelson(x):
+        return float(abs(x[a].mean() - x[b].mean()) / (x[a].mean() + x[b].mean()))
+
+    return {"rgb": michelson(lum), "p": michelson(p), "lit_px": int(a.sum()), "shadow_px": int(b.sum())}

@@ -57,7 +57,9 @@ def sonar_figure(waveforms, fs_hz: float, title: str):
     n_ch, n = waveforms.shape
     t_ms = np.arange(n) / fs_hz * 1e3
     fig, ax = plt.subplots(figsize=(8, 6), dpi=100)
-    scale = float(np.percentile(np.abs(waveforms), 99.5)) or 1.0
+    # scale on the echoes (after the emitters' ringing), let the ringing clip
+    late = waveforms[:, int(0.003 * fs_hz) :]
+    scale = float(np.abs(late).max()) if late.size and np.abs(late).max() > 0 else 1.0
     for ch in range(n_ch):
         ax.plot(t_ms, ch + 0.45 * np.clip(waveforms[ch] / scale, -1.5, 1.5), lw=0.4, color="k" if ch % 4 in (0, 3) else "tab:blue")
     ax.set_yticks(range(n_ch), [f"S{ch // 4 + 1}R{ch % 4 + 1}" for ch in range(n_ch)], fontsize=6)
@@ -222,7 +224,8 @@ def contact_sheet(
     ax.set_title("IR camera 640x480 behind the band-pass (true stripe red)", fontsize=9)
     ax = fig.add_subplot(gs[1, 0:2])
     t_ms = np.arange(wf.shape[1]) / syn.cfg.fs_hz * 1e3
-    scale = float(np.percentile(np.abs(wf), 99.5)) or 1.0
+    late = wf[:, int(0.003 * syn.cfg.fs_hz) :]
+    scale = float(np.abs(late).max()) if late.size and np.abs(late).max() > 0 else 1.0
     for ch in range(wf.shape[0]):
         ax.plot(t_ms, ch + 0.45 * np.clip(wf[ch] / scale, -1.5, 1.5), lw=0.3, color="k" if ch % 4 in (0, 3) else "tab:blue")
     ax.set_yticks(range(wf.shape[0]), [f"S{c // 4 + 1}R{c % 4 + 1}" for c in range(wf.shape[0])], fontsize=5)
@@ -233,6 +236,41 @@ def contact_sheet(
     fig.tight_layout()
     fig.savefig(out)
     typer.echo(f"wrote {out}")
+
+
+@app.command("contrast")
+def contrast(
+    scenario: str = typer.Option("shadows", "--scenario", help="Scenario to render."),
+    s_values: str = typer.Option("20,40,60", "--s", help="Arc lengths on the lane centre [m], comma-separated."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the sensor noise."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
+) -> None:
+    """Shadow-edge contrast on asphalt in RGB and in the paper's P, on rendered camera frames."""
+    import numpy as np
+
+    from forkpilot.bus.schema import Pose2D
+    from forkpilot.errors import InputError
+    from forkpilot.sim.camera import render_camera, shadow_edge_contrast
+
+    try:
+        ss = [float(v) for v in s_values.split(",")]
+    except ValueError:
+        raise InputError(f"--s must be numbers separated by commas, got {s_values!r}") from None
+    world = _world(scenario)
+    rows = []
+    for s in ss:
+        x, y, h = world.lane.point_at(s)
+        img, lay = render_camera(world, Pose2D(x, y, h), 0.0, np.random.default_rng(seed), layers=True)
+        c = shadow_edge_contrast(img, lay)
+        rows.append({"s_m": s, **(c or {"rgb": None, "p": None})})
+    if as_json:
+        typer.echo(json.dumps({"scenario": world.scenario.name, "frames": rows}))
+        return
+    for r in rows:
+        if r["rgb"] is None:
+            typer.echo(f"s = {r['s_m']:.1f} m: no shadow edge on asphalt in view")
+        else:
+            typer.echo(f"s = {r['s_m']:.1f} m: contrast RGB {r['rgb']:.3f}, P {r['p']:.3f} (P/RGB {r['p'] / r['rgb']:.2f})")
 
 
 def register(root: typer.Typer) -> None:

@@ -48,15 +48,33 @@ class SimulatorNode(NodeCore):
     def __init__(
         self,
         scenario: Scenario | str = "campus",
-        spec: VehicleSpec | None = None,
+        spec: VehicleSpec | str | None = None,
         seed: int | None = 0,
         rng: np.random.Generator | None = None,
-        config: SimConfig | None = None,
+        config: SimConfig | str | None = None,
         world: World | None = None,
         pose: s.Pose2D | None = None,
+        sensors: list[str] | tuple[str, ...] | None = None,
+        rates: dict | None = None,
     ):
-        self.spec = spec or default_spec()
-        self.config = config or default_config()
+        """``scenario``: a Scenario, a built-in name, ``random:<seed>`` or a YAML path; ``spec`` and
+        ``config``: objects or YAML paths (default: the paper's truck, the shipped sim.yaml);
+        ``sensors``: which of camera / ir / sonar to run (default: those enabled in the config);
+        ``rates``: overrides of the config's ``rates`` section, e.g. ``{"camera_hz": 5}``. Plain
+        values, so a graph file can set them as node params."""
+        from forkpilot.errors import ConfigError
+        from forkpilot.sim.config import load_config, with_overrides
+        from forkpilot.vehicle.spec import load_spec
+
+        self.spec = load_spec(spec) if isinstance(spec, str) else (spec or default_spec())
+        cfg = load_config(config) if isinstance(config, str) else (config or default_config())
+        over = dict(rates or {})
+        if sensors is not None:
+            unknown = [x for x in sensors if x not in ("camera", "ir", "sonar")]
+            if unknown:
+                raise ConfigError(f"simulator sensors: unknown sensor {unknown[0]!r} (choose from camera, ir, sonar)")
+            over.update({k: k in sensors for k in ("camera", "ir", "sonar")})
+        self.config = with_overrides(cfg, rates=over) if over else cfg
         if world is None:
             sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
             world = World(sc, self.config)

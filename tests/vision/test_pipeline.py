@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from forkpilot.vision.evaluate import score_frame
 from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, preprocess, window_features
@@ -121,3 +123,34 @@ def test_supervised_start_and_bad_supervision(rng):
         t.supervise(mask[:100])
     with pytest.raises(ValueError, match="road"):
         t.supervise(np.zeros_like(mask))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["paper", "enhanced"]), st.sampled_from(["left", "right"]))
+def test_never_raises_on_arbitrary_frames(seed, method, side):
+    """Noise, flat patches, stripes, saturation: a sequence of hostile frames never raises, and every
+    result is either a finite verge or null with a reason."""
+    r = np.random.default_rng(seed)
+    tracker = VergeTracker(side, method)
+    road, _ = render(RoadScene(width_m=float(r.uniform(0.0, 6.0)), offset_m=float(r.uniform(-2, 2))), r)
+    for k in range(6):
+        kind = r.integers(0, 5)
+        if kind == 0:
+            img = r.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+        elif kind == 1:
+            img = np.full((240, 320, 3), r.integers(0, 256, 3), np.uint8)
+            img[r.integers(120, 240) :, : r.integers(0, 320)] = r.integers(0, 256, 3)
+        elif kind == 2:
+            img = np.zeros((240, 320, 3), np.uint8)
+            img[:, :: r.integers(2, 40)] = 255
+        elif kind == 3:
+            img = np.clip(road.astype(int) * r.uniform(0.0, 4.0), 0, 255).astype(np.uint8)
+        else:
+            img = road
+        res = tracker.process(img)
+        assert res.windows.shape == (12, 32)
+        if res.verge is None:
+            assert res.reason
+        else:
+            assert np.all(np.isfinite(res.verge.coeffs)) and 0.0 <= res.verge.confidence <= 1.0
+            assert 120 <= res.verge.rows[0] <= res.verge.rows[1] <= 239

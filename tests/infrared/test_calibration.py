@@ -163,3 +163,20 @@ def test_files_round_trip(tmp_path, rendered):
     (tmp_path / "bad.json").write_text('{"plane": [0, 0]}')
     with pytest.raises(InputError, match="plane"):
         load_laser(tmp_path / "bad.json")
+
+
+def test_red_laser_over_a_lit_board_in_colour_images(rendered):
+    # one colour image per pose: the board fully lit and a red line across it (an ordinary camera)
+    boards, lasers = rendered
+    colour = []
+    for (name, b), (_, l) in zip(boards, lasers):
+        stripe = np.clip(l.astype(float) - 0.3 * b.astype(float), 0, None)
+        base = b.astype(float)
+        img = np.stack([base, base + 0.15 * stripe, base + 1.0 * stripe], axis=2)  # BGR
+        colour.append((name.replace("board", "colour"), np.clip(np.round(img), 0, 255).astype(np.uint8)))
+    cal = calibrate_laser(CAM, BOARD, colour, colour, CFG.calibration, CFG.stripe)
+    assert cal.n_poses == 6
+    assert all(p.stripe.endswith("red vertical") for p in cal.poses)
+    angle_deg, dd = _plane_errors(cal.plane)
+    # the red channel clips on the white squares: without the saturation rule the error was 0.25 deg
+    assert angle_deg <= 0.1 and dd <= 1e-3

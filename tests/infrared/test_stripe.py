@@ -103,13 +103,18 @@ def test_no_stripe_gives_empty_with_reason(rng):
 
 def test_colour_laser_intensity_keeps_the_laser_colour():
     img = np.full((10, 10, 3), 200, np.uint8)  # white paper
-    img[5, :, 1] = 255  # green laser line on it
+    img[5, :, 1] = 250  # green laser line on it
     img[5, :, 0] = 150
     img[5, :, 2] = 150
     g = laser_intensity(img, channel="green")
-    assert g[5, 0] == pytest.approx(105.0)
+    assert g[5, 0] == pytest.approx(100.0)
     assert g[0, 0] == 0.0
     assert laser_intensity(img, channel="red")[5, 0] == 0.0
+    # clipped green with the others still rising: full scale, not the shrinking excess
+    img[6, :] = (235, 255, 235)
+    assert laser_intensity(img, channel="green")[6, 0] == 255.0
+    img[7, :] = 255  # white light clipping every channel is not laser
+    assert laser_intensity(img, channel="green")[7, 0] == 0.0
 
 
 def test_bad_inputs_raise_input_errors():

@@ -8,7 +8,7 @@ stripe:
   min_intensity: 8.0            # a laser point stands at least this far above its local background [grey]
   noise_factor: 6.0             # ... and at least this many times the image's noise (robust MAD estimate)
   min_response: 4.0             # ridge (kernel) response threshold, absolute [grey/px^2 scale]
-  relative_response: 0.08       # ... and at least this fraction of the frame's strongest response
+  relative_response: 0.10       # ... and at least this fraction of the upper-quartile column response
   max_width_px: 12              # a run wider than this above half the peak is a blob, not a narrow beam
   min_segment_px: 6             # stripe pieces shorter than this (along the line) are specks, dropped
   window_px: 5                  # half-window of samples used by the centre-of-gravity estimator [px]

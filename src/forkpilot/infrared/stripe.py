@@ -114,8 +114,15 @@ def laser_intensity(image: np.ndarray, laser_off: np.ndarray | None = None, chan
     """A single-channel float32 laser image: ``image`` minus ``laser_off`` (clipped at 0) when given,
     reduced to one channel. ``channel``: ``gray`` (mean), ``red``/``green``/``blue`` (the colour's
     excess over the mean of the other two, which keeps a coloured laser and drops white light).
-    Colour images are BGR (OpenCV order)."""
-    a = np.asarray(image).astype(np.float32)
+    Colour images are BGR (OpenCV order).
+
+    Interpretation (saturation): where the laser's colour channel is saturated in ``image`` the
+    excess is meaningless (the channel clips while the others still rise, so the excess dips at
+    the stripe's centre); those pixels (unless every channel clips: white light) are set to full
+    scale, which gives the stripe a flat top centred on the saturated run, and flat tops are
+    centred by their half-height midpoint."""
+    raw = np.asarray(image)
+    a = raw.astype(np.float32)
     if laser_off is not None:
         off = np.asarray(laser_off).astype(np.float32)
         if off.shape != a.shape:
@@ -128,13 +135,17 @@ def laser_intensity(image: np.ndarray, laser_off: np.ndarray | None = None, chan
     b, g, r = a[..., 0], a[..., 1], a[..., 2]
     if channel == "gray":
         return (b + g + r) / 3.0
-    if channel == "green":
-        return np.maximum(g - 0.5 * (r + b), 0.0)
-    if channel == "red":
-        return np.maximum(r - 0.5 * (g + b), 0.0)
-    if channel == "blue":
-        return np.maximum(b - 0.5 * (g + r), 0.0)
-    raise InputError(f"unknown laser channel {channel!r}; choose gray, red, green or blue")
+    index = {"blue": 0, "green": 1, "red": 2}.get(channel)
+    if index is None:
+        raise InputError(f"unknown laser channel {channel!r}; choose gray, red, green or blue")
+    chans = (b, g, r)
+    others = [chans[i] for i in range(3) if i != index]
+    out = np.maximum(chans[index] - 0.5 * (others[0] + others[1]), 0.0)
+    if raw.dtype == np.uint8:
+        # clipped in the laser's colour but not white (white light clips every channel)
+        sat = (raw[..., index] >= 255) & (np.minimum(raw[..., (index + 1) % 3], raw[..., (index + 2) % 3]) < 250)
+        out[sat] = 255.0
+    return out
 
 
 def extract_stripe(
@@ -177,10 +188,13 @@ def extract_stripe(
     top = float(rmax.max())
     if not np.isfinite(top) or top <= 0.0:
         return _empty(orientation, shape, "no bright line in the image")
-    keep = rmax >= max(cfg.min_response, cfg.relative_response * top)
+    # relative to the stripe's typical strength (upper quartile of the columns' best responses), not
+    # to its single brightest column: a few saturated or glinting columns must not raise the bar
+    # for the rest of the stripe
+    thr = max(cfg.min_response, cfg.relative_response * float(np.percentile(rmax, 75)))
+    keep = rmax >= thr
     if not keep.any():
         return _empty(orientation, shape, "no line passes the ridge threshold")
-    thr = max(cfg.min_response, cfg.relative_response * top)
     min_contrast = max(cfg.min_intensity, cfg.noise_factor * noise_sigma(lines))
     cols = cols[keep]
     ridx = ridx[keep]

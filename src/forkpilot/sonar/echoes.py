@@ -170,22 +170,20 @@ class EchoProcessor:
         z = band[:, None, :] * self.conj_spec[None, :, :]
         return sfft.ifft(z, None if self.n_bins == self.m else self.m, axis=-1, overwrite_x=True)[..., : self.n_out]
 
-    def raw_envelope(self, band: np.ndarray) -> np.ndarray:
-        """Decimated envelope of the band-limited received signal (input units): (channels, n_out)."""
-        return np.abs(sfft.ifft(band, self.m, axis=-1)[:, : self.n_out]) * np.float32(self.scale)
-
     # ------------------------------------------------------------ blind zone
 
-    def blind_index(self, env: np.ndarray) -> np.ndarray:
-        """First decimated sample after the emission's ringing (and saturation) has decayed into the
-        noise, per channel; 0 when the channel shows no ringing."""
-        n = env.shape[1]
-        noise = np.median(env[:, n // 2 :: 5], axis=1) + 1e-30
+    def blind_rows(self, ratio: np.ndarray) -> np.ndarray:
+        """First decimated lag after the emissions' ringing (and saturation) has decayed into the
+        noise, per filter row, from the filter output power over its mean noise power: after the
+        drives, the first lag below 12 dB (+ ``blind_margin_s``); 0 when the row shows no ringing
+        (nothing 20 dB above the noise during the drives). The filter at lag τ integrates the
+        record over [τ, τ + template], so once the ringing is gone from it the output is clean."""
+        n = ratio.shape[1]
         head = max(1, min(n, self.drive_len + 2))
-        peak0 = env[:, :head].max(axis=1)
-        below = env[:, head:] < 4.0 * noise[:, None]
+        peak0 = ratio[:, :head].max(axis=1)
+        below = ratio[:, head:] < 16.0
         first = np.where(below.any(axis=1), head + below.argmax(axis=1) + self.margin, n)
-        return np.where(peak0 > 10.0 * noise, first, 0).astype(int)
+        return np.where(peak0 > 100.0, first, 0).astype(int)
 
     # ------------------------------------------------------------ detection
 
@@ -206,11 +204,7 @@ class EchoProcessor:
             reasons.append(f"channels {bad.tolist()} hold NaN or infinite samples and were dropped")
             band = self.spectra(np.where(finite[:, None], x, 0.0))
         y = self.filter_bank(band)
-        power = y.real**2 + y.imag**2
-        env = self.raw_envelope(band)
-        blind = self.blind_index(env)
-        blind[~finite] = self.n_out
-        n_ch, n_codes, n = power.shape
+        n_ch, n_codes, n = y.shape
         code_pos = {c: i for i, c in enumerate(self.codes)}
         wanted = np.zeros((n_ch, n_codes), dtype=bool)
         if codes_per_channel is None:
@@ -221,11 +215,17 @@ class EchoProcessor:
                     wanted[ch, code_pos[c]] = True
         wanted &= finite[:, None]
         rows = np.nonzero(wanted.reshape(-1))[0]
-        pw = power.reshape(n_ch * n_codes, n)[rows]  # only the filters we report
+        yr = y.reshape(n_ch * n_codes, n)[rows]  # only the filters we report
+        pw = yr.real**2 + yr.imag**2
 
         # robust global noise: the power of complex Gaussian noise is exponential, median = ln2·mean;
         # taken over the later half of the record (echoes sparse, ringing gone), every 5th lag
         noise = np.median(pw[:, n // 2 :: 5], axis=-1) / math.log(2.0) + 1e-30
+        # blind zone of a channel: the longest of its filters'
+        blind = np.zeros(n_ch, dtype=int)
+        if rows.size:
+            np.maximum.at(blind, rows // n_codes, self.blind_rows(pw / noise[:, None]))
+        blind[~finite] = self.n_out
         floor = noise * 0.5 * 10.0 ** (self.processing.min_snr_db / 10.0)
         idx = np.arange(n)
         peak = np.zeros(pw.shape, dtype=bool)
@@ -271,7 +271,7 @@ class EchoProcessor:
             # filter with profile[j, ci, δ] of its amplitude (range sidelobes for j = ci, the other
             # emitters' leakage otherwise); a peak that this (× leakage_margin) plus a few noise
             # sigmas explains is not an echo of ours
-            amp_near = np.sqrt(power[ch_c[:, None, None], np.arange(n_codes)[None, :, None], win[:, None, :]])  # (K, codes, 2span+1)
+            amp_near = np.abs(y[ch_c[:, None, None], np.arange(n_codes)[None, :, None], win[:, None, :]])  # (K, codes, 2span+1)
             prof = self.profile[:, ci_c, ::-1].transpose(1, 0, 2)  # (K, codes, 2span+1): index by m' - m = -δ
             explained = (amp_near * prof).reshape(p.size, -1).max(axis=1) * self.processing.leakage_margin
             sigma = np.sqrt(0.5 * noise[r_idx])
@@ -287,8 +287,7 @@ class EchoProcessor:
         sel_r, sel_m = r_idx[first], m_idx[first]
         ch_arr, ci_arr = np.divmod(rows[sel_r], n_codes) if sel_r.size else (np.zeros(0, int), np.zeros(0, int))
         if sel_r.size:
-            ybb = y.reshape(n_ch * n_codes, n)[rows]
-            tof, mag = self._refine(ybb, pw, sel_r, sel_m, self.f_centroid[ci_arr])
+            tof, mag = self._refine(yr, pw, sel_r, sel_m, self.f_centroid[ci_arr])
             tof = tof - self.delay_s[ci_arr]
         else:
             tof, mag = np.zeros(0), np.zeros(0)

@@ -313,15 +313,19 @@ class ColourCamera:
         """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
         cfg = self.cfg
         h, w = self.geom.shape
-        dn = radiance * np.float32(self.gain)
+        dn = cv2.multiply(radiance, (float(self.gain),) * 3)
         if cfg.noise_std > 0 or cfg.shot_noise > 0:
             if self._bank is None:
                 self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
+                # noise std per code: read noise and photon noise sqrt(shot^2 * DN)
+                codes = np.arange(256, dtype=np.float32)
+                self._sigma_lut = np.sqrt(np.float32(cfg.noise_std**2) + np.float32(cfg.shot_noise**2) * codes).reshape(1, 256).astype(np.float32)
             oy, ox = rng.integers(0, 17, size=2)
             noise = self._bank[oy : oy + h, ox : ox + w]
-            sigma = np.sqrt(np.float32(cfg.noise_std**2) + np.float32(cfg.shot_noise**2) * np.maximum(dn, 0.0))
-            dn = dn + sigma * noise
-        img = np.clip(dn + 0.5, 0.0, 255.0).astype(np.uint8)  # nearest code, then saturation
+            # the signal's code (rounded, saturated) indexes the noise std: one table lookup
+            sigma = cv2.LUT(cv2.convertScaleAbs(dn), np.repeat(self._sigma_lut[..., None], 3, axis=2))
+            dn = cv2.max(cv2.add(dn, cv2.multiply(sigma, noise)), (0.0, 0.0, 0.0, 0.0))
+        img = cv2.convertScaleAbs(dn)  # nearest code, saturated at 255 (dn >= 0, abs is a no-op)
         if cfg.exposure == "auto":
             lower = radiance[h // 2 :]
             m = float(lower.mean()) * self.gain

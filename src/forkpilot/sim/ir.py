@@ -203,8 +203,7 @@ class IrCamera:
                 self._bank = rng.standard_normal((h + 16, w + 16), dtype=np.float32)
             oy, ox = rng.integers(0, 17, size=2)
             cv2.scaleAdd(self._bank[oy : oy + h, ox : ox + w], float(cfg.noise_std), img, dst=img)
-        np.clip(img + 0.5, 0.0, 255.0, out=img)  # round to the nearest code, then saturate
-        frame = img.astype(np.uint8)
+        frame = cv2.convertScaleAbs(cv2.max(img, 0.0))  # nearest code, saturated at 255
         return (frame, st) if truth else frame
 
 

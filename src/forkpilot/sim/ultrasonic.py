@@ -256,7 +256,7 @@ class SweepSynthesizer:
         self.n = int(round(duration_s * cfg.fs_hz))
         self.duration_s = duration_s
         self.noise_rms = cfg.noise_rms if noise_rms is None else float(noise_rms)
-        self.ringing = sig.synthesize_sweep([], n_channels, duration_s, np.random.default_rng(0), cfg, noise_rms=0.0, ringing=True).astype(np.float64)
+        self.ringing = sig.synthesize_sweep([], n_channels, duration_s, np.random.default_rng(0), cfg, noise_rms=0.0, ringing=True).astype(np.float32)
         self.templates = []
         for i in range(len(cfg.codes)):
             tpl = np.asarray(sig.echo_template(i, cfg), dtype=float)
@@ -264,7 +264,7 @@ class SweepSynthesizer:
             nfft = 1 << int(math.ceil(math.log2(2 * m)))
             spec = np.fft.rfft(tpl, nfft)
             f = np.fft.rfftfreq(nfft)
-            bank = np.stack([np.fft.irfft(spec * np.exp(-2j * np.pi * f * (k / self.PHASES)), nfft)[:m] for k in range(self.PHASES + 1)])
+            bank = np.stack([np.fft.irfft(spec * np.exp(-2j * np.pi * f * (k / self.PHASES)), nfft)[:m] for k in range(self.PHASES + 1)]).astype(np.float32)
             self.templates.append(bank)
         self._bank: np.ndarray | None = None
         self._delays: dict[int, float] = {}
@@ -296,13 +296,13 @@ class SweepSynthesizer:
             tpl = bank[k]
             m = min(len(tpl), n - n0)
             if m > 0:
-                out[a.channel, n0 : n0 + m] += a.amplitude * tpl[:m]
+                out[a.channel, n0 : n0 + m] += np.float32(a.amplitude) * tpl[:m]
         if self.noise_rms > 0:
             if self._bank is None:
-                self._bank = rng.standard_normal((self.n_channels + 4, n + 4096))
+                self._bank = rng.standard_normal((self.n_channels + 4, n + 4096), dtype=np.float32)
             r0 = int(rng.integers(0, 5))
             c0 = int(rng.integers(0, 4097))
-            out += self.noise_rms * self._bank[r0 : r0 + self.n_channels, c0 : c0 + n]
+            out += np.float32(self.noise_rms) * self._bank[r0 : r0 + self.n_channels, c0 : c0 + n]
         if cfg.clip_level is not None:
             np.clip(out, -cfg.clip_level, cfg.clip_level, out=out)
-        return out.astype(np.float32)
+        return out

@@ -112,10 +112,13 @@ class Solid:
         return c
 
     def corners_3d(self) -> np.ndarray:
-        """(8, 3) corners of a bounding box in the world frame."""
-        fp = self.footprint(8) if self.shape != BOX else self.footprint()
-        lo, hi = fp.min(axis=0), fp.max(axis=0)
+        """(8, 3) corners of a bounding box in the world frame (boxes: their own corners)."""
         z0, z1 = self.bottom_m, self.top_m
+        if self.shape == BOX:
+            fp = self.footprint()
+            return np.array([[x, y, z] for (x, y) in fp for z in (z0, z1)])
+        fp = self.footprint(8)
+        lo, hi = fp.min(axis=0), fp.max(axis=0)
         return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (z0, z1)])
 
     def shadow_polygon(self, sun_dir: np.ndarray) -> np.ndarray:

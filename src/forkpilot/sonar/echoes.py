@@ -118,7 +118,7 @@ class EchoProcessor:
         # spectrum of the all-ones record of n samples on the band bins (the DC offset's footprint)
         kb = np.arange(k_lo, k_lo + self.n_bins)
         w = np.exp(-2j * np.pi * kb / self.nfft)
-        self.rect_band = (1 - w**self.n_samples) / (1 - w)
+        self.rect_band = ((1 - w**self.n_samples) / (1 - w)).astype(np.complex64)
         self.profile = self._explain_profile(spectra)
         self.last_lag = int((self.n_samples - self.template_len) / (self.dt_s * fs))
         # pulse compression: envelope of each code's autocorrelation at ±side lags (2 chips) relative
@@ -162,8 +162,8 @@ class EchoProcessor:
         spectrum of a rectangle in the band; it is subtracted there (mean = DC bin / n), which
         costs no pass over the samples. A channel with NaN or inf samples is non-finite in every bin."""
         X = sfft.rfft(np.asarray(x, dtype=np.float32), self.nfft, axis=-1)
-        mean = X[:, 0].real / self.n_samples
-        return X[:, self.k0 : self.k0 + self.n_bins] - (mean[:, None] * self.rect_band[None, :]).astype(np.complex64)
+        mean = X[:, :1].real * np.float32(1.0 / self.n_samples)
+        return X[:, self.k0 : self.k0 + self.n_bins] - mean * self.rect_band
 
     def filter_bank(self, band: np.ndarray) -> np.ndarray:
         """Decimated complex baseband matched-filter outputs: complex64 (channels, codes, n_out)."""
@@ -245,7 +245,7 @@ class EchoProcessor:
             for offs_ref in (np.arange(-g - w, -g), np.arange(g + 1, g + 1 + w)):
                 pos = m_idx[:, None] + offs_ref[None, :]
                 inside = (pos >= 0) & (pos < n)
-                ref = np.where(inside, pw[r_idx[:, None], np.clip(pos, 0, n - 1)], 0.0)
+                ref = np.where(inside, pw[r_idx[:, None], _clamp(pos, 0, n - 1)], 0.0)
                 cnt = inside.sum(axis=1)
                 means.append(np.where(cnt > w // 4, ref.sum(axis=1) / np.maximum(cnt, 1), np.inf))
             local = np.minimum(means[0], means[1])
@@ -258,7 +258,7 @@ class EchoProcessor:
             # duplicates: a peak must be the strongest of its own filter within ±min_separation
             # (cheap, and it removes most of the sidelobe ripple before the wider tests)
             sep_off = np.arange(-self.sep, self.sep + 1)
-            win = np.clip(m_idx[:, None] + sep_off[None, :], 0, n - 1)
+            win = _clamp(m_idx[:, None] + sep_off[None, :], 0, n - 1)
             p = pw[r_idx, m_idx]
             keep = p >= pw[r_idx[:, None], win].max(axis=1)
             r_idx, m_idx, p = r_idx[keep], m_idx[keep], p[keep]
@@ -266,7 +266,7 @@ class EchoProcessor:
             # every filter's output within ±span (a template length) of each candidate
             ch_c, ci_c = np.divmod(rows[r_idx], n_codes)
             span_off = np.arange(-span, span + 1)
-            win = np.clip(m_idx[:, None] + span_off[None, :], 0, n - 1)
+            win = _clamp(m_idx[:, None] + span_off[None, :], 0, n - 1)
             # explained by a stronger echo nearby: an echo of code j δ lags away answers in our
             # filter with profile[j, ci, δ] of its amplitude (range sidelobes for j = ci, the other
             # emitters' leakage otherwise); a peak that this (× leakage_margin) plus a few noise
@@ -278,7 +278,7 @@ class EchoProcessor:
             keep = np.sqrt(p) > explained + self.processing.leakage_noise_sigmas * sigma
             # pulse compression test: the mean envelope at ±2 chips may exceed the code's own
             # autocorrelation there by at most compression_margin (noise, model mismatch)
-            sides = 0.5 * (np.sqrt(pw[r_idx, np.clip(m_idx - self.side, 0, n - 1)]) + np.sqrt(pw[r_idx, np.clip(m_idx + self.side, 0, n - 1)]))
+            sides = 0.5 * (np.sqrt(pw[r_idx, _clamp(m_idx - self.side, 0, n - 1)]) + np.sqrt(pw[r_idx, _clamp(m_idx + self.side, 0, n - 1)]))
             keep &= sides <= (self.side_ratio[ci_c] + self.processing.compression_margin) * np.sqrt(p)
             r_idx, m_idx = r_idx[keep], m_idx[keep]
         # the first max_echoes of each filter (np.nonzero left them sorted by row, then lag)
@@ -312,18 +312,18 @@ class EchoProcessor:
         kern = np.sinc(u) * _kaiser_at(u, _INTERP_HALF)
         n = y.shape[1]
         ok = (pos >= 0) & (pos < n)
-        vals = np.where(ok, y[rows[:, None], np.clip(pos, 0, n - 1)], 0.0)
+        vals = np.where(ok, y[rows[:, None], _clamp(pos, 0, n - 1)], 0.0)
         vals = vals * np.exp(2j * np.pi * (self.k0 - self.kc) * pos / self.m)
         return (vals * kern).sum(axis=1)
 
     def _refine(self, y: np.ndarray, power: np.ndarray, rows: np.ndarray, idx: np.ndarray, fbar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Times of flight [s] and filter-output magnitudes of the peaks ``(rows, idx)``."""
         n = power.shape[1]
-        i = np.clip(idx, 1, n - 2)
+        i = _clamp(idx, 1, n - 2)
         l, c, r = (np.log(power[rows, j] + 1e-30) for j in (i - 1, i, i + 1))
         den = l - 2 * c + r
         frac = np.where(den < 0, 0.5 * (l - r) / np.where(den < 0, den, -1.0), 0.0)
-        t_env = i + np.clip(frac, -0.5, 0.5)  # decimated index of the envelope peak
+        t_env = i + _clamp(frac, -0.5, 0.5)  # decimated index of the envelope peak
         t = t_env.astype(float)
         for _ in range(2):
             z = self._interp(y, rows, t)
@@ -334,6 +334,11 @@ class EchoProcessor:
         half_cycle = 0.5 / self.signal.carrier_hz / self.dt_s
         t = np.where(np.abs(t - t_env) <= half_cycle, t, t_env)
         return t * self.dt_s, np.abs(self._interp(y, rows, t))
+
+
+def _clamp(a, lo, hi):
+    # np.clip's Python wrapper costs more than the work on these small index arrays
+    return np.minimum(np.maximum(a, lo), hi)
 
 
 def _envelope(x: np.ndarray) -> np.ndarray:

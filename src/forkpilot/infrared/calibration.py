@@ -340,7 +340,7 @@ class LaserPose:
     board_reprojection_px: float
     stripe: str  # which reading of the laser image was used
     inliers: int = 0
-    rms_m: float = 0.0
+    rms_m: float | None = None  # RMS of its inliers [m]; None when none of its points is an inlier
 
 
 @dataclass
@@ -623,7 +623,7 @@ def calibrate_laser(
     for i, p in enumerate(poses):
         m = mask & (pose_of == i)
         p.inliers = int(m.sum())
-        p.rms_m = float(np.sqrt(np.mean(res[m] ** 2))) if m.any() else float("nan")
+        p.rms_m = float(np.sqrt(np.mean(res[m] ** 2))) if m.any() else None
     return LaserCalibration(
         plane=[float(v) for v in plane],
         normal=[float(v) for v in n],

@@ -191,7 +191,7 @@ def calibrate_laser_cmd(
     _print_table(
         f"laser plane ({cal.n_poses} poses, {cal.n_points} of {cal.n_points_total} points)",
         [("plane A, B, C [1/m]", f"{a:.6f}, {b:.6f}, {c:.6f}"), ("normal", ", ".join(f"{v:.6f}" for v in cal.normal)), ("distance [m]", f"{cal.distance_m:.5f}"), ("rms [mm]", f"{cal.rms_m * 1000:.3f}")]
-        + [(Path(p.laser_image).name, f"{p.inliers}/{p.n_points} points, rms {p.rms_m * 1000:.3f} mm ({p.stripe})") for p in cal.poses]
+        + [(Path(p.laser_image).name, f"{p.inliers}/{p.n_points} points, rms " + (f"{p.rms_m * 1000:.3f} mm" if p.rms_m is not None else "-") + f" ({p.stripe})") for p in cal.poses]
         + [("written", str(out))],
     )
 

@@ -10,8 +10,8 @@ echoes of other emitters can be told from ours.
 Detection, per transducer and code: local maxima above an absolute SNR floor (robust median noise
 estimate) and a smallest-of cell-averaging CFAR (leading and lagging reference windows beyond
 guard cells); after the blind zone (ringing / saturation after the emissions: until the filter
-outputs fall back to within 12 dB of the noise) and a minimum time of flight; the strongest within ``min_separation_s``; not
-*explained* by a stronger echo nearby — an echo of code j answers in filter i, δ lags away, with a
+outputs fall back to within 12 dB of the noise) and a minimum time of flight; the strongest
+within ``min_separation_s``; not *explained* by a stronger echo nearby — an echo of code j answers in filter i, δ lags away, with a
 known fraction profile[j, i, δ] of its amplitude (range sidelobes for i = j, cross-code leakage
 otherwise, precomputed from the templates), so a peak within ``leakage_margin`` × that plus
 ``leakage_noise_sigmas`` noise sigmas is that echo's, not a new one; and pulse-compressed (the

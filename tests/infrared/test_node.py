@@ -185,3 +185,22 @@ def test_obstacle_beside_the_course_leaves_road_following_in_charge():
     assert prop.valid and not prop.stop
     assert prop.reason.startswith("clear: present course free")
     assert prop.curvature_1pm == pytest.approx(0.0)
+
+
+def test_simulator_frames_agree_with_the_spec_plane():
+    # contract with the simulator: it renders the IR image from the same mounts and laser plane
+    sim_ir = pytest.importorskip("forkpilot.sim.ir")
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.sim.world import World
+
+    world = World(load_scenario("obstacles"))
+    start = load_scenario("obstacles").road
+    # 10 m along the first (straight) segment, in the right lane, nothing within 6 m ahead
+    pose = Pose2D(start.start_x_m + 10.0, start.start_y_m - start.width_m / 4, np.radians(start.start_heading_deg))
+    img = sim_ir.render_ir(world, pose, 0.0, np.random.default_rng(0))
+    out = _run(InfraredNode(), img)
+    pts = out["ir/points"].points.to_numpy()
+    assert len(pts) > 400
+    assert np.percentile(np.abs(pts[:, 2]), 95) < 0.01
+    assert np.median(pts[:, 0]) == pytest.approx(X_GROUND, abs=0.02)
+    assert out["ir/proposal"].reason.startswith("clear")

@@ -31,7 +31,10 @@ def test_preprocess_attenuates_a_shadow():
 
 def test_window_features_equal_reshape_means(rng):
     zone = rng.integers(0, 256, (120, 320, 3), dtype=np.uint8)
+    zone[5, 7] = 0  # black pixels (R+G+B = 0) must give ratios of 0, not NaN
+    zone[60:70, 100:110] = 0
     f = window_features(zone, ("r", "g", "b", "p", "rn", "gn", "std"))
+    assert np.isfinite(f).all()
     z = zone.astype(float)
     s = np.maximum(z.sum(axis=2), 1.0)
     win = lambda a: a.reshape(12, 10, 32, 10).mean(axis=(1, 3))  # noqa: E731

@@ -101,7 +101,8 @@ def preprocess(rgb: np.ndarray) -> np.ndarray:
 
 def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """The zone as float32 RGB, the non-linear per-pixel planes (H, W, K) float32 the features need
-    besides R, G, B: B/S, R/S, G/S (S = R+G+B; 0 where S = 0) and (S/765)², and their names."""
+    besides R, G, B: B/S, R/S, G/S (S = max(R+G+B, 1), so 0 for a black pixel) and (S/765)², and
+    their names."""
     import cv2
 
     f = zone.astype(np.float32)
@@ -109,13 +110,15 @@ def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarr
     if not names:
         return f, np.zeros(zone.shape[:2] + (1,), np.float32), names
     s = cv2.transform(f, np.ones((1, 3), np.float32))  # R+G+B in one SIMD pass
+    i2 = cv2.multiply(s, s, scale=1.0 / (765.0 * 765.0)) if "i2" in names else None
+    np.maximum(s, 1.0, out=s)  # a black pixel: float 0/0 would be NaN; its ratios are 0 (B = 0)
     planes = []
     for name in names:
         if name == "i2":
-            planes.append(cv2.multiply(s, s, scale=1.0 / (765.0 * 765.0)))
+            planes.append(i2)
         else:
             channel = {"r/s": 0, "g/s": 1, "b/s": 2}[name]
-            planes.append(cv2.divide(cv2.extractChannel(f, channel), s))  # x/0 -> 0
+            planes.append(cv2.divide(cv2.extractChannel(f, channel), s))
     out = planes[0][..., None] if len(planes) == 1 else cv2.merge(planes)
     return f, out, names
 
@@ -351,7 +354,7 @@ class VergeTracker:
         # weight: the posterior contrast across the step (sigmoid of the two windows' scores)
         g = np.clip(np.stack([score[rows, jj], score[rows, jj - 1]]), -30, 30)
         p = 1.0 / (1.0 + np.exp(-g))
-        w = np.clip(np.abs(p[0] - p[1]), 0.1, 1.0)
+        w = np.clip(np.nan_to_num(np.abs(p[0] - p[1]), nan=0.1), 0.1, 1.0)
         return ROW_CENTRES[rows], x, w
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -361,8 +364,14 @@ class VergeTracker:
         n = len(y)
         if n <= 3:
             return np.arange(n)
-        idx = _triples(n)
         phi = regressor(y).T  # (n, 3)
+        # shortcut: when the weighted least-squares fit of all points already has every point
+        # within the inlier tolerance, all points are the consensus
+        sw = np.sqrt(w)
+        th = np.linalg.lstsq(phi * sw[:, None], x * sw, rcond=None)[0]
+        if abs(th[2]) <= self.config.tracker.max_abs_curvature * 3600.0 and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
+            return np.arange(n)
+        idx = _triples(n)
         with np.errstate(all="ignore"):
             theta = np.linalg.solve(phi[idx], x[idx][..., None])[..., 0]  # (m, 3)
         ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= self.config.tracker.max_abs_curvature * 3600.0)
@@ -439,6 +448,8 @@ class VergeTracker:
         zone = rgb[ZONE_TOP:]
         zf = ZoneFeatures(zone, self.method.features)
         feats = zf.windows
+        if not np.isfinite(feats).all():  # defence in depth: features are finite by construction
+            return FrameResult(None, empty, "non-finite window features")
         mirrored = self.side == "right"
         if mirrored:
             feats = feats[:, ::-1]

@@ -191,7 +191,8 @@ def extract_stripe(
     # relative to the stripe's typical strength (upper quartile of the columns' best responses), not
     # to its single brightest column: a few saturated or glinting columns must not raise the bar
     # for the rest of the stripe
-    thr = max(cfg.min_response, cfg.relative_response * float(np.percentile(rmax, 75)))
+    q = (3 * (len(rmax) - 1)) // 4
+    thr = max(cfg.min_response, cfg.relative_response * float(np.partition(rmax, q)[q]))
     keep = rmax >= thr
     if not keep.any():
         return _empty(orientation, shape, "no line passes the ridge threshold")
@@ -238,7 +239,7 @@ def extract_stripe(
     elif method == "cog":
         k = cfg.window_px
         sub_offs = np.arange(-k, k + 1)
-        pos = np.clip(centre[:, None] + sub_offs[None, :], 0, 2 * w)
+        pos = np.minimum(np.maximum(centre[:, None] + sub_offs[None, :], 0), 2 * w)
         vals = np.take_along_axis(win, pos, axis=1)
         wts = np.maximum(vals - vals.min(axis=1, keepdims=True), 0.0)
         tot = wts.sum(axis=1)
@@ -247,13 +248,13 @@ def extract_stripe(
     else:
         k = min(w, int(np.ceil(3.0 * cfg.line_sigma_px)))
         d1, d2 = _steger_kernels(cfg.line_sigma_px, k)
-        pos = np.clip(centre[:, None] + np.arange(-k, k + 1)[None, :], 0, 2 * w)
+        pos = np.minimum(np.maximum(centre[:, None] + np.arange(-k, k + 1)[None, :], 0), 2 * w)
         vals = np.take_along_axis(win, pos, axis=1).astype(np.float64)
         r1 = vals @ d1
         r2 = vals @ d2
         with np.errstate(divide="ignore", invalid="ignore"):
             delta = np.where(r2 < 0, -r1 / r2, 0.0)
-    delta = np.clip(np.nan_to_num(delta), -1.0, 1.0)
+    delta = np.minimum(np.maximum(delta, -1.0), 1.0)  # NaN-free: every division above is guarded
     across = p.astype(np.float64) + delta
     # a saturated (flat-topped) profile defeats all three estimators, which need a curved peak:
     # there the centre is the midpoint of the two half-height crossings, interpolated linearly
@@ -272,9 +273,9 @@ def extract_stripe(
 
 def noise_sigma(image: np.ndarray) -> float:
     """Robust noise level [grey] of an image: the MAD of differences of horizontally adjacent
-    pixel pairs on a sparse grid (every 8th row, every 4th pair: a few thousand samples are plenty
+    pixel pairs on a sparse grid (every 16th row, every 4th pair: a few thousand samples are plenty
     and the frame budget is tight)."""
-    a = image[::8]
+    a = image[::16]
     n = (a.shape[1] // 2) * 2
     d = np.abs(a[:, 1:n:4].astype(np.float32) - a[:, 0 : n - 1 : 4]).ravel()
     if d.size == 0:
@@ -290,7 +291,7 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     and the window floor."""
     n_along, n_across = lines.shape
     offs = np.arange(-w, w + 1)
-    rows = np.clip(ridx[:, None] + offs[None, :], 0, n_across - 1)
+    rows = np.minimum(np.maximum(ridx[:, None] + offs[None, :], 0), n_across - 1)
     win = lines.ravel()[cols[:, None] * n_across + rows].astype(np.float32)
     # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
     centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1

@@ -31,6 +31,7 @@ def test_campus_is_a_loop_of_300_to_500_m_with_left_and_right_bends():
     assert sc.road.verge_left == "grass" and sc.road.verge_right == "grass"
 
 
+@pytest.mark.slow
 def test_every_builtin_loads_and_builds():
     for name in BUILTIN:
         w = World(load_scenario(name))

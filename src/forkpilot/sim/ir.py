@@ -174,14 +174,16 @@ class IrCamera:
         bg = cv2.multiply(alb, (lit * (sun * np.float32(world.sun_dir[2]) * k) + sky * k) * self._ground_f, dtype=cv2.CV_32F)
         depth = np.where(g.ground_mask, g.ground_t.reshape(g.shape), np.inf)
         draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), bg[..., None], depth, np.full(g.shape, -1, np.int32), np.zeros(g.shape, np.int16), infrared=True)
-        return cv2.resize(bg, (self.mount.width, self.mount.height), interpolation=cv2.INTER_LINEAR)
+        return bg
 
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, truth: bool = False):
         """uint8 (H, W) frame; with ``truth`` also the stripe dictionary of :meth:`stripe`."""
         world, cfg = self.world, self.cfg
         h, w = self.mount.height, self.mount.width
         solids = world.solids_at(t_s)
-        img = self.background(pose, t_s, solids)
+        # the dim, smooth background is upsampled as 8-bit codes; the stripe band is added in float
+        bg = self.background(pose, t_s, solids)
+        frame = cv2.resize(cv2.convertScaleAbs(bg), (w, h), interpolation=cv2.INTER_LINEAR)
         st = self.stripe(pose, t_s, solids)
         cols, rows = st["cols"], st["rows"]
         if len(cols):
@@ -197,13 +199,17 @@ class IrCamera:
                 r_lo, r_hi = int(r[inside].min()), int(r[inside].max()) + 1
                 flat = ((r - r_lo) * w + cols[:, None])[inside]
                 band = np.bincount(flat, weights=val[inside], minlength=(r_hi - r_lo) * w).reshape(r_hi - r_lo, w)
-                img[r_lo:r_hi] += band.astype(np.float32)
+                up = cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR)[r_lo:r_hi] if bg.size else 0.0
+                frame[r_lo:r_hi] = cv2.convertScaleAbs(up + band.astype(np.float32))
         if cfg.noise_std > 0:
             if self._bank is None:
-                self._bank = rng.standard_normal((h + 16, w + 16), dtype=np.float32)
+                # read noise in whole codes, split into its positive and negative parts so it is
+                # applied with two saturating 8-bit operations
+                n = np.rint(rng.standard_normal((h + 16, w + 16), dtype=np.float32) * np.float32(cfg.noise_std))
+                self._bank = (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
             oy, ox = rng.integers(0, 17, size=2)
-            cv2.scaleAdd(self._bank[oy : oy + h, ox : ox + w], float(cfg.noise_std), img, dst=img)
-        frame = cv2.convertScaleAbs(cv2.max(img, 0.0))  # nearest code, saturated at 255
+            pos, neg = self._bank
+            frame = cv2.subtract(cv2.add(frame, pos[oy : oy + h, ox : ox + w]), neg[oy : oy + h, ox : ox + w])
         return (frame, st) if truth else frame
 
 

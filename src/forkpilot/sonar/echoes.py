@@ -170,6 +170,19 @@ class EchoProcessor:
         z = band[:, None, :] * self.conj_spec[None, :, :]
         return sfft.ifft(z, None if self.n_bins == self.m else self.m, axis=-1, overwrite_x=True)[..., : self.n_out]
 
+    @lru_cache(maxsize=8)
+    def _wanted(self, n_ch: int, codes_per_channel: tuple[tuple[int, ...], ...] | None) -> np.ndarray:
+        code_pos = {c: i for i, c in enumerate(self.codes)}
+        wanted = np.zeros((n_ch, len(self.codes)), dtype=bool)
+        if codes_per_channel is None:
+            wanted[:] = True
+        else:
+            for ch, cs in enumerate(codes_per_channel):
+                for c in cs:
+                    wanted[ch, code_pos[c]] = True
+        wanted.setflags(write=False)
+        return wanted
+
     # ------------------------------------------------------------ blind zone
 
     def blind_rows(self, ratio: np.ndarray) -> np.ndarray:
@@ -205,15 +218,7 @@ class EchoProcessor:
             band = self.spectra(np.where(finite[:, None], x, 0.0))
         y = self.filter_bank(band)
         n_ch, n_codes, n = y.shape
-        code_pos = {c: i for i, c in enumerate(self.codes)}
-        wanted = np.zeros((n_ch, n_codes), dtype=bool)
-        if codes_per_channel is None:
-            wanted[:] = True
-        else:
-            for ch, cs in enumerate(codes_per_channel):
-                for c in cs:
-                    wanted[ch, code_pos[c]] = True
-        wanted &= finite[:, None]
+        wanted = self._wanted(n_ch, None if codes_per_channel is None else tuple(tuple(c) for c in codes_per_channel)) & finite[:, None]
         rows = np.nonzero(wanted.reshape(-1))[0]
         yr = y.reshape(n_ch * n_codes, n)[rows]  # only the filters we report
         pw = yr.real**2 + yr.imag**2

@@ -205,3 +205,16 @@ def test_present_course_is_checked_like_a_candidate():
     # the clearance of the straight course is the lateral gap to the padded footprint's side
     pad = VS.footprint_pad_m
     assert beside.current.clearance_m == pytest.approx(1.2 - FOOTPRINT[:, 1].max() - pad, abs=0.02)
+
+
+def test_adjacent_points_split_where_the_stripe_jumps():
+    from forkpilot.infrared.virtual_space import cluster_points, split_sequence
+
+    a = np.stack([np.full(20, 3.0), np.linspace(-0.5, 0.0, 20)], axis=1)
+    b = np.stack([np.full(20, 3.5), np.linspace(0.5, 1.0, 20)], axis=1)
+    xy = np.vstack([a, b])
+    groups = split_sequence(xy, VS.max_gap_m)
+    assert [len(g) for g in groups] == [20, 20]
+    # the unordered grid grouping (for remembered points) agrees on the shuffled points
+    grid = cluster_points(np.random.default_rng(0).permutation(xy), VS.max_gap_m)
+    assert sorted(len(g) for g in grid) == [20, 20]

@@ -65,7 +65,9 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
             ring = ring[::-1]
         return ring
     coords = shapely.get_coordinates(hull)
-    return np.unique(coords, axis=0) if len(coords) > 1 else coords
+    if len(coords) == 2 and np.array_equal(coords[0], coords[1]):
+        return coords[:1]
+    return coords
 
 
 def _signed_area(ring: np.ndarray) -> float:
@@ -274,6 +276,15 @@ def cluster_points(xy: np.ndarray, gap_m: float) -> list[np.ndarray]:
     return [xy[idx] for idx in np.split(order, splits)]
 
 
+def split_sequence(xy: np.ndarray, gap_m: float) -> list[np.ndarray]:
+    """Runs of consecutive points (stripe order) whose neighbours are closer than ``gap_m``."""
+    if len(xy) == 0:
+        return []
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    cuts = np.flatnonzero(step > gap_m) + 1
+    return np.split(xy, cuts)
+
+
 def merge_hulls(hulls: list[np.ndarray], gap_m: float) -> list[np.ndarray]:
     """Merge convex outlines closer than ``gap_m`` into the hull of their union, until none are."""
     import shapely
@@ -334,7 +345,11 @@ def build_virtual_space(
             for k, n, d in zip(keys.tolist(), near.tolist(), d_sec.tolist())
         ]
 
-    hulls = [convex_hull(c) for c in cluster_points(oxy, cfg.max_gap_m) if len(c) >= cfg.min_obstacle_points]
+    # one frame's points come in stripe order: adjacent means consecutive; remembered points have
+    # no order and are grouped on a grid
+    n_now = len(oxy) - (0 if extra_obstacle_xy is None else len(np.asarray(extra_obstacle_xy).reshape(-1, 2)))
+    groups = split_sequence(oxy, cfg.max_gap_m) if n_now == len(oxy) else cluster_points(oxy, cfg.max_gap_m)
+    hulls = [convex_hull(c) for c in groups if len(c) >= cfg.min_obstacle_points]
     hulls = merge_hulls(hulls, cfg.merge_gap_m)
     hulls = [bound_vertices(h, cfg.max_hull_vertices) for h in hulls]
     grown = [grow_obstacle(h, fp, 0.0) for h in hulls]

@@ -28,10 +28,11 @@ def test_distributed_run_matches_the_in_process_run(tmp_path):
         assert p["exit_codes"] == [0], (name, p)  # every process ended cleanly at the end of the run
         assert p["restarts"] == 0
     # the same nodes in one process: the distributed truck drives the same distance but for its
-    # start-up (the first commands reach the truck once every subscription has propagated, up to
-    # 0.3 s late on a loaded machine: 0.3 m at 1 m/s), and reaches the same cruise speed
+    # start-up (the first commands reach the truck once every subscription has propagated: 0.02 m
+    # short on a quiet machine, up to ~0.5 s late when the 2 cores are heavily oversubscribed),
+    # and reaches the same cruise speed
     ref = _in_process_distance(4.0)
-    assert ref - 0.35 <= res["distance_m"] <= ref + 0.02
+    assert ref - 0.6 <= res["distance_m"] <= ref + 0.02, (res["distance_m"], ref, la["processes"])
     assert res["final_speed_mps"] == pytest.approx(1.0, abs=0.02)
     assert res["collisions"] == 0
     assert la["health"]["central_unit"] == "up" and la["health"]["motor_control"] == "up"

@@ -416,3 +416,15 @@ def test_advisory_clear_proposal_does_not_win():
     assert pick_proposal(t, props, 500 * MS, ("clear",))[0] == "guidance/proposal"
     avoid = s.CommandProposal(t_ns=t, source="infrared", preeminence=int(s.Preeminence.INFRARED), curvature_1pm=0.3, speed_mps=0.3, expiry_ns=t + 300 * MS, reason="avoiding: obstacle at 1.2 m")
     assert pick_proposal(t, [("ir/proposal", avoid), ("guidance/proposal", road)], 500 * MS, ("clear",))[0] == "ir/proposal"
+
+
+def test_stop_request_wins_a_tie_and_skirting_ranks_as_infrared():
+    t = 10 * MS
+    move = proposal(t, s.Preeminence.INFRARED, k=0.1, src="stanley")
+    halt = proposal(t, s.Preeminence.INFRARED, v=0.0, stop=True, src="infrared")
+    assert pick_proposal(t, [("guidance/proposal", move), ("ir/proposal", halt)], 500 * MS)[0] == "ir/proposal"
+    node = PathTrackingNode(SPEC, CFG)
+    od = odom(t)
+    for reason, pre in (("road", s.Preeminence.VISION), ("skirting (shift +1.4 m)", s.Preeminence.INFRARED), ("blocked: stopping short", s.Preeminence.INFRARED)):
+        path = s.PathMsg(t_ns=t, xs=(0.0, 5.0), ys=(0.0, 0.0), speeds_mps=(1.0, 1.0), reason=reason)
+        assert node.update(t, {"guidance/path": path, "vehicle/odometry": od})["guidance/proposal"].preeminence == pre

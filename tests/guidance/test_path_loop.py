@@ -104,7 +104,7 @@ def test_skirts_an_obstacle_with_clearance():
     assert gen.body_clearance(xy, outline).min() >= CFG.path.clearance_m - 0.05  # the memory is 0.1 m cells
     # it went round on the road's side (left): P passes at least half a width + clearance above the box
     assert np.max(xy[:, 1]) > -0.1 + SPEC.geometry.width_m / 2 + CFG.path.clearance_m - 0.05
-    assert gen.last_status.startswith("skirting")
+    assert gen.last_status.startswith("skirting") and out.reason == gen.last_status
 
 
 def test_blocked_road_stops_short_then_gives_no_path():
@@ -183,12 +183,21 @@ def test_a_jumping_verge_is_gated_then_reacquired():
 
     for _ in range(20):
         step(good)
-    n_jump = int(CFG.path.reacquire_s / 0.1)  # frames of the wrong edge before the memory gives way
+    n_jump = int(CFG.path.reacquire_s / 0.1)  # frames of the wrong edge before the memory may give way
     for _ in range(n_jump - 1):
         out = step(bad)
     assert gen.rejected_frames == n_jump - 1
     np.testing.assert_allclose(out.ys, -2.0 + CFG.path.verge_offset_m, atol=1e-6)  # the path did not move
-    for _ in range(5):
+    assert out.reason == "road"
+    # the memory gives way only once the remembered road ahead has run short (last good frame saw
+    # 8 m ahead; the truck drives 0.1 m per frame)
+    limit = CFG.path.min_path_m + CFG.path.extrapolate_m + 2.0
+    frames_until_short = int(math.ceil((8.0 - limit) / 0.1))
+    for i in range(frames_until_short + 5):
         out = step(bad)
+        if gen.reacquisitions:
+            break
     assert gen.reacquisitions == 1
+    assert frames_until_short - 2 <= i + n_jump - 1 <= frames_until_short + 3
+    out = step(bad)
     assert np.asarray(out.ys)[-1] == pytest.approx(-0.5 + CFG.path.verge_offset_m, abs=1e-6)

@@ -108,3 +108,18 @@ def test_campaign_worst_runs_reproduce_commands():
     worst = sorted(runs, key=badness)
     assert [r["scenario"] for r in worst] == ["obstacles", "random:7", "campus"]
     assert reproduce_command(worst[0]) == "forkpilot run --scenario obstacles --seed 3 --speed 2.0"
+
+
+@pytest.mark.slow
+def test_campaign_runs_in_processes_and_names_the_worst():
+    p = subprocess.run(
+        FORKPILOT + ["campaign", "--scenarios", "campus", "--n", "2", "--seed", "5", "--duration", "1.5", "--workers", "2", "--worst", "1", "--json"],
+        capture_output=True, text=True, timeout=900,
+    )
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)  # exactly one JSON document
+    assert [(r["scenario"], r["seed"]) for r in doc["runs"]] == [("campus", 5), ("campus", 6)]
+    assert all(REQUIRED_KEYS <= set(r) for r in doc["runs"])
+    assert doc["totals"]["runs"] == 2 and doc["totals"]["collisions"] == 0
+    assert len(doc["worst"]) == 1 and doc["worst"][0]["command"].startswith("forkpilot run --scenario campus --seed ")
+    assert doc["worst"][0]["command"].endswith("--duration 1.5")

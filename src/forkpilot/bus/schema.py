@@ -281,6 +281,7 @@ class PathMsg(Message, frozen=True, kw_only=True):
     ys: tuple[float, ...]
     speeds_mps: tuple[float, ...] = ()
     frame: str = "world"
+    reason: str = ""  # what path generation is doing: "road", "skirting ...", "blocked ...", "no free path", why none
 
 
 class NodeStatus(Message, frozen=True, kw_only=True):

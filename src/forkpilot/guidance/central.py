@@ -8,8 +8,8 @@ Each step:
 2. a proposal is a candidate when it is valid, unexpired (``expiry_ns > t``) and not older than
    ``proposal_max_age_s``, and does not merely report that all is clear (``advisory_reasons``);
    the candidate with the highest pre-eminence wins (safety > infrared >
-   ultrasonic > vision > mission, :class:`~forkpilot.bus.schema.Preeminence`); ties go to the topic
-   listed first in ``central.proposal_topics``;
+   ultrasonic > vision > mission, :class:`~forkpilot.bus.schema.Preeminence`); at equal
+   pre-eminence a stop request wins, then the topic listed first in ``central.proposal_topics``;
 3. the winner's speed is capped by the safety demand (``slow``: its limit; ``stop``: 0 at service
    deceleration; ``estop``: 0 at once, the drive brakes at its emergency deceleration), by the
    vehicle's maximum speed, and by what the drive wheel can give at that steering angle
@@ -41,7 +41,8 @@ from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
 
 def pick_proposal(t_ns: int, proposals: list[tuple[str, s.CommandProposal | None]], max_age_ns: int, advisory: tuple[str, ...] = ()) -> tuple[str, s.CommandProposal] | None:
-    """The winning (topic, proposal) among valid, unexpired, fresh ones; ties go to the earlier topic.
+    """The winning (topic, proposal) among valid, unexpired, fresh ones; at equal pre-eminence a stop
+    request wins, then the earlier topic.
     A proposal whose reason starts with one of ``advisory`` (e.g. the infrared node's "clear: ...",
     which only keeps the present curvature) is not a candidate: it asks nothing."""
     best = None
@@ -52,7 +53,7 @@ def pick_proposal(t_ns: int, proposals: list[tuple[str, s.CommandProposal | None
             continue
         if not (math.isfinite(p.curvature_1pm) and math.isfinite(p.speed_mps)):
             continue
-        key = (p.preeminence, -order)
+        key = (p.preeminence, bool(p.stop), -order)  # at equal pre-eminence a stop request wins
         if best is None or key > best[0]:
             best = (key, topic, p)
     return None if best is None else (best[1], best[2])

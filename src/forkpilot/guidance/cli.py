@@ -112,7 +112,7 @@ def register(root: typer.Typer) -> None:
             task = bar.add_task(f"run {scenario}", total=1.0, info="")
 
             def progress(t_s, dur_s, done_m, route_m):
-                frac = min(1.0, max(done_m / route_m if route_m > 0 else 0.0, t_s / dur_s * 0.0))
+                frac = min(1.0, max(done_m / route_m if route_m > 0 else 0.0, t_s / dur_s))
                 bar.update(task, completed=frac, info=f"{done_m:6.1f} / {route_m:.0f} m  t={t_s:5.0f} s")
 
             out = run(opts, progress)

@@ -2,7 +2,7 @@
 # Every tunable lives here; forkpilot.guidance.config validates it and names the key of a bad value.
 central:
   period_s: 0.02                # 50 Hz, the rate of vehicle/actuator_command
-  proposal_topics: [ir/proposal, sonar/proposal, guidance/proposal, vision/proposal]  # ties go to the first listed
+  proposal_topics: [guidance/proposal, ir/proposal, sonar/proposal, vision/proposal]  # ties: a stop wins, then the first listed
   advisory_reasons: [clear]     # a proposal whose reason starts with one of these asks nothing (not a candidate)
   safety_timeout_s: 0.1         # safety/demand older than this is stale -> stop
   odometry_timeout_s: 0.1       # odometry older than this is stale -> stop
@@ -58,7 +58,7 @@ path:
 tracking:
   period_s: 0.05
   preeminence: vision           # path following from the verge is road following (see docs/guidance.md)
-  method: pure_pursuit          # pure_pursuit | stanley (measured: see docs/guidance.md)
+  method: stanley               # pure_pursuit | stanley: Stanley tracked better on the simulator (docs/guidance.md)
   lookahead_min_m: 2.0
   lookahead_gain_s: 0.6         # look-ahead = max(min, gain x speed)
   stanley_gain: 1.5

@@ -213,7 +213,7 @@ class PathGenerationNode(NodeCore):
         self.rejected_frames += 1
         if self._rejecting_since is None:
             self._rejecting_since = t_ns
-        elif t_ns - self._rejecting_since >= cfg.reacquire_s * 1e9:
+        elif t_ns - self._rejecting_since >= cfg.reacquire_s * 1e9 and x_support < cfg.min_path_m + cfg.extrapolate_m + 2.0:
             self._verge_pts.clear()
             self._rejecting_since = None
             self.reacquisitions += 1
@@ -310,7 +310,7 @@ class PathGenerationNode(NodeCore):
 
     def _no_path(self, t_ns: int, why: str, valid: bool) -> s.PathMsg:
         self.last_status = why
-        return s.PathMsg(t_ns=t_ns, valid=valid, xs=(), ys=(), speeds_mps=())
+        return s.PathMsg(t_ns=t_ns, valid=valid, xs=(), ys=(), speeds_mps=(), reason=why)
 
     def _plan(self, t_ns: int, grid) -> s.PathMsg:
         if not self._poses:
@@ -382,7 +382,7 @@ class PathGenerationNode(NodeCore):
         self.last_status = status
         speeds = self._speeds(xy, clr)
         world = world_from_truck(pose, xy)
-        return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds))
+        return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds), reason=status)
 
     def _speeds(self, xy: np.ndarray, clearance: np.ndarray) -> np.ndarray:
         cfg = self.cfg

@@ -128,7 +128,7 @@ def build_graph_text(opts: RunOptions, mission: Mission) -> str:
         over["tracking"] = {"method": opts.tracker}
     required = ["vehicle/odometry"] + (["sonar/echoes"] if "sonar" in opts.sensors else []) + (["ir/obstacles"] if "ir" in opts.sensors else [])
     over["safety"] = {"required_inputs": required}
-    proposals = (["ir/proposal"] if "ir" in opts.sensors else []) + (["sonar/proposal"] if "sonar" in opts.sensors else []) + ["guidance/proposal", "vision/proposal"]
+    proposals = ["guidance/proposal"] + (["ir/proposal"] if "ir" in opts.sensors else []) + (["sonar/proposal"] if "sonar" in opts.sensors else []) + ["vision/proposal"]
     over["central"] = {"proposal_topics": proposals}
     for name in ("path_generation", "path_tracking", "safety", "central_unit"):
         p = {"overrides": over}

@@ -110,7 +110,14 @@ class PathTrackingNode(NodeCore):
     path generation made from the tracked verge *is* road following, so by default it ranks as
     vision; the central unit lists ``guidance/proposal`` before ``vision/proposal``, which makes the
     vision node's own verge-pursuit proposal the fallback when path generation has no path. ``mission``
-    ranks it below vision, for graphs where the vision node's proposal should lead."""
+    ranks it below vision, for graphs where the vision node's proposal should lead.
+
+    Interpretation (skirting): while path generation is moving the path round an obstacle it saw
+    in the infrared virtual obstacles (or the sonar grid), or stopping short of one (``PathMsg.reason``
+    "skirting ..." / "blocked ..."), the proposal ranks as infrared: it is the infrared node's obstacle
+    avoidance, planned together with the road. Listed first, it wins the tie against the infrared
+    node's own reactive arc, which would otherwise turn the truck off the road; a stop request of
+    the infrared node still wins (stops win ties at the central unit)."""
 
     name = "path_tracking"
 
@@ -122,6 +129,7 @@ class PathTrackingNode(NodeCore):
         self.inputs = {"guidance/path": "latest", "vehicle/odometry": "latest"}
         self.outputs = ("guidance/proposal",)
         self.preeminence = int(s.Preeminence.VISION if self.cfg.preeminence == "vision" else s.Preeminence.MISSION)
+        self.skirting_preeminence = int(s.Preeminence.INFRARED)
 
     def update(self, t_ns, inputs):
         return {"guidance/proposal": self._proposal(t_ns, inputs)}
@@ -154,8 +162,9 @@ class PathTrackingNode(NodeCore):
         speeds = np.asarray(path.speeds_mps) if path.speeds_mps else None
         pose = (odom.pose.x_m, odom.pose.y_m, odom.pose.theta_rad)
         cmd = self.tracker.command(pose, odom.speed_mps, xy, speeds)
+        skirting = path.reason.startswith(("skirting", "blocked"))
         return s.CommandProposal(
-            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.preeminence,
+            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.skirting_preeminence if skirting else self.preeminence,
             curvature_1pm=cmd.curvature_1pm, speed_mps=cmd.speed_mps, expiry_ns=expiry,
             stop=cmd.speed_mps <= 0.0, reason="" if cmd.speed_mps > 0 else "end of path",
         )

@@ -367,9 +367,10 @@ class VergeTracker:
         phi = regressor(y).T  # (n, 3)
         # shortcut: when the weighted least-squares fit of all points already has every point
         # within the inlier tolerance, all points are the consensus
-        sw = np.sqrt(w)
-        th = np.linalg.lstsq(phi * sw[:, None], x * sw, rcond=None)[0]
-        if abs(th[2]) <= self.config.tracker.max_abs_curvature * 3600.0 and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
+        pw = phi.T * w
+        with np.errstate(all="ignore"):
+            th = np.linalg.solve(pw @ phi + 1e-9 * np.eye(3), pw @ x)  # weighted normal equations
+        if np.isfinite(th).all() and abs(th[2]) <= self.config.tracker.max_abs_curvature * 3600.0 and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
             return np.arange(n)
         idx = _triples(n)
         with np.errstate(all="ignore"):

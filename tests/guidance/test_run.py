@@ -123,3 +123,48 @@ def test_campaign_runs_in_processes_and_names_the_worst():
     assert doc["totals"]["runs"] == 2 and doc["totals"]["collisions"] == 0
     assert len(doc["worst"]) == 1 and doc["worst"][0]["command"].startswith("forkpilot run --scenario campus --seed ")
     assert doc["worst"][0]["command"].endswith("--duration 1.5")
+
+
+class _Box:
+    obstacle = True
+    bound_radius_m = 0.5
+
+    def __init__(self, x0, x1, y0, y1):
+        self._fp = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+    def footprint(self):
+        import numpy as np
+
+        return np.array(self._fp, dtype=float)
+
+
+class _World:
+    def __init__(self, solids):
+        self._solids = solids
+
+    def solids_at(self, t_s):
+        return self._solids
+
+
+def test_unanswered_hazard_is_counted_and_a_stop_answers_it():
+    from forkpilot.bus import schema as s
+    from forkpilot.guidance.config import default_config
+    from forkpilot.guidance.run import Scorer, _hazard_probe
+
+    spec = default_spec()
+    front = spec.geometry.front_m
+    # a box 0.5 m ahead of the front edge: inside the 0.93 m stopping distance at 1 m/s
+    probe = _hazard_probe(_World([_Box(front + 0.5, front + 1.0, -0.3, 0.3)]), spec, default_config())
+    gap, d_stop = probe(0.0, s.Pose2D(0.0, 0.0, 0.0), 1.0, 0.0)
+    assert gap == pytest.approx(0.5, abs=1e-9) and d_stop == pytest.approx(1 / 3 + 0.6)
+
+    def drive(level):
+        sc = Scorer(route_m=100.0, closed=False, hazard=probe, response_s=spec.safety.response_time_s)
+        sc("safety/demand", s.SafetyDemand(t_ns=0, level=level, speed_limit_mps=0.0), 0)
+        for k in range(100):  # 1 s at 100 Hz, standing still in the world (the box stays 0.5 m ahead)
+            g = s.GroundTruth(t_ns=k * 10_000_000, pose=s.Pose2D(0.0, 0.0, 0.0), speed_mps=1.0, cross_track_m=0.0, route_s_m=0.0)
+            sc("sim/truth", g, g.t_ns)
+        return sc.hazard_events
+
+    assert drive("clear") == 1  # counted once, after the response time
+    assert drive("stop") == 0

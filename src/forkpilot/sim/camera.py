@@ -89,6 +89,9 @@ class ImagingGeometry:
         tg = np.where(tg <= max_ground_m, tg, np.inf)
         self.ground_t = tg
         self.ground_mask = np.isfinite(tg).reshape(self.shape)
+        gi = np.flatnonzero(np.isfinite(tg))
+        #: nearest ground point seen, along the truck's x axis [m]
+        self.nearest_ground_x_m = float((mount.x_m + tg[gi] * self.rays[gi, 0]).min()) if len(gi) else np.inf
         rows_with_ground = np.flatnonzero(self.ground_mask.any(axis=1))
         self.first_ground_row = int(rows_with_ground[0]) if len(rows_with_ground) else self.shape[0]
         # first row whose every ground pixel is nearer than FAR_GROUND_M (flat ground, no roll)
@@ -176,6 +179,7 @@ class _ShadowWindow:
         self.buf = np.ones((_DYN_H, _DYN_W), np.float32)
         self.dirty: list[tuple[int, int, int, int]] = []
         self.key = None
+        self.max_x_m = -np.inf  # farthest reach (truck frame) of what was drawn
 
     def draw(self, world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, key=None) -> np.ndarray | None:
         if key is not None and key == self.key:
@@ -184,6 +188,7 @@ class _ShadowWindow:
             self.buf[r0:r1, c0:c1] = 1.0
         self.dirty = []
         self.key = key
+        self.max_x_m = -np.inf
         polys = []
         if spec is not None:
             polys.append(truck_solid(spec, pose).shadow_polygon(world.sun_dir))
@@ -198,6 +203,7 @@ class _ShadowWindow:
                 continue
             cv2.fillConvexPoly(self.buf, np.round(q * 16).astype(np.int32), 0.0, lineType=cv2.LINE_AA, shift=4)
             self.dirty.append((r0, r1, c0, c1))
+            self.max_x_m = max(self.max_x_m, float(q[:, 0].max()) * _DYN_RES + _DYN_X0)
         return self.buf if self.dirty else None
 
 
@@ -216,6 +222,8 @@ def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list
     alb = np.zeros((h, w) if infrared else (h, w, 3), np.uint8)
     lit = np.ones((h, w), np.float32)
     dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
+    if dyn is not None and world.renderer(("shadow-window",), _ShadowWindow).max_x_m < geom.nearest_ground_x_m:
+        dyn = None  # the moving shadows all fall short of what this camera sees
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
     bands = ((geom.first_ground_row, geom.split_row, csrc, c_res, c_lit, c_lit_res), (geom.split_row, h, src, res, world.lit_field, world.fine_res))
     for r0, r1, a_src, a_res, l_src, l_res in bands:

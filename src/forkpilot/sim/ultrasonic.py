@@ -52,12 +52,9 @@ def piston_directivity(theta_rad: np.ndarray, half_angle_rad: float) -> np.ndarr
     return np.where(np.cos(theta_rad) > 0, d, 0.0)
 
 
-def reflectors(world: World, t_s: float):
-    """Faces (W, 2, 2) with outward normals (W, 2) and the solid each belongs to, convex vertices
-    (K, 2) with their two face normals (K, 2, 2), circles (M, 3) [x, y, radius]."""
-    h_min = world.config.sonar.min_reflector_height_m
-    faces, normals, face_owner, verts, vnorm, circles = [], [], [], [], [], []
-    for k, s in enumerate(world.solids_at(t_s)):
+def _reflectors_of(solids, h_min: float):
+    faces, normals, verts, vnorm, circles = [], [], [], [], []
+    for s in solids:
         if not s.obstacle or s.top_m < h_min:
             continue
         if s.shape == BOX:
@@ -68,7 +65,6 @@ def reflectors(world: World, t_s: float):
             for i in range(4):
                 faces.append((fp[i], nxt[i]))
                 normals.append(n[i])
-                face_owner.append(k)
                 verts.append(fp[i])
                 vnorm.append((n[i - 1], n[i]))
         elif s.shape == CYLINDER:
@@ -80,6 +76,34 @@ def reflectors(world: World, t_s: float):
         np.array(vnorm, float).reshape(-1, 2, 2),
         np.array(circles, float).reshape(-1, 3),
     )
+
+
+def reflectors(world: World, t_s: float, near: tuple[float, float, float] | None = None):
+    """Faces (W, 2, 2) with outward normals (W, 2), convex vertices (K, 2) with their two face
+    normals (K, 2, 2), circles (M, 3) [x, y, radius]. Static ones are built once per world; with
+    ``near`` = (x, y, radius) only those within reach are returned."""
+    h_min = world.config.sonar.min_reflector_height_m
+    static = world.renderer(("sonar-reflectors",), lambda: _reflectors_of(world.static_solids, h_min))
+    parts = [static]
+    if world.moving_solids:
+        parts.append(_reflectors_of([s.at(t_s) for s in world.moving_solids], h_min))
+    faces, fn, verts, vn, circ = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    if near is not None:
+        x, y, r = near
+        if len(faces):
+            # distance from the point to each face segment
+            a, b = faces[:, 0], faces[:, 1]
+            ab = b - a
+            u = np.clip(((np.array([x, y]) - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+            d = np.hypot(*(a + u[:, None] * ab - (x, y)).T)
+            keep = d <= r
+            faces, fn = faces[keep], fn[keep]
+        if len(verts):
+            keep = np.hypot(verts[:, 0] - x, verts[:, 1] - y) <= r
+            verts, vn = verts[keep], vn[keep]
+        if len(circ):
+            circ = circ[np.hypot(circ[:, 0] - x, circ[:, 1] - y) - circ[:, 2] <= r]
+    return faces, fn, verts, vn, circ
 
 
 def transducers_world(pose: Pose2D, spec: VehicleSpec) -> np.ndarray:
@@ -130,7 +154,8 @@ def sonar_arrivals(world: World, pose: Pose2D | tuple, t_s: float = 0.0, spec: V
     emit = np.array(sig.emitter_channels(n_ch, signal_config), dtype=int)
     E, ae = tw[emit, :2], tw[emit, 2]
     R, ar = tw[:, :2], tw[:, 2]
-    faces, fn, verts, vn, circ = reflectors(world, t_s)
+    reach = max_len / 2 + float(np.max(np.hypot(*(tw[:, :2] - (pose.x_m, pose.y_m)).T)))
+    faces, fn, verts, vn, circ = reflectors(world, t_s, (pose.x_m, pose.y_m, reach))
     r0 = scfg.reference_range_m
     alpha = scfg.absorption_db_per_m
     half = so.beam_half_angle_rad

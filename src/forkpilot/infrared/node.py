@@ -226,6 +226,12 @@ class InfraredNode(NodeCore):
     def _remember(self, t_ns: int, odo: Odometry, xy_truck: np.ndarray) -> None:
         if self.config.node.memory_s <= 0 or len(xy_truck) == 0:
             return
+        cap = 128
+        if len(xy_truck) > cap:
+            # a frame's obstacle points are a dense curve: keep every k-th (and the last), which
+            # still links neighbours within merge_gap_m, so the memory stays small at 10 frames/s
+            step = int(np.ceil(len(xy_truck) / cap))
+            xy_truck = np.vstack([xy_truck[::step], xy_truck[-1:]])
         c, s = np.cos(odo.pose.theta_rad), np.sin(odo.pose.theta_rad)
         w = np.stack(
             [odo.pose.x_m + c * xy_truck[:, 0] - s * xy_truck[:, 1], odo.pose.y_m + s * xy_truck[:, 0] + c * xy_truck[:, 1]], axis=1

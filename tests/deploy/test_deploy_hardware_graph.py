@@ -90,3 +90,15 @@ def test_camera_and_can_drives_replace_the_simulator(campus_video):
             d.close()
         can_node = next(n for n in nodes if n.name == "can_drive")
         can_node.bus.shutdown()
+
+
+def test_shipped_deploy_graphs_agree_with_the_registry():
+    from importlib import resources
+
+    from forkpilot.bus.graph import check_graph, load_graph
+
+    for name in ("drive_loop.yaml", "truck_hardware.yaml"):
+        path = resources.files("forkpilot.deploy.graphs").joinpath(name)
+        # structure only: building the hardware graph's drivers would open a camera and a CAN bus
+        report = check_graph(load_graph(str(path)), instantiate=False)
+        assert report.ok, (name, report.problems)

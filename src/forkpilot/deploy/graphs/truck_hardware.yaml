@@ -4,6 +4,9 @@
 # Edit the driver params (camera device or video file; CAN interface and channel) for your truck.
 graph: truck-hardware
 vehicle: forkpilot
+# the safety node also reads these; a near-range sonar / laser-stripe driver outside this graph may
+# publish them (until one does, the safety node runs on odometry alone: required_inputs below)
+external: [sonar/echoes, ir/obstacles]
 nodes:
   - name: camera_driver
     class: forkpilot.deploy.camera:CameraDriverNode

@@ -204,3 +204,22 @@ def test_simulator_frames_agree_with_the_spec_plane():
     assert np.percentile(np.abs(pts[:, 2]), 95) < 0.01
     assert np.median(pts[:, 0]) == pytest.approx(X_GROUND, abs=0.02)
     assert out["ir/proposal"].reason.startswith("clear")
+
+
+def test_approach_to_a_low_box_is_remembered_once_the_stripe_passes_over_it():
+    # a 0.2 m box, face 4.0 m ahead of P; the truck drives 0.25 m per frame towards it. The stripe
+    # clears the box once its far edge is nearer than 2.74 m (plane height 0.2 m there)
+    node = InfraredNode()
+    seen = []
+    for i in range(9):
+        x = 0.25 * i
+        face = 4.0 - x
+        img = render_scene_truck(MOUNT, PLANE_T, [(face, -0.3, face + 0.5, 0.3, 0.2)], rng=np.random.default_rng(10 + i))
+        t_ns = 1_000_000_000 + i * 100_000_000
+        out = _run(node, img, _odo(x, t_ns=t_ns), t_ns=t_ns)
+        seen.append(out["ir/obstacles"].nearest_m)
+    # the last frames see only ground under the stripe, yet the box stays where odometry puts it
+    assert seen[-1] == pytest.approx(4.0 - 0.25 * 8 - FRONT, abs=0.05)
+    assert all(b <= a + 0.02 for a, b in zip(seen, seen[1:]))  # it only gets nearer
+    fresh = _run(InfraredNode(), img)  # the same last frame without the memory
+    assert not fresh["ir/obstacles"].obstacles

@@ -1,0 +1,1 @@
+"""Graphs shipped by the deploy room (drive loop, hardware truck)."""

@@ -223,3 +223,19 @@ def test_approach_to_a_low_box_is_remembered_once_the_stripe_passes_over_it():
     assert all(b <= a + 0.02 for a, b in zip(seen, seen[1:]))  # it only gets nearer
     fresh = _run(InfraredNode(), img)  # the same last frame without the memory
     assert not fresh["ir/obstacles"].obstacles
+
+
+def test_unexpected_failure_inside_a_frame_degrades_to_invalid(ground_img, monkeypatch):
+    node = InfraredNode()
+
+    def boom(*a, **k):
+        raise RuntimeError("simulated fault")
+
+    monkeypatch.setattr("forkpilot.infrared.node.build_virtual_space", boom)
+    out = _run(node, ground_img, _odo())
+    assert not out["ir/proposal"].valid and "simulated fault" in out["ir/proposal"].reason
+    # steering at 90 degrees: the present course's curvature stays finite
+    monkeypatch.undo()
+    odo = Odometry(t_ns=1, pose=Pose2D(0, 0, 0), speed_mps=0.0, yaw_rate_radps=0.0, steer_rad=np.pi / 2, distance_m=0.0)
+    out = _run(node, ground_img, odo)
+    assert np.isfinite(out["ir/proposal"].curvature_1pm) and abs(out["ir/proposal"].curvature_1pm) <= 10.0

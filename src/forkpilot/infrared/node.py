@@ -109,7 +109,11 @@ class InfraredNode(NodeCore):
                 if img is not None:
                     self._laser_off = img
                 continue
-            for k, v in self._process(msg, odo).items():
+            try:
+                result = self._process(msg, odo)
+            except Exception as exc:  # a running node degrades, never dies mid-sequence
+                result = self._invalid(msg.t_ns, f"frame not processed: {type(exc).__name__}: {exc}")
+            for k, v in result.items():
                 out[k].append(v)
         return {k: v for k, v in out.items() if v}
 
@@ -165,7 +169,8 @@ class InfraredNode(NodeCore):
         pref_k = 0.0
         remembered = None
         if odo is not None and odo.valid:
-            pref_k = float(np.tan(odo.steer_rad) / self.spec.geometry.wheelbase_m)
+            # curvature of P's path for the present steering angle, tan(φ)/L (capped: φ = 90° turns on the spot)
+            pref_k = float(np.clip(np.tan(odo.steer_rad) / self.spec.geometry.wheelbase_m, -10.0, 10.0))
             remembered = self._recall(t_ns, odo)
         vs = build_virtual_space(pts, self.footprint, vs_cfg, pref_k, self.camera_origin, remembered)
         if odo is not None and odo.valid:

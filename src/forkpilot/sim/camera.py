@@ -271,6 +271,9 @@ class ColourCamera:
         lut = np.zeros((3, 1, 256), np.float32)
         lut[:, 0, : len(world.material_rgb)] = world.material_rgb.T
         self._albedo_lut = lut
+        sky_l = world.sky_rgb.astype(np.float32) / np.float32(world.ALBEDO_SCALE)
+        self._sky_light_ground = np.ascontiguousarray(self._ground_f[..., None] * sky_l[None, None, :]).astype(np.float32)
+        self._sky_image_masked = np.ascontiguousarray(self.sky_image * (1.0 - self._ground_f)[..., None]).astype(np.float32)
 
     def radiance(self, pose: Pose2D, t_s: float, layers: bool = True) -> tuple[np.ndarray, dict]:
         """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
@@ -297,13 +300,15 @@ class ColourCamera:
             lit = np.where(gm, lit, 1.0).astype(np.float32)
         else:
             alb, lit = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)
-            k = np.float32(1.0 / world.ALBEDO_SCALE)
-            planes = []
-            for c, a in enumerate(cv2.split(alb)):
-                light = (lit * (sun_ground[c] * k) + sky[c] * k) * self._ground_f
-                planes.append(cv2.multiply(a, light, dtype=cv2.CV_32F) + self._sky_planes[c])
+            k = 1.0 / world.ALBEDO_SCALE
+            # 3-channel OpenCV arithmetic with per-channel scalars: light = lit x sun + sky on the
+            # ground, then albedo x light, then the sky pixels
+            lit3 = cv2.merge([lit, lit, lit])
+            light = cv2.add(cv2.multiply(lit3, tuple(float(v) * k for v in sun_ground) + (0.0,)), self._sky_light_ground)
+            out = cv2.add(cv2.multiply(alb, light, dtype=cv2.CV_32F), self._sky_image_masked)
             mat = np.full(g.shape, -1, np.int16)
-        out = cv2.merge(planes)
+        if layers:
+            out = cv2.merge(planes)
         depth = self.ground_depth.copy()
         solid_idx = np.full(g.shape, -1, np.int32)
         draw_solids(world, g, pose, solids, sun, sky, out, depth, solid_idx, mat, infrared=False)

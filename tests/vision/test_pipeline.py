@@ -42,6 +42,11 @@ def test_window_features_equal_reshape_means(rng):
     ref = [win(z[..., 0] / 255), win(z[..., 1] / 255), win(z[..., 2] / 255), win(z[..., 2] / 255 + z[..., 2] / s),
            win(z[..., 0] / s), win(z[..., 1] / s), np.sqrt(win(i * i) - win(i) ** 2)]
     assert np.allclose(f, np.stack(ref, axis=-1), atol=1e-5)
+    # texture energy: central differences of the intensity (OpenCV ksize=1 Sobel, reflected border)
+    g = window_features(zone, ("grad",))[..., 0]
+    ip = np.pad(i, 1, mode="reflect")
+    energy = np.abs(ip[1:-1, 2:] - ip[1:-1, :-2]) + np.abs(ip[2:, 1:-1] - ip[:-2, 1:-1])
+    assert np.allclose(g, win(energy), atol=1e-5)
     # the band profile of a window row is the mean over its 10 pixel rows
     zf = ZoneFeatures(zone, ("r", "p"))
     b = zf.band(np.array([3]), np.array([[7, 8, 200]]))

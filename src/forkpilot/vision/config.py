@@ -19,7 +19,7 @@ from forkpilot.errors import ConfigError
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
 #: features a method may use, each a window statistic in [0, ~2]
-FEATURES = ("r", "g", "b", "p", "rn", "gn", "std")
+FEATURES = ("r", "g", "b", "p", "rn", "gn", "std", "grad")
 
 
 class MethodConfig(BaseModel):

@@ -101,21 +101,30 @@ def preprocess(rgb: np.ndarray) -> np.ndarray:
 
 def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """The zone as float32 RGB, the non-linear per-pixel planes (H, W, K) float32 the features need
-    besides R, G, B: B/S, R/S, G/S (S = max(R+G+B, 1), so 0 for a black pixel) and (S/765)², and
+    besides R, G, B: B/S, R/S, G/S (S = max(R+G+B, 1), so 0 for a black pixel), (S/765)² and the
+    texture energy |∂I/∂x| + |∂I/∂y| of I = S/765 (central differences, reflected border), and
     their names."""
     import cv2
 
     f = zone.astype(np.float32)
-    names = [n for k, n in (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2")) if k in features]
+    names = [n for k, n in (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad")) if k in features]
     if not names:
         return f, np.zeros(zone.shape[:2] + (1,), np.float32), names
     s = cv2.transform(f, np.ones((1, 3), np.float32))  # R+G+B in one SIMD pass
     i2 = cv2.multiply(s, s, scale=1.0 / (765.0 * 765.0)) if "i2" in names else None
+    grad = None
+    if "grad" in names:
+        # texture energy: |dI/dx| + |dI/dy| of the intensity (S/765), one-pixel differences
+        gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=1, scale=1.0 / 765.0)
+        gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=1, scale=1.0 / 765.0)
+        grad = np.abs(gx) + np.abs(gy)
     np.maximum(s, 1.0, out=s)  # a black pixel: float 0/0 would be NaN; its ratios are 0 (B = 0)
     planes = []
     for name in names:
         if name == "i2":
             planes.append(i2)
+        elif name == "grad":
+            planes.append(grad)
         else:
             channel = {"r/s": 0, "g/s": 1, "b/s": 2}[name]
             planes.append(cv2.divide(cv2.extractChannel(f, channel), s))
@@ -144,6 +153,8 @@ def _assemble(rgb_mean: np.ndarray, ratio_mean: np.ndarray, names: list[str], fe
             out[..., k] = ratio_mean[..., names.index("r/s")]
         elif name == "gn":
             out[..., k] = ratio_mean[..., names.index("g/s")]
+        elif name == "grad":
+            out[..., k] = ratio_mean[..., names.index("grad")]
         elif name == "std":
             i = rgb_mean.sum(axis=-1) * (1.0 / 765.0)
             out[..., k] = np.sqrt(np.maximum(ratio_mean[..., names.index("i2")] - i * i, 0.0))

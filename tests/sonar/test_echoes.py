@@ -132,3 +132,11 @@ def test_nan_channel_dropped_with_reason(rng):
 def test_speed_of_sound_enters_the_range():
     """Same TOF, 0 °C vs 30 °C: ranges scale by c(30)/c(0) = sqrt(303.15/273.15)."""
     assert sg.speed_of_sound_mps(30.0) / sg.speed_of_sound_mps(0.0) == pytest.approx(math.sqrt(303.15 / 273.15))
+
+
+@pytest.mark.parametrize("sep_s", [0.0001, 0.0002, 0.0003])
+def test_unresolved_pair_still_reports_the_first(rng, sep_s):
+    """Below the range resolution the nearer of two echoes is kept (never both lost)."""
+    x = sg.synthesize_sweep([sg.EchoArrival(0, 0.010, 1.0), sg.EchoArrival(0, 0.010 + sep_s, 0.8)], 1, 0.03, rng, SIG, noise_rms=0.005, ringing=False)
+    det = _proc().process(x, codes_per_channel=[(0,)])
+    assert len(det) >= 1 and abs(det.tof_s[0] - 0.010) < 3e-6

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
-from forkpilot.sim.world import Solid, World, intersect, remap_flat
+from forkpilot.sim.world import Solid, World, hit_distance, hit_normals, intersect, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -114,22 +114,36 @@ class ImagingGeometry:
             my = (norm[:, 1] * mount.fy + mount.cy).reshape(self.shape).astype(np.float32)
             self.distort_map = (mx, my)
 
+    _PAIRS = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)])
+    _NEAR_M = 0.05
+
     def rect_of(self, corners_truck: np.ndarray, margin_px: int = 3) -> tuple[int, int, int, int] | None:
-        """Pixel rectangle (r0, r1, c0, c1) covering the projection of points, None when behind."""
+        """Pixel rectangle (r0, r1, c0, c1) covering the projection of a convex solid given by its
+        8 bounding corners, None when it is behind the camera or outside the frame. A solid that
+        straddles the camera's near plane is clipped there (segments between corners cut at the
+        plane), so a tree beside the truck does not cost a full-frame ray cast."""
         m = self.mount
         pc = (corners_truck - self.origin) @ self._r_c2t
         z = pc[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = np.stack([m.fx * pc[:, 0] / z + m.cx, m.fy * pc[:, 1] / z + m.cy], axis=1)
-        h, w = self.shape
-        if np.all(z <= 0.05):
+        near = self._NEAR_M
+        front = z > near
+        if not front.any():
             return None
-        if np.any(z <= 0.05):
-            return 0, h, 0, w
-        c0 = int(max(0, math.floor(uv[:, 0].min()) - margin_px))
-        c1 = int(min(w, math.ceil(uv[:, 0].max()) + margin_px + 1))
-        r0 = int(max(0, math.floor(uv[:, 1].min()) - margin_px))
-        r1 = int(min(h, math.ceil(uv[:, 1].max()) + margin_px + 1))
+        pts = pc[front]
+        if not front.all():
+            i, j = self._PAIRS[:, 0], self._PAIRS[:, 1]
+            cut = front[i] != front[j]
+            if cut.any():
+                i, j = i[cut], j[cut]
+                f = (near - z[i]) / (z[j] - z[i])
+                pts = np.concatenate([pts, pc[i] + f[:, None] * (pc[j] - pc[i])])
+        u = m.fx * pts[:, 0] / pts[:, 2] + m.cx
+        v = m.fy * pts[:, 1] / pts[:, 2] + m.cy
+        h, w = self.shape
+        c0 = int(max(0, math.floor(u.min()) - margin_px))
+        c1 = int(min(w, math.ceil(u.max()) + margin_px + 1))
+        r0 = int(max(0, math.floor(v.min()) - margin_px))
+        r1 = int(min(h, math.ceil(v.max()) + margin_px + 1))
         if c0 >= c1 or r0 >= r1:
             return None
         return r0, r1, c0, c1
@@ -398,13 +412,13 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
         dw[:, 0] = (c * brx - s_ * bry).ravel()
         dw[:, 1] = (s_ * brx + c * bry).ravel()
         dw[:, 2] = brz.ravel()
-        t, nrm = intersect(sol, cam_w, dw)
+        t = hit_distance(sol, cam_w, dw)
         dview = depth[r0:r1, c0:c1]
         t = t.reshape(dview.shape)
         hit = t < dview
         if not hit.any():
             continue
-        nh = nrm.reshape(dview.shape + (3,))[hit].astype(np.float32)
+        nh = hit_normals(sol, cam_w, dw[hit.ravel()], t[hit]).astype(np.float32)
         cos_sun = np.maximum(nh @ sun_dir, 0.0)
         sky_f = 0.5 + 0.5 * nh[:, 2]
         albedo = np.array([sol.ir], np.float32) if infrared else sol.rgb.astype(np.float32)

@@ -581,3 +581,43 @@ def intersect(s: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.nd
         nrm[:, 1] = (py + t * dy) * inv_r
         nrm[:, 2] = (pz + t * dz) * inv_r
         return np.where(hit, t, np.inf), nrm
+
+
+def hit_distance(s: Solid, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Distance along unit rays ``d`` (N, 3) from one origin ``o`` (3,) to ``s`` (inf when missed).
+    The cameras' fast path: the terms that depend only on the origin are scalars and normals are
+    left to :func:`hit_normals` for the rays that win the depth test."""
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if s.shape == SPHERE:
+            px, py, pz = o[0] - s.x_m, o[1] - s.y_m, o[2] - s.z0_m
+            b = px * dx + py * dy + pz * dz
+            disc = b * b - (px * px + py * py + pz * pz - s.radius_m**2)
+            t = -b - np.sqrt(disc)
+            return np.where(t > 1e-6, t, np.inf)  # NaN (missed) compares False
+        if s.shape == CYLINDER and o[2] <= s.z0_m + s.height_m:
+            px, py = o[0] - s.x_m, o[1] - s.y_m
+            a = dx * dx + dy * dy
+            b = px * dx + py * dy
+            disc = b * b - a * (px * px + py * py - s.radius_m**2)
+            t = (-b - np.sqrt(disc)) / a
+            z = o[2] + t * dz
+            return np.where((t > 1e-6) & (z >= s.z0_m) & (z <= s.z0_m + s.height_m), t, np.inf)
+    t, _ = intersect(s, o, d)
+    return t
+
+
+def hit_normals(s: Solid, o: np.ndarray, d: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Outward unit normals (N, 3) at the hits o + t·d of rays known to hit ``s``."""
+    p = o[None, :] + t[:, None] * d
+    if s.shape == SPHERE:
+        return (p - (s.x_m, s.y_m, s.z0_m)) / s.radius_m
+    if s.shape == CYLINDER:
+        n = np.zeros_like(p)
+        top = p[:, 2] >= s.z0_m + s.height_m - 1e-6
+        n[:, 0] = np.where(top, 0.0, (p[:, 0] - s.x_m) / s.radius_m)
+        n[:, 1] = np.where(top, 0.0, (p[:, 1] - s.y_m) / s.radius_m)
+        n[:, 2] = np.where(top, 1.0, 0.0)
+        return n
+    _, n = intersect(s, o, d)
+    return n

@@ -201,3 +201,20 @@ def test_a_jumping_verge_is_gated_then_reacquired():
     assert frames_until_short - 2 <= i + n_jump - 1 <= frames_until_short + 3
     out = step(bad)
     assert np.asarray(out.ys)[-1] == pytest.approx(-0.5 + CFG.path.verge_offset_m, abs=1e-6)
+
+
+def test_sonar_reflector_ahead_makes_the_path_skirt():
+    from forkpilot.sonar.signal import point_poses
+
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    a = point_poses(SPEC)[2, 0]  # the forward sensor's end point A
+    # a reflector 4.5 m ahead of A, on the road path (y = -0.5)
+    th = math.atan2(-0.5 - a[1], 4.5) - a[2]
+    r = 4.5 / math.cos(th)
+    refl = s.Reflectors(t_ns=0, reflectors=(s.Reflector(sensor=2, r_a_m=r, r_b_m=math.inf, theta_a_rad=th),))
+    out = gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": None, "sonar/grid": None, "sonar/reflectors": [refl]})["guidance/path"]
+    assert gen.last_status.startswith("skirting"), gen.last_status
+    cell = np.array(next(iter(gen._obstacles))) * 0.1 + 0.05
+    assert cell == pytest.approx([a[0] + 4.5, -0.5], abs=0.08)
+    assert max(out.ys) > -0.5 + 0.3

@@ -88,6 +88,8 @@ class PathConfig(BaseModel):
     ramp_m: float = Field(gt=0.1, le=50.0)
     obstacle_memory_s: float = Field(ge=0.0, le=120.0)
     obstacle_forget_behind_m: float = Field(ge=0.0, le=20.0)
+    sonar_reflectors: bool
+    sonar_max_range_m: float = Field(gt=0.0, le=20.0)
     grid_occupied_cv: float = Field(gt=-1.0, lt=1.0)
     grid_radius_m: float = Field(gt=0.0, le=50.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)

@@ -51,6 +51,8 @@ path:
   ramp_m: 3.0                   # length over which the path moves to a shifted line and back
   obstacle_memory_s: 8.0        # world-frame obstacle points are kept this long
   obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
+  sonar_reflectors: true        # sonar reflectors with a listening angle are obstacle points too (earlier than the stripe)
+  sonar_max_range_m: 5.0
   grid_occupied_cv: 0.3         # sonar grid cells above this certainty are obstacles
   grid_radius_m: 7.0            # only cells this close to P are considered
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint

@@ -24,7 +24,7 @@ is left out: a tracker that jumps to a wrong edge for a few frames then bends th
 than the gate allows, and one that drifts away for good leaves the truck to stop at the end of
 its memory (a vision-loss stop) rather than steer it off the road.
 
-Obstacles. Outlines of the infrared virtual obstacles (truck frame at their time, moved to the
+Obstacles. Sonar reflectors with a measured angle (``sonar_reflectors``), outlines of the infrared virtual obstacles (truck frame at their time, moved to the
 world frame and remembered for ``obstacle_memory_s`` or until they are behind the truck) and the
 occupied cells of the sonar grid (world frame, CV above ``grid_occupied_cv``). Candidate paths are
 the road path shifted sideways by d (``shift_step_m`` steps within the allowed shifts), joined to
@@ -122,7 +122,8 @@ class PathGenerationNode(NodeCore):
         self.period_s = self.cfg.period_s
         self.cruise_mps = cruise_speed_mps if cruise_speed_mps is not None else self.cfg.cruise_speed_mps
         self.verge_side = verge_side or self.cfg.verge_side
-        self.inputs = {"vision/verge": "latest", "vehicle/odometry": "queue", "ir/obstacles": "latest", "sonar/grid": "latest"}
+        self.inputs = {"vision/verge": "latest", "vehicle/odometry": "queue", "ir/obstacles": "latest", "sonar/grid": "latest", "sonar/reflectors": "queue"}
+        self._sonar_points = None  # (sensors, 2, 3): poses of the end points A, B of each sonar sensor
         self.outputs = ("guidance/path",)
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
@@ -182,10 +183,41 @@ class PathGenerationNode(NodeCore):
                 # remembered as 0.1 m cells: a box seen in 50 frames is still ~30 points, not 1,500
                 for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
                     self._obstacles[key] = ir.t_ns
+        if self.cfg.sonar_reflectors:
+            for refl in inputs.get("sonar/reflectors") or []:
+                self._ingest_reflectors(refl)
         mem_ns = int(self.cfg.memory_s * 1e9)
         self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
         obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
         self._obstacles = {k: v for k, v in self._obstacles.items() if t_ns - v <= obs_ns}
+
+    def _ingest_reflectors(self, msg: s.Reflectors) -> None:
+        """Sonar reflectors with a measured angle become obstacle points (reaching ~5 m past the
+        front, twice as far as the laser stripe, so that there is room to skirt). The point is
+        placed from the sensor's end point A (or B) along its listening angle, in the world with
+        our own odometry at the emission time (never the pose a driver may attach)."""
+        if not msg.valid or not msg.reflectors:
+            return
+        if self._sonar_points is None:
+            from forkpilot.sonar.signal import point_poses
+
+            self._sonar_points = point_poses(self.spec)
+        pose = self._pose_at(msg.t_ns)
+        if pose is None:
+            return
+        pts = []
+        for r in msg.reflectors:
+            if not (0 <= r.sensor < len(self._sonar_points)):
+                continue
+            for j, (rng, th) in enumerate(((r.r_a_m, r.theta_a_rad), (r.r_b_m, r.theta_b_rad))):
+                if th is None or not (math.isfinite(rng) and math.isfinite(th)) or rng > self.cfg.sonar_max_range_m:
+                    continue
+                x0, y0, yaw = self._sonar_points[r.sensor, j]
+                pts.append((x0 + rng * math.cos(yaw + th), y0 + rng * math.sin(yaw + th)))
+        if pts:
+            w = world_from_truck(pose, np.asarray(pts))
+            for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
+                self._obstacles[key] = msg.t_ns
 
     def _consistent(self, t_ns: int, world: np.ndarray) -> bool:
         """Gate a new verge frame against the remembered road path.

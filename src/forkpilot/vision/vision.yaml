@@ -13,7 +13,7 @@ methods:
     prior_weight: 0.0         # the classifier is only the one adapted from the previous verge (paper)
     adapt_gate: 0.0           # every road window of the estimate adapts the classifier (paper)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
-    features: [r, g, b, p, grad]   # grad: window mean of |dI/dx| + |dI/dy| (texture energy)
+    features: [r, p, grad]    # the paper's R and P plus texture energy: mean |dI/dx| + |dI/dy|
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
     self_train_iters: 0       # classify -> re-estimate -> classify again, inside the frame
     refine_subwindow: true    # place each verge point inside its window from a 10-row band profile

@@ -1,10 +1,12 @@
 """The colour camera: a pinhole (optionally radially distorted) on the truck, rendering the world.
 
 Every pixel's ray is precomputed once per camera in the truck frame; the ground lies in the plane
-z = 0 of the truck frame (the truck drives on flat ground), so each ground pixel's hit point in the
-truck frame is precomputed too and a frame costs one 2D rigid transform, a few bilinear lookups
-(``cv2.remap``) and the shading, all as numpy arrays. Solid objects (boxes, cylinders, spheres) are
-ray-cast only inside their projected bounding rectangle.
+z = 0 of the truck frame (the truck drives on flat ground), so image -> ground is a homography and a
+frame reads the world's baked albedo and shadow maps with perspective warps (``cv2.warpPerspective``,
+full resolution for the near rows, a 1/8 level beyond 12 m), then shades them — no Python loop per
+pixel. Solid objects (boxes, cylinders, spheres) are ray-cast only inside their projected bounding
+rectangle (clipped at the near plane), with a depth test. The ground-truth layers (material, lit
+fraction) come from a second path that looks every field up separately (``layers=True``).
 
 Shading (linear radiance, then exposure): ground and objects reflect albedo × (sun + sky) where the
 sun term is ``sun.colour × irradiance × cos(incidence) × lit`` and the sky term ``sky.colour ×
@@ -14,8 +16,9 @@ P = B/255 + B/(R+G+B), which keeps B/(R+G+B) up in the shadow while B/255 goes d
 
 Exposure: ``fixed`` (gain) or ``auto`` (the gain moves by ``auto_rate`` of its log error each frame
 towards a mean of ``target_mean`` over the lower half of the frame). Noise: read noise plus photon
-noise, drawn from a bank of Gaussian samples generated once from the caller's generator and
-sliced at random offsets each frame (the same statistics at a fraction of the cost).
+noise (std looked up from the signal's code), drawn from a bank of Gaussian samples generated once
+from the caller's generator and sliced at random offsets each frame (the same statistics at a
+fraction of the cost); codes are rounded to the nearest integer and saturate at 255.
 """
 
 from __future__ import annotations

@@ -114,3 +114,29 @@ def test_obstacle_occludes_the_road_behind_it():
     # its depth is that of its front face (x = 7.5 m ahead of P, camera at 1.35 m) or more
     assert np.nanmin(lay["depth_m"][box]) >= 7.5 - 1.35 - 1e-6
     assert np.all(lay["material"][box] == -1)
+
+
+@settings(max_examples=25, deadline=None)
+@given(x=st.floats(3.0, 40.0), y=st.floats(-15.0, 15.0), z=st.floats(0.5, 8.0), r=st.floats(0.3, 3.0))
+def test_sphere_bounds_hold_every_pixel_that_sees_the_sphere(x, y, z, r):
+    # brute force: every pixel ray of the frame against the sphere, by the quadratic
+    from forkpilot.sim.camera import ImagingGeometry
+
+    g = ImagingGeometry(default_spec().sensors.camera)
+    rays = g.rays
+    p = g.origin - (x, y, z)
+    b = rays @ p
+    disc = b * b - (p @ p - r * r)
+    hit = (disc >= 0) & (-b - np.sqrt(np.maximum(disc, 0)) > 0)
+    rect = g.sphere_rect(x, y, z, r)
+    if rect is False:
+        return  # too close for the closed form: rect_of is used instead
+    rows, cols = np.divmod(np.flatnonzero(hit), g.shape[1])
+    if rect is None:
+        assert len(rows) == 0
+        return
+    r0, r1, c0, c1 = rect
+    assert np.all((rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1))
+    if len(rows):
+        # and it is tight: within the margin of the pixels seen
+        assert rows.min() - r0 <= 3 and r1 - rows.max() <= 4 and cols.min() - c0 <= 3 and c1 - cols.max() <= 4

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
-from forkpilot.sim.world import Solid, World, hit_distance, hit_normals, intersect, remap_flat
+from forkpilot.sim.world import SPHERE, Solid, World, hit_distance, hit_normals, intersect, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -116,6 +116,31 @@ class ImagingGeometry:
             mx = (norm[:, 0] * mount.fx + mount.cx).reshape(self.shape).astype(np.float32)
             my = (norm[:, 1] * mount.fy + mount.cy).reshape(self.shape).astype(np.float32)
             self.distort_map = (mx, my)
+
+    def sphere_rect(self, x_t: float, y_t: float, z_t: float, r: float, margin_px: int = 2):
+        """Exact pixel bounds of a sphere (centre in the truck frame): the silhouette's extremes in
+        u and v are where planes through the camera centre touch the sphere. None when outside the
+        frame, False when the camera is too close for the closed form (use :meth:`rect_of`)."""
+        m = self.mount
+        pc = (np.array([x_t, y_t, z_t]) - self.origin) @ self._r_c2t
+        X, Y, Z = float(pc[0]), float(pc[1]), float(pc[2])
+        dxz, dyz = math.hypot(X, Z), math.hypot(Y, Z)
+        if Z <= 0 or dxz <= 1.01 * r or dyz <= 1.01 * r:
+            return False
+        ax, ay = math.atan2(X, Z), math.atan2(Y, Z)
+        bx, by = math.asin(r / dxz), math.asin(r / dyz)
+        if ax + bx >= math.pi / 2 - 1e-3 or ax - bx <= -math.pi / 2 + 1e-3 or ay + by >= math.pi / 2 - 1e-3 or ay - by <= -math.pi / 2 + 1e-3:
+            return False
+        u0, u1 = m.cx + m.fx * math.tan(ax - bx), m.cx + m.fx * math.tan(ax + bx)
+        v0, v1 = m.cy + m.fy * math.tan(ay - by), m.cy + m.fy * math.tan(ay + by)
+        h, w = self.shape
+        c0 = int(max(0, math.floor(u0) - margin_px))
+        c1 = int(min(w, math.ceil(u1) + margin_px + 1))
+        r0 = int(max(0, math.floor(v0) - margin_px))
+        r1 = int(min(h, math.ceil(v1) + margin_px + 1))
+        if c0 >= c1 or r0 >= r1:
+            return None
+        return r0, r1, c0, c1
 
     _PAIRS = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)])
     _NEAR_M = 0.05
@@ -401,15 +426,23 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
             bearing = abs(math.remainder(math.atan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad, 2 * math.pi))
             if bearing - math.asin(min(1.0, r / dxy)) > half_fov:
                 continue
-        corners = sol.corners_cached()
-        ct = np.empty((len(corners), 3))
-        ct[:, 0] = c * (corners[:, 0] - pose.x_m) + s_ * (corners[:, 1] - pose.y_m)
-        ct[:, 1] = -s_ * (corners[:, 0] - pose.x_m) + c * (corners[:, 1] - pose.y_m)
-        ct[:, 2] = corners[:, 2]
-        rect = g.rect_of(ct)
-        if rect is None:
-            continue
-        r0, r1, c0, c1 = rect
+        if sol.shape == SPHERE:
+            rect = g.sphere_rect(c * (sol.x_m - pose.x_m) + s_ * (sol.y_m - pose.y_m), -s_ * (sol.x_m - pose.x_m) + c * (sol.y_m - pose.y_m), sol.z0_m, sol.radius_m)
+            if rect is not False:
+                if rect is None:
+                    continue
+                r0, r1, c0, c1 = rect
+                corners = None
+        corners = sol.corners_cached() if sol.shape != SPHERE or rect is False else None
+        ct = np.empty((8, 3))
+        if corners is not None:
+            ct[:, 0] = c * (corners[:, 0] - pose.x_m) + s_ * (corners[:, 1] - pose.y_m)
+            ct[:, 1] = -s_ * (corners[:, 0] - pose.x_m) + c * (corners[:, 1] - pose.y_m)
+            ct[:, 2] = corners[:, 2]
+            rect = g.rect_of(ct)
+            if rect is None:
+                continue
+            r0, r1, c0, c1 = rect
         brx, bry, brz = rx[r0:r1, c0:c1], ry[r0:r1, c0:c1], rz[r0:r1, c0:c1]
         dw = np.empty((brx.size, 3), np.float32)
         dw[:, 0] = (c * brx - s_ * bry).ravel()

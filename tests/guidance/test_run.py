@@ -36,6 +36,10 @@ def test_mission_matches_the_simulator_start_and_lane():
     assert m.route_m == pytest.approx(427.08, abs=0.05)  # the campus loop's length, from its segments
     # shifting towards the verge keeps the footprint 0.25 m inside the asphalt
     assert m.max_shift_verge_m == pytest.approx(sc.road.width_m / 4 - 0.55 - 0.25)
+    # shifting into the road keeps the verge inside the image 8 m ahead (pinhole: x·cx/fx), by 0.3 m
+    cam = default_spec().sensors.camera
+    in_view = (8.0 - cam.x_m) * cam.cx / cam.fx - 0.3
+    assert m.max_shift_interior_m == pytest.approx(min(in_view, 0.75 * sc.road.width_m - 0.55 - 0.25) - sc.road.width_m / 4)
 
 
 @pytest.mark.slow

@@ -44,7 +44,7 @@ path:
   cruise_speed_mps: 1.0
   lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
   decel_mps2: 0.8               # speed cap sqrt(2 a d) to the end of the path
-  clearance_m: 0.45             # wanted gap between the footprint's side and an obstacle
+  clearance_m: 0.4              # wanted gap between the footprint's side and an obstacle
   max_shift_left_m: 2.0         # how far the path may move off the road path, left of travel
   max_shift_right_m: 0.8        #  ... and right (towards the verge for a right verge)
   shift_step_m: 0.1

@@ -23,7 +23,9 @@ ground truth. Interpretation of the summary:
 Mission parameters the truck is given, not perceives: its start pose (dead reckoning starts
 there, as a truck set down at a known dock) and the lane to keep, i.e. the offset from the verge
 (a quarter of the road width: the lane centre in the scenario's traffic side) and how far it may
-move off it round an obstacle (staying on the asphalt).
+move off it round an obstacle: staying on the asphalt, and keeping the verge in the camera's view
+8 m ahead, the far end of the active zone (a shift of 2.5 m on the campus put the right verge out of the image, the vision lost it
+and the truck stopped beside the obstacle when its memory ran out).
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ from forkpilot.errors import ConfigError
 
 SENSORS = ("camera", "sonar", "ir")
 EDGE_MARGIN_M = 0.25  # the footprint keeps this far inside the asphalt when shifting round an obstacle
+VIEW_X_M = 8.0  # while skirting, the verge must stay in the camera's view this far ahead of P ...
+VIEW_MARGIN_M = 0.3  # ... by this much inside the image edge
 
 
 @dataclass
@@ -91,10 +95,14 @@ def mission_for(scenario, spec) -> Mission:
     half = spec.geometry.width_m / 2.0
     verge_off = rs.width_m / 4.0
     route = road.length_m if rs.closed else max(0.0, road.length_m - st.s_m - 5.0)
+    cam = spec.sensors.camera
+    edge_px = cam.cx if side == "right" else cam.width - cam.cx  # columns from the centre to the verge's image edge
+    in_view = (VIEW_X_M - cam.x_m) * edge_px / cam.fx - VIEW_MARGIN_M
+    interior = min(rs.width_m - verge_off - half - EDGE_MARGIN_M, in_view - verge_off)
     return Mission(
         side=side,
         verge_offset_m=verge_off,
-        max_shift_interior_m=max(0.0, rs.width_m - verge_off - half - EDGE_MARGIN_M),
+        max_shift_interior_m=max(0.0, interior),
         max_shift_verge_m=max(0.0, verge_off - half - EDGE_MARGIN_M),
         start=(x, y, h + math.radians(st.heading_error_deg)),
         route_m=route,

@@ -39,7 +39,7 @@ def test_mission_matches_the_simulator_start_and_lane():
     # shifting into the road keeps the verge inside the image 8 m ahead (pinhole: x·cx/fx), by 0.3 m
     cam = default_spec().sensors.camera
     in_view = (8.0 - cam.x_m) * cam.cx / cam.fx - 0.3
-    assert m.max_shift_interior_m == pytest.approx(min(in_view, 0.75 * sc.road.width_m - 0.55 - 0.25) - sc.road.width_m / 4)
+    assert m.max_shift_interior_m == pytest.approx(min(in_view - sc.road.width_m / 4, 0.75 * sc.road.width_m - 0.55 - 0.25))
 
 
 @pytest.mark.slow

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from forkpilot.bus.schema import Array, CameraFrame, Preeminence
 from forkpilot.vision.config import default_config
@@ -15,9 +16,12 @@ def _frame(rgb, t_ns=1_000_000_000, seq=0, encoding="rgb8"):
     return CameraFrame(t_ns=t_ns, image=Array.from_numpy(rgb), encoding=encoding, seq=seq)
 
 
-def test_straight_road_lateral_heading_and_proposal(rng):
+@pytest.mark.parametrize("method, lat_tol_m, head_tol_rad", [("enhanced", 0.1, 0.03), ("paper", 0.2, 0.06)])
+def test_straight_road_lateral_heading_and_proposal(rng, method, lat_tol_m, head_tol_rad):
+    """Tolerances: the enhanced points are pixel-accurate; the paper's sit on the 10 px window grid,
+    and 10 px at the 8 m look-ahead is about 0.24 m on the ground."""
     width = 3.5
-    node = VisionNode(side="right")
+    node = VisionNode(side="right", method=method)
     scene = RoadScene(width_m=width, offset_m=0.0)
     out = {}
     for k in range(3):
@@ -26,13 +30,13 @@ def test_straight_road_lateral_heading_and_proposal(rng):
     v = out[VERGE]
     assert v.valid and v.side == "right"
     # the right edge of a road centred on the truck is at y = -width/2, parallel to x
-    assert np.allclose(v.lateral_m, -width / 2, atol=0.1)
-    assert np.allclose(v.heading_rad, 0.0, atol=0.03)
+    assert np.allclose(v.lateral_m, -width / 2, atol=lat_tol_m)
+    assert np.allclose(v.heading_rad, 0.0, atol=head_tol_rad)
     p = out[PROPOSAL]
     cfg = default_config().node
     assert p.valid and p.preeminence == int(Preeminence.VISION)
     expect = pursuit_curvature(cfg.pursuit_lookahead_m, -width / 2 + cfg.offset_m)
-    assert math.isclose(p.curvature_1pm, expect, abs_tol=0.01)
+    assert math.isclose(p.curvature_1pm, expect, abs_tol=0.01 if method == "enhanced" else 0.02)
     assert cfg.min_speed_mps <= p.speed_mps <= cfg.speed_mps
 
 

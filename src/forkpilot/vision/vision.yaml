@@ -13,7 +13,7 @@ methods:
     prior_weight: 0.0         # the classifier is only the one adapted from the previous verge (paper)
     adapt_gate: 0.0           # every road window of the estimate adapts the classifier (paper)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
-    features: [r, p, grad]    # the paper's R and P plus texture energy: mean |dI/dx| + |dI/dy|
+    features: [r, p, rn, grad]   # the paper's R and P, red chromaticity R/(R+G+B), texture energy mean |dI/dx| + |dI/dy|
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
     self_train_iters: 0       # classify -> re-estimate -> classify again, inside the frame
     refine_subwindow: true    # place each verge point inside its window from a 10-row band profile
@@ -44,7 +44,7 @@ tracker:
   min_contrast: 0.2           # class separation (Bhattacharyya) below this: no road in view -> lost (real frames >= 0.5)
 node:
   side: right                 # the paper follows the right verge; left for left-hand traffic
-  method: enhanced
+  method: paper               # the node drives with the paper method: steadiest in the simulator (docs/vision.md)
   lookahead_m: [4.0, 6.0, 8.0]  # truck-frame x distances [m] for lateral offset and heading
   offset_m: 1.5               # lateral distance to keep from the verge [m], towards the road
   pursuit_lookahead_m: 5.0    # pure-pursuit goal distance [m]

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
-from forkpilot.sim.world import SPHERE, Solid, World, hit_distance, hit_normals, intersect, remap_flat
+from forkpilot.sim.world import CYLINDER, SPHERE, Solid, World, hit_distance, hit_normals, intersect, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -415,6 +415,7 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
     rx, ry, rz = g.rays_planes
     sun_dir = world.sun_dir.astype(np.float32)
+    batch: list = []  # spheres and cylinders seen from below their top: one vectorised cast
     for k, sol in enumerate(solids):
         dx, dy = sol.x_m - cam_w[0], sol.y_m - cam_w[1]
         dxy = math.hypot(dx, dy)
@@ -443,6 +444,9 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
             if rect is None:
                 continue
             r0, r1, c0, c1 = rect
+        if sol.shape == SPHERE or (sol.shape == CYLINDER and cam_w[2] <= sol.z0_m + sol.height_m):
+            batch.append((k, sol, r0, r1, c0, c1))
+            continue
         brx, bry, brz = rx[r0:r1, c0:c1], ry[r0:r1, c0:c1], rz[r0:r1, c0:c1]
         dw = np.empty((brx.size, 3), np.float32)
         dw[:, 0] = (c * brx - s_ * bry).ravel()
@@ -462,6 +466,71 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
         dview[hit] = t[hit]
         solid_idx[r0:r1, c0:c1][hit] = k
         mat_full[r0:r1, c0:c1][hit] = -1
+    if batch:
+        _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared)
+
+
+def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared) -> None:
+    """Spheres and side-only cylinders in one vectorised ray cast: every (pixel, solid) pair of
+    their rectangles, the nearest hit per pixel wins against the depth buffer."""
+    h, w = g.shape
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    idx_parts, owner_parts = [], []
+    for j, (k, sol, r0, r1, c0, c1) in enumerate(batch):
+        pix = (np.arange(r0, r1)[:, None] * w + np.arange(c0, c1)[None, :]).ravel()
+        idx_parts.append(pix)
+        owner_parts.append(np.full(len(pix), j, np.int32))
+    idx = np.concatenate(idx_parts)
+    own = np.concatenate(owner_parts)
+    n = len(batch)
+    cx = np.array([b[1].x_m for b in batch]) - cam_w[0]
+    cy = np.array([b[1].y_m for b in batch]) - cam_w[1]
+    cz = np.array([b[1].z0_m for b in batch]) - cam_w[2]
+    rad = np.array([b[1].radius_m for b in batch])
+    is_sph = np.array([b[1].shape == SPHERE for b in batch])
+    z_lo = np.array([b[1].z0_m for b in batch])
+    z_hi = np.array([b[1].z0_m + (b[1].height_m if b[1].shape == CYLINDER else 0.0) for b in batch])
+    rx0, ry0, rz = g.rays_planes[0].ravel()[idx], g.rays_planes[1].ravel()[idx], g.rays_planes[2].ravel()[idx]
+    dx = c * rx0 - s_ * ry0
+    dy = s_ * rx0 + c * ry0
+    qx, qy, qz, rr = cx[own], cy[own], cz[own], rad[own]
+    sph = is_sph[own]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # sphere: |t d - q|^2 = r^2 with |d| = 1; cylinder: the same in the horizontal plane
+        a = np.where(sph, 1.0, dx * dx + dy * dy)
+        b = dx * qx + dy * qy + np.where(sph, rz * qz, 0.0)
+        cc = qx * qx + qy * qy + np.where(sph, qz * qz, 0.0) - rr * rr
+        disc = b * b - a * cc
+        t = (b - np.sqrt(disc)) / a
+        zhit = cam_w[2] + t * rz
+        ok = (t > 1e-6) & (sph | ((zhit >= z_lo[own]) & (zhit <= z_hi[own])))
+    dflat = depth.reshape(-1)
+    ok &= t < dflat[idx]
+    if not ok.any():
+        return
+    idx, own, t, dx, dy, rz = idx[ok], own[ok], t[ok], dx[ok], dy[ok], rz[ok]
+    order = np.lexsort((t, idx))
+    first = np.ones(len(order), bool)
+    first[1:] = idx[order][1:] != idx[order][:-1]
+    win = order[first]
+    idx, own, t = idx[win], own[win], t[win]
+    px = t * dx[win] - cx[own]
+    py = t * dy[win] - cy[own]
+    pz = t * rz[win] - cz[own]
+    sphw = is_sph[own]
+    inv = 1.0 / rad[own]
+    nrm = np.stack([px * inv, py * inv, np.where(sphw, pz * inv, 0.0)], axis=1).astype(np.float32)
+    cos_sun = np.maximum(nrm @ world.sun_dir.astype(np.float32), 0.0)
+    sky_f = 0.5 + 0.5 * nrm[:, 2]
+    if infrared:
+        albedo = np.array([[b[1].ir] for b in batch], np.float32)[own]
+    else:
+        albedo = np.array([b[1].rgb for b in batch], np.float32)[own]
+    oflat = out.reshape(-1, out.shape[-1])
+    oflat[idx] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
+    dflat[idx] = t
+    solid_idx.reshape(-1)[idx] = np.array([b[0] for b in batch], np.int32)[own]
+    mat_full.reshape(-1)[idx] = -1
 
 
 def render_camera(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, layers: bool = False, settle: bool = True):

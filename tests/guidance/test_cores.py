@@ -428,3 +428,8 @@ def test_stop_request_wins_a_tie_and_skirting_ranks_as_infrared():
     for reason, pre in (("road", s.Preeminence.VISION), ("skirting (shift +1.4 m)", s.Preeminence.INFRARED), ("blocked: stopping short", s.Preeminence.INFRARED)):
         path = s.PathMsg(t_ns=t, xs=(0.0, 5.0), ys=(0.0, 0.0), speeds_mps=(1.0, 1.0), reason=reason)
         assert node.update(t, {"guidance/path": path, "vehicle/odometry": od})["guidance/proposal"].preeminence == pre
+    # "no free path" is an obstacle stop: it outranks road following and, as a stop, wins the tie
+    blocked = node.update(t, {"guidance/path": s.PathMsg(t_ns=t, xs=(), ys=(), reason="no free path"), "vehicle/odometry": od})["guidance/proposal"]
+    assert blocked.stop and blocked.preeminence == s.Preeminence.INFRARED
+    ir_arc = proposal(t, s.Preeminence.INFRARED, k=0.5, v=0.3, src="infrared")
+    assert pick_proposal(t, [("guidance/proposal", blocked), ("ir/proposal", ir_arc)], 500 * MS)[1].stop

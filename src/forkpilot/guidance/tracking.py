@@ -114,7 +114,7 @@ class PathTrackingNode(NodeCore):
 
     Interpretation (skirting): while path generation is moving the path round an obstacle it saw
     in the infrared virtual obstacles (or the sonar grid), or stopping short of one (``PathMsg.reason``
-    "skirting ..." / "blocked ..."), the proposal ranks as infrared: it is the infrared node's obstacle
+    "skirting ..." / "blocked ..." / no free path), the proposal ranks as infrared: it is the infrared node's obstacle
     avoidance, planned together with the road. Listed first, it wins the tie against the infrared
     node's own reactive arc, which would otherwise turn the truck off the road; a stop request of
     the infrared node still wins (stops win ties at the central unit)."""
@@ -153,9 +153,10 @@ class PathTrackingNode(NodeCore):
         if not path.valid:
             return self._invalid(t_ns, "path generation has no path")
         if len(path.xs) < 2:
-            # a valid but empty path is path generation saying "no way through": a stop request
+            # a valid but empty path is path generation saying "no way through": a stop request,
+            # ranked as obstacle avoidance so that no reactive arc of equal rank drives on
             return s.CommandProposal(
-                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.preeminence,
+                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.skirting_preeminence,
                 curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason="path generation: no free path",
             )
         xy = np.stack([np.asarray(path.xs), np.asarray(path.ys)], axis=1)

@@ -2,7 +2,7 @@
 # Geometry of the pipeline (fixed by the paper): 320x240 working image, active zone = rows 120..239,
 # 10x10 windows -> a 12x32 segmented image.
 methods:
-  paper:                      # the paper's method as written
+  paper:                      # the paper's choices; shares the prior seeding, consensus, loss and coasting with enhanced
     features: [r, p]          # window means of R and of the pre-processed blue band P
     classifier: linear        # paper: linear when covariances are equal (equiprobable classes)
     self_train_iters: 0       # no within-frame re-estimation beyond the per-frame adaptation

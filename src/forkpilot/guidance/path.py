@@ -375,7 +375,8 @@ class PathGenerationNode(NodeCore):
         # already closer than the wanted clearance (an obstacle that appeared late): ask no more than
         # the truck has now, so that it may still leave; never less than a tenth of the clearance
         now = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), obst)[0]) if len(obst) else math.inf
-        need = max(0.1 * cfg.clearance_m, min(cfg.clearance_m, now - 0.02))
+        # (only when clearly inside it: a truck that stopped short at the clearance must not creep on)
+        need = cfg.clearance_m if now >= cfg.clearance_m - 0.05 else max(0.1 * cfg.clearance_m, now - 0.02)
         side_in = 1.0 if self.verge_side == "right" else -1.0  # +: the road's interior is to the left
         shifts = np.arange(-cfg.max_shift_right_m, cfg.max_shift_left_m + 1e-9, cfg.shift_step_m)
         shifts = shifts[np.argsort(np.abs(shifts) - 1e-6 * side_in * shifts)]  # nearest first, interior first
@@ -400,7 +401,7 @@ class PathGenerationNode(NodeCore):
         if chosen is None:
             xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m, dist_m)
             clr = self.body_clearance(xy, obst)
-            blocked = np.nonzero(clr < need)[0]
+            blocked = np.nonzero(clr < cfg.clearance_m)[0]  # stopping short: never closer than the full clearance
             xy, clr = xy[: blocked[0]], clr[: blocked[0]]
             if len(xy) < 2 or polyline_lengths(xy)[-1] - (-x0) < cfg.min_path_m:
                 self._set_ramp(self._offset_now, cfg.ramp_m, dist_m)

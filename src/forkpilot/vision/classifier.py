@@ -15,6 +15,8 @@ import numpy as np
 
 ROAD, NONROAD = 1, 0
 
+_EYES: dict[tuple[int, float], np.ndarray] = {}  # reg·I per (dimension, reg): built once, not per frame
+
 
 class GaussianBayes:
     def __init__(self, kind: str, regularisation: float) -> None:
@@ -48,6 +50,22 @@ class GaussianBayes:
         d = x - m
         return m, (d.T @ d) / max(len(x) - 1, 1)
 
+    @staticmethod
+    def two_class_stats(x: np.ndarray, road: np.ndarray, n1: int) -> tuple[np.ndarray, np.ndarray]:
+        """Means (2, D) and unbiased covariances (2, D, D) of the non-road and road samples in a
+        few whole-array calls (the per-frame adaptation runs this on every frame). The class
+        means are subtracted before the products, so the result equals :meth:`class_stats`."""
+        n = len(road)
+        w1 = road.astype(x.dtype)
+        s1 = w1 @ x
+        means = np.array([(x.sum(axis=0) - s1) / (n - n1), s1 / n1])
+        d = x - means[road.astype(np.intp)]  # each sample minus its own class mean
+        dw = d.T * w1
+        c1 = dw @ d
+        c0 = d.T @ d - c1
+        covs = np.array([c0 / max(n - n1 - 1, 1), c1 / max(n1 - 1, 1)])
+        return means, covs
+
     def fit(self, x: np.ndarray, road: np.ndarray, min_samples: int = 2, rate: float = 1.0) -> bool:
         """Re-estimate from samples ``x`` (N, D) labelled ``road`` (N,) bool, blended with the
         previous statistics at ``rate`` (1 = replace). Returns False (statistics unchanged) when a
@@ -56,11 +74,8 @@ class GaussianBayes:
         n0 = len(road) - n1
         if n1 < min_samples or n0 < min_samples:
             return False
-        m1, c1 = self.class_stats(x[road])
-        m0, c0 = self.class_stats(x[~road])
-        means = np.stack([m0, m1])
-        covs = np.stack([c0, c1])
-        priors = np.array([n0, n1], dtype=float) / len(road)
+        means, covs = self.two_class_stats(x, road, n1)
+        priors = np.array([n0 / len(road), n1 / len(road)])
         if self.fitted and rate < 1.0:
             means = (1 - rate) * self.means + rate * means
             covs = (1 - rate) * self.covs + rate * covs
@@ -74,15 +89,23 @@ class GaussianBayes:
         out.set_stats((1 - rate) * self.means + rate * other.means, (1 - rate) * self.covs + rate * other.covs, (1 - rate) * self.priors + rate * other.priors)
         return out
 
+    def _eye(self) -> np.ndarray:
+        d = self.means.shape[1]
+        eye = _EYES.get((d, self.reg))
+        if eye is None:
+            eye = _EYES[(d, self.reg)] = self.reg * np.eye(d)
+        return eye
+
     def _prepared(self) -> tuple:
         if self._cache is None:
-            d = self.means.shape[1]
-            eye = self.reg * np.eye(d)
+            eye = self._eye()
             if self.kind == "linear":
                 pooled = self.priors[0] * self.covs[0] + self.priors[1] * self.covs[1] + eye
+                m0, m1 = self.means
                 inv = np.linalg.inv(pooled)
-                w = inv @ (self.means[1] - self.means[0])
-                k = -0.5 * (self.means[1] @ inv @ self.means[1] - self.means[0] @ inv @ self.means[0])
+                w = inv @ (m1 - m0)
+                # m1ᵀ C⁻¹ m1 − m0ᵀ C⁻¹ m0 = (m1 − m0)ᵀ C⁻¹ (m1 + m0), C⁻¹ symmetric
+                k = -0.5 * float(w @ (m1 + m0))
                 self._cache = ("linear", w, k)
             else:
                 covs = self.covs + eye
@@ -111,8 +134,7 @@ class GaussianBayes:
         return self._separation
 
     def _bhattacharyya(self) -> float:
-        d = self.means.shape[1]
-        eye = self.reg * np.eye(d)
+        eye = self._eye()
         c0, c1 = self.covs[0] + eye, self.covs[1] + eye
         c = 0.5 * (c0 + c1)
         dm = self.means[1] - self.means[0]

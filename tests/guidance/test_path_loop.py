@@ -218,3 +218,17 @@ def test_sonar_reflector_ahead_makes_the_path_skirt():
     cell = np.array(next(iter(gen._obstacles))) * 0.1 + 0.05
     assert cell == pytest.approx([a[0] + 4.5, -0.5], abs=0.08)
     assert max(out.ys) > -0.5 + 0.3
+
+
+def test_an_obstacle_under_the_laser_plane_is_not_forgotten():
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    box = s.Polygon(xs=(2.6, 3.0, 3.0, 2.6), ys=(-0.7, -0.7, -0.3, -0.3))  # 1.1 m ahead of the front edge
+    far = s.Polygon(xs=(4.1, 4.3, 4.3, 4.1), ys=(0.9, 0.9, 1.1, 1.1))  # in the band (and the fan) the stripe sees
+    gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": s.VirtualObstacles(t_ns=0, obstacles=(box, far)), "sonar/grid": None})
+    n0 = len(gen._obstacles)
+    late = int((CFG.path.obstacle_memory_s + 1.0) * 1e9)  # the truck has stood still for longer than the memory
+    gen.update(late, {"vision/verge": verge_estimate(late, (0, 0, 0), verge), "vehicle/odometry": [odo(late)], "ir/obstacles": s.VirtualObstacles(t_ns=late, obstacles=()), "sonar/grid": None})
+    kept = np.array(list(gen._obstacles)) * 0.1 + 0.05
+    assert 0 < len(kept) < n0
+    assert (kept[:, 0] < 3.1).all()  # the near box stays; the cells the stripe sees again (and misses) go

@@ -25,7 +25,8 @@ than the gate allows, and one that drifts away for good leaves the truck to stop
 its memory (a vision-loss stop) rather than steer it off the road.
 
 Obstacles. Sonar reflectors with a measured angle (``sonar_reflectors``), outlines of the infrared virtual obstacles (truck frame at their time, moved to the
-world frame and remembered for ``obstacle_memory_s`` or until they are behind the truck) and the
+world frame and remembered until they are behind the truck, or for ``obstacle_memory_s`` where the
+stripe would see them again) and the
 occupied cells of the sonar grid (world frame, CV above ``grid_occupied_cv``). Candidate paths are
 the road path shifted sideways by d (``shift_step_m`` steps within the allowed shifts), joined to
 the current offset by a smoothstep ramp (``ramp_m``, or 0.6 of it when the long one is blocked);
@@ -188,8 +189,27 @@ class PathGenerationNode(NodeCore):
                 self._ingest_reflectors(refl)
         mem_ns = int(self.cfg.memory_s * 1e9)
         self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
+        self._forget_obstacles(t_ns)
+
+    def _forget_obstacles(self, t_ns: int) -> None:
+        """Forget a remembered obstacle cell after ``obstacle_memory_s`` only where the laser stripe
+        would see it again if it were there: the band where the laser plane runs within a few cm
+        of the ground (the last 0.5 m before it meets the ground). Closer, a low obstacle is under
+        the plane and out of sight; forgetting it there by time let a truck that had stopped short
+        of a pallet drive into it once the memory ran out."""
+        if not self._obstacles or not self._poses:
+            return
         obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
-        self._obstacles = {k: v for k, v in self._obstacles.items() if t_ns - v <= obs_ns}
+        old = [k for k, v in self._obstacles.items() if t_ns - v > obs_ns]
+        if not old:
+            return
+        laser = self.spec.sensors.laser
+        x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
+        p = truck_from_world(self._poses[-1][1:4], (np.asarray(old, dtype=float) + 0.5) * _CELL_M)
+        seen = (p[:, 0] >= x_ground - 0.5) & (p[:, 0] <= x_ground) & (np.abs(p[:, 1] - laser.y_m) <= (p[:, 0] - laser.x_m) * math.tan(laser.fan_half_angle_rad))
+        for key, forget in zip(old, seen):
+            if forget:
+                del self._obstacles[key]
 
     def _ingest_reflectors(self, msg: s.Reflectors) -> None:
         """Sonar reflectors with a measured angle become obstacle points (reaching ~5 m past the
@@ -369,7 +389,9 @@ class PathGenerationNode(NodeCore):
         obst = self._obstacle_points_truck(pose, grid)
         if len(obst):
             # only what a candidate's body could come near matters
-            near = (obst[:, 0] > x[0] - 1.0) & (obst[:, 0] < x[-1] + self.spec.geometry.front_m + 1.0)
+            # behind the rear edge nothing is in the way of a truck driving forwards (the memory
+            # keeps those cells until they are further back, for the clearance of a stop)
+            near = (obst[:, 0] > -self.spec.geometry.rear_overhang_m) & (obst[:, 0] < x[-1] + self.spec.geometry.front_m + 1.0)
             near &= np.abs(obst[:, 1] - np.interp(obst[:, 0], x, yroad)) < max(cfg.max_shift_left_m, cfg.max_shift_right_m) + self._half_width + cfg.clearance_m + 1.0
             obst = obst[near]
         # already closer than the wanted clearance (an obstacle that appeared late): ask no more than

@@ -262,6 +262,22 @@ def _triples(n: int) -> np.ndarray:
     return _TRIPLES[n]
 
 
+def _interpolants(s: np.ndarray, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """(γ, β, α) of the quadratic x = γ + β·s + α·s² through each index triple of the points
+    (s, x), (m, 3), from Newton's divided differences: the closed form of the 3x3 Vandermonde
+    solve, without a LAPACK call per triple. Repeated s give non-finite rows."""
+    si, sj, sk = s[idx[:, 0]], s[idx[:, 1]], s[idx[:, 2]]
+    xi, xj, xk = x[idx[:, 0]], x[idx[:, 1]], x[idx[:, 2]]
+    fij = (xj - xi) / (sj - si)
+    fjk = (xk - xj) / (sk - sj)
+    alpha = (fjk - fij) / (sk - si)
+    out = np.empty((len(idx), 3))
+    out[:, 2] = alpha
+    out[:, 1] = fij - alpha * (si + sj)
+    out[:, 0] = xi - fij * si + alpha * si * sj
+    return out
+
+
 class VergeTracker:
     """One verge track over a sequence of frames. ``process`` takes a 320x240 RGB uint8 frame."""
 
@@ -389,8 +405,7 @@ class VergeTracker:
             th = np.linalg.solve(pw @ phi + _RIDGE3, pw @ x)  # weighted normal equations
             if np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
                 return np.arange(n)
-            idx = _triples(n)
-            theta = np.linalg.solve(phi[idx], x[idx][..., None])[..., 0]  # (m, 3)
+            theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
         ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
         if not ok.any():
             return np.arange(n)

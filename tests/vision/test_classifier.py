@@ -59,3 +59,27 @@ def test_fit_refuses_a_class_with_too_few_samples(rng):
     x = rng.uniform(0, 1, (10, 2))
     assert not c.fit(x, np.r_[np.ones(9, bool), np.zeros(1, bool)], min_samples=2)
     assert not c.fitted
+
+
+def test_two_class_stats_equal_the_per_class_sample_statistics(rng):
+    """The one-pass statistics of the per-frame adaptation against numpy's mean and np.cov."""
+    x = rng.normal(size=(384, 4)) * [0.1, 0.3, 0.05, 1.0] + [0.5, 1.0, 0.3, 0.1]
+    road = rng.random(384) < 0.3
+    means, covs = GaussianBayes.two_class_stats(x, road, int(road.sum()))
+    for k, sel in ((0, ~road), (1, road)):
+        assert np.allclose(means[k], x[sel].mean(axis=0), atol=1e-12)
+        assert np.allclose(covs[k], np.cov(x[sel], rowvar=False), atol=1e-12)
+
+
+def test_linear_score_constant_matches_the_textbook_form(rng):
+    """k = −½(m1ᵀC⁻¹m1 − m0ᵀC⁻¹m0) with the pooled C, evaluated directly."""
+    x = rng.normal(size=(200, 3))
+    road = np.arange(200) < 80
+    x[road] += [1.0, -0.5, 0.2]
+    c = GaussianBayes("linear", 1e-4)
+    assert c.fit(x, road)
+    pooled = c.priors[0] * c.covs[0] + c.priors[1] * c.covs[1] + 1e-4 * np.eye(3)
+    inv = np.linalg.inv(pooled)
+    m0, m1 = c.means
+    ref = x @ (inv @ (m1 - m0)) - 0.5 * (m1 @ inv @ m1 - m0 @ inv @ m0)
+    assert np.allclose(c.score(x), ref, atol=1e-9)

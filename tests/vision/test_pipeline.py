@@ -162,3 +162,18 @@ def test_never_raises_on_arbitrary_frames(seed, method, side):
         else:
             assert np.all(np.isfinite(res.verge.coeffs)) and 0.0 <= res.verge.confidence <= 1.0
             assert 120 <= res.verge.rows[0] <= res.verge.rows[1] <= 239
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-300.0, 600.0), min_size=3, max_size=12), st.permutations(range(12)))
+def test_consensus_interpolants_equal_the_vandermonde_solve(xs, order):
+    """The divided-difference quadratics through every triple equal numpy's 3x3 solve."""
+    from forkpilot.vision.pipeline import ROW_CENTRES, _interpolants, _triples
+    from forkpilot.vision.rls import regressor
+
+    x = np.array(xs)
+    y = ROW_CENTRES[np.array(order[: len(x)])]  # one point per window row, as the candidates are
+    phi = regressor(y).T
+    idx = _triples(len(x))
+    ref = np.linalg.solve(phi[idx], x[idx][..., None])[..., 0]
+    assert np.allclose(_interpolants(phi[:, 1], x, idx), ref, rtol=1e-9, atol=1e-7)

@@ -16,7 +16,7 @@ P = B/255 + B/(R+G+B), which keeps B/(R+G+B) up in the shadow while B/255 goes d
 
 Exposure: ``fixed`` (gain) or ``auto`` (the gain moves by ``auto_rate`` of its log error each frame
 towards a mean of ``target_mean`` over the lower half of the frame). Noise: read noise plus photon
-noise (std looked up from the signal's code), drawn from a bank of Gaussian samples generated once
+noise (std sqrt(read² + shot²·DN) of the signal), drawn from a bank of Gaussian samples generated once
 from the caller's generator and sliced at random offsets each frame (the same statistics at a
 fraction of the cost); codes are rounded to the nearest integer and saturate at 255.
 """
@@ -372,18 +372,15 @@ class ColourCamera:
         if cfg.noise_std > 0 or cfg.shot_noise > 0:
             if self._bank is None:
                 self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
-                # noise std per code: read noise and photon noise sqrt(shot^2 * DN)
-                codes = np.arange(256, dtype=np.float32)
-                self._sigma_lut = np.sqrt(np.float32(cfg.noise_std**2) + np.float32(cfg.shot_noise**2) * codes).reshape(1, 256).astype(np.float32)
             oy, ox = rng.integers(0, 17, size=2)
             noise = self._bank[oy : oy + h, ox : ox + w]
-            # the signal's code (rounded, saturated) indexes the noise std: one table lookup
-            sigma = cv2.LUT(cv2.convertScaleAbs(dn), np.repeat(self._sigma_lut[..., None], 3, axis=2))
+            # std of read and photon noise, sqrt(read^2 + shot^2 DN), from the signal itself
+            # (DN >= 0: radiance is never negative)
+            sigma = cv2.sqrt(cv2.add(cv2.multiply(dn, (float(cfg.shot_noise) ** 2,) * 3), (float(cfg.noise_std) ** 2,) * 3))
             dn = cv2.max(cv2.add(dn, cv2.multiply(sigma, noise)), (0.0, 0.0, 0.0, 0.0))
         img = cv2.convertScaleAbs(dn)  # nearest code, saturated at 255 (dn >= 0, abs is a no-op)
         if cfg.exposure == "auto":
-            lower = radiance[h // 2 :]
-            m = float(lower.mean()) * self.gain
+            m = float(np.mean(cv2.mean(radiance[h // 2 :])[:3])) * self.gain
             if m > 1e-6:
                 err = math.log(cfg.target_mean / m)
                 self.gain = float(np.clip(self.gain * math.exp(cfg.auto_rate * err), cfg.min_gain, cfg.max_gain))
@@ -405,6 +402,132 @@ class ColourCamera:
         return (img, lay) if layers else img
 
 
+class SolidTable:
+    """The fields of a list of solids as arrays, for the per-frame culling and bounds of every
+    solid in a few array operations instead of a Python loop (the static solids of a world are
+    tabulated once; moving ones at each frame)."""
+
+    def __init__(self, solids: list[Solid]):
+        n = len(solids)
+        self.x = np.array([s.x_m for s in solids], float).reshape(n)
+        self.y = np.array([s.y_m for s in solids], float).reshape(n)
+        self.z0 = np.array([s.z0_m for s in solids], float).reshape(n)
+        self.radius = np.array([s.radius_m for s in solids], float).reshape(n)
+        self.bound = np.array([s.bound_radius_m for s in solids], float).reshape(n)
+        self.sphere = np.array([s.shape == SPHERE for s in solids], bool).reshape(n)
+        self.corners = np.array([s.corners_cached() for s in solids], float).reshape(n, 8, 3)
+
+    @staticmethod
+    def concat(a: "SolidTable", b: "SolidTable") -> "SolidTable":
+        out = SolidTable.__new__(SolidTable)
+        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners"):
+            setattr(out, k, np.concatenate([getattr(a, k), getattr(b, k)]))
+        return out
+
+
+def solid_table(world: World, solids: list[Solid]) -> SolidTable:
+    """Table of ``solids``; the world's static solids (the head of ``solids_at``) come from a cache."""
+    static = world.static_solids
+    n = len(static)
+    if n and len(solids) >= n and all(a is b for a, b in zip(solids, static)):
+        head = world.renderer(("solid-table",), lambda: SolidTable(static))
+        return head if len(solids) == n else SolidTable.concat(head, SolidTable(solids[n:]))
+    return SolidTable(solids)
+
+
+def sphere_rects(g: "ImagingGeometry", centres_truck: np.ndarray, radius: np.ndarray, margin_px: int = 2):
+    """:meth:`ImagingGeometry.sphere_rect` for many spheres at once: (status, r0, r1, c0, c1) with
+    status 1 (a rectangle), 0 (outside the frame) or -1 (too close for the closed form)."""
+    m = g.mount
+    pc = (centres_truck - g.origin) @ g._r_c2t
+    X, Y, Z = pc[:, 0], pc[:, 1], pc[:, 2]
+    dxz, dyz = np.hypot(X, Z), np.hypot(Y, Z)
+    close = (Z <= 0) | (dxz <= 1.01 * radius) | (dyz <= 1.01 * radius)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ax, ay = np.arctan2(X, Z), np.arctan2(Y, Z)
+        bx = np.arcsin(np.where(close, 0.0, radius / np.where(close, 1.0, dxz)))
+        by = np.arcsin(np.where(close, 0.0, radius / np.where(close, 1.0, dyz)))
+        lim = math.pi / 2 - 1e-3
+        close |= (ax + bx >= lim) | (ax - bx <= -lim) | (ay + by >= lim) | (ay - by <= -lim)
+        u0, u1 = m.cx + m.fx * np.tan(ax - bx), m.cx + m.fx * np.tan(ax + bx)
+        v0, v1 = m.cy + m.fy * np.tan(ay - by), m.cy + m.fy * np.tan(ay + by)
+    return _rect_arrays(g, close, u0, u1, v0, v1, margin_px)
+
+
+def _rect_arrays(g, bad, u0, u1, v0, v1, margin_px):
+    h, w = g.shape
+    fin = ~bad
+    u0, u1, v0, v1 = (np.where(fin, a, 0.0) for a in (u0, u1, v0, v1))
+    c0 = np.maximum(0, np.floor(u0).astype(np.int64) - margin_px)
+    c1 = np.minimum(w, np.ceil(u1).astype(np.int64) + margin_px + 1)
+    r0 = np.maximum(0, np.floor(v0).astype(np.int64) - margin_px)
+    r1 = np.minimum(h, np.ceil(v1).astype(np.int64) + margin_px + 1)
+    status = np.where(bad, -1, np.where((c0 >= c1) | (r0 >= r1), 0, 1))
+    return status, r0, r1, c0, c1
+
+
+def box_rects(g: "ImagingGeometry", corners_truck: np.ndarray, margin_px: int = 3):
+    """:meth:`ImagingGeometry.rect_of` for many solids' corners (M, 8, 3) at once: (status, r0,
+    r1, c0, c1), status 1 (a rectangle), 0 (behind the camera or outside the frame) or -1 (it
+    straddles the near plane: use :meth:`ImagingGeometry.rect_of`, which clips it)."""
+    m = g.mount
+    pc = (corners_truck - g.origin) @ g._r_c2t
+    z = pc[..., 2]
+    front = z > g._NEAR_M
+    all_front, any_front = front.all(axis=1), front.any(axis=1)
+    zs = np.where(front, z, 1.0)
+    u = m.fx * pc[..., 0] / zs + m.cx
+    v = m.fy * pc[..., 1] / zs + m.cy
+    status, r0, r1, c0, c1 = _rect_arrays(g, ~all_front, u.min(axis=1), u.max(axis=1), v.min(axis=1), v.max(axis=1), margin_px)
+    status = np.where(any_front, status, 0)
+    return status, r0, r1, c0, c1
+
+
+def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
+    """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
+    beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
+    others get their exact sphere bounds or the projection of their bounding corners."""
+    if not solids:
+        return []
+    tab = solid_table(world, solids)
+    dx, dy = tab.x - cam_w[0], tab.y - cam_w[1]
+    dxy = np.hypot(dx, dy)
+    keep = dxy - tab.bound <= max_view
+    far = dxy > tab.bound + 0.5
+    bearing = np.abs(np.remainder(np.arctan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad + math.pi, 2 * math.pi) - math.pi)
+    cone = np.arcsin(np.minimum(1.0, tab.bound / np.maximum(dxy, 1e-12)))
+    keep &= ~far | (bearing - cone <= half_fov)
+    cand = np.flatnonzero(keep)
+    if not len(cand):
+        return []
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    n = len(cand)
+    status = np.zeros(n, np.int64)
+    rect = np.zeros((4, n), np.int64)
+    sph = tab.sphere[cand]
+    if sph.any():
+        i = cand[sph]
+        ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
+        ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
+        st, *rr = sphere_rects(g, ctr, tab.radius[i])
+        status[sph] = st
+        rect[:, sph] = rr
+    use_corners = ~sph | (status == -1)
+    if use_corners.any():
+        i = cand[use_corners]
+        cw = tab.corners[i]
+        ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
+        ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
+        st, *rr = box_rects(g, ct)
+        for j in np.flatnonzero(st == -1):
+            r = g.rect_of(ct[j])
+            st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
+        status[use_corners] = st
+        rect[:, use_corners] = rr
+    ok = np.flatnonzero(status == 1)
+    return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
+
+
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
     in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
@@ -416,34 +539,8 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
     rx, ry, rz = g.rays_planes
     sun_dir = world.sun_dir.astype(np.float32)
     batch: list = []  # spheres and cylinders seen from below their top: one vectorised cast
-    for k, sol in enumerate(solids):
-        dx, dy = sol.x_m - cam_w[0], sol.y_m - cam_w[1]
-        dxy = math.hypot(dx, dy)
-        r = sol.bound_radius_m
-        if dxy - r > max_view:
-            continue
-        if dxy > r + 0.5:
-            # outside the horizontal field of view (cheap cone test before any projection)
-            bearing = abs(math.remainder(math.atan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad, 2 * math.pi))
-            if bearing - math.asin(min(1.0, r / dxy)) > half_fov:
-                continue
-        if sol.shape == SPHERE:
-            rect = g.sphere_rect(c * (sol.x_m - pose.x_m) + s_ * (sol.y_m - pose.y_m), -s_ * (sol.x_m - pose.x_m) + c * (sol.y_m - pose.y_m), sol.z0_m, sol.radius_m)
-            if rect is not False:
-                if rect is None:
-                    continue
-                r0, r1, c0, c1 = rect
-                corners = None
-        corners = sol.corners_cached() if sol.shape != SPHERE or rect is False else None
-        ct = np.empty((8, 3))
-        if corners is not None:
-            ct[:, 0] = c * (corners[:, 0] - pose.x_m) + s_ * (corners[:, 1] - pose.y_m)
-            ct[:, 1] = -s_ * (corners[:, 0] - pose.x_m) + c * (corners[:, 1] - pose.y_m)
-            ct[:, 2] = corners[:, 2]
-            rect = g.rect_of(ct)
-            if rect is None:
-                continue
-            r0, r1, c0, c1 = rect
+    for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov):
+        sol = solids[k]
         if sol.shape == SPHERE or (sol.shape == CYLINDER and cam_w[2] <= sol.z0_m + sol.height_m):
             batch.append((k, sol, r0, r1, c0, c1))
             continue

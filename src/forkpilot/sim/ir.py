@@ -181,7 +181,7 @@ class IrCamera:
         world, cfg = self.world, self.cfg
         h, w = self.mount.height, self.mount.width
         solids = world.solids_at(t_s)
-        # the dim, smooth background is upsampled as 8-bit codes; the stripe band is added in float
+        # the dim, smooth background is upsampled as 8-bit codes; the stripe band is added to them in float
         bg = self.background(pose, t_s, solids)
         frame = cv2.resize(cv2.convertScaleAbs(bg), (w, h), interpolation=cv2.INTER_LINEAR)
         st = self.stripe(pose, t_s, solids)
@@ -199,8 +199,8 @@ class IrCamera:
                 r_lo, r_hi = int(r[inside].min()), int(r[inside].max()) + 1
                 flat = ((r - r_lo) * w + cols[:, None])[inside]
                 band = np.bincount(flat, weights=val[inside], minlength=(r_hi - r_lo) * w).reshape(r_hi - r_lo, w)
-                up = cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR)[r_lo:r_hi] if bg.size else 0.0
-                frame[r_lo:r_hi] = cv2.convertScaleAbs(up + band.astype(np.float32))
+                # the band adds to the upsampled background codes (not a second float upsampling)
+                frame[r_lo:r_hi] = cv2.convertScaleAbs(cv2.add(frame[r_lo:r_hi], band.astype(np.float32), dtype=cv2.CV_32F))
         if cfg.noise_std > 0:
             if self._bank is None:
                 # read noise in whole codes, split into its positive and negative parts so it is

@@ -127,23 +127,40 @@ class CollisionChecker:
         self.tree = shapely.STRtree(self.static) if self.static else None
         self.centres = np.array([[s.x_m, s.y_m] for s in obst]).reshape(-1, 2)
         self.radii = np.array([s.bound_radius_m for s in obst])
+        self.max_mover_speed_mps = max((s.speed_mps for s in world.moving_solids), default=0.0)
+        # (centre x, centre y, t, slack): the last query found nothing within reach with this much
+        # to spare; until the footprint centre plus the fastest mover have used it up, the answer
+        # cannot change (a bound on motion, not an approximation)
+        self._free: tuple[float, float, float, float] | None = None
 
     def check(self, footprint: np.ndarray, t_s: float) -> tuple[bool, float]:
         """(collision, clearance to the nearest obstacle [m]; inf when none within ``search_m``).
         Outlines whose bounding circle is farther than ``search_m`` are skipped without polygon
-        tests."""
-        import shapely
-
+        tests. Queries after one that found nothing within reach return at once while the
+        footprint's centre and the fastest moving obstacle cannot have used up its margin."""
         c = footprint.mean(axis=0)
+        if self._free is not None:
+            fx, fy, ft, slack = self._free
+            if math.hypot(c[0] - fx, c[1] - fy) + self.max_mover_speed_mps * abs(t_s - ft) < slack:
+                return False, math.inf
+        self._free = None
         reach = float(np.max(np.hypot(*(footprint - c).T)))
-        near_static = len(self.radii) and float(np.min(np.hypot(*(self.centres - c).T) - self.radii)) - reach <= self.search_m
+        slack = math.inf
+        if len(self.radii):
+            slack = float(np.min(np.hypot(*(self.centres - c).T) - self.radii)) - reach - self.search_m
+        near_static = slack <= 0.0
         movers = []
         for s in self.world.moving_solids:
             m = s.at(t_s)
-            if math.hypot(m.x_m - c[0], m.y_m - c[1]) - m.bound_radius_m - reach <= self.search_m:
+            gap = math.hypot(m.x_m - c[0], m.y_m - c[1]) - m.bound_radius_m - reach - self.search_m
+            if gap <= 0.0:
                 movers.append(m)
+            slack = min(slack, gap)
         if not near_static and not movers:
+            self._free = (float(c[0]), float(c[1]), float(t_s), slack)
             return False, math.inf  # nothing within reach: skip the polygon tests
+        import shapely
+
         fp = shapely.Polygon(footprint)
         cands = []
         if self.tree is not None and near_static:

@@ -274,7 +274,7 @@ class SweepSynthesizer:
 
     PHASES = 64
 
-    def __init__(self, n_channels: int, duration_s: float, config=None, noise_rms: float | None = None):
+    def __init__(self, n_channels: int, duration_s: float, config=None, noise_rms: float | None = None, noise_bank_samples: int = 1 << 22):
         cfg = config or sig.SonarSignalConfig.default()
         self.cfg = cfg
         self.n_channels = n_channels
@@ -291,8 +291,32 @@ class SweepSynthesizer:
             f = np.fft.rfftfreq(nfft)
             bank = np.stack([np.fft.irfft(spec * np.exp(-2j * np.pi * f * (k / self.PHASES)), nfft)[:m] for k in range(self.PHASES + 1)]).astype(np.float32)
             self.templates.append(bank)
+        self.noise_bank_samples = max(int(noise_bank_samples), 4 * self.n)
         self._bank: np.ndarray | None = None
+        self._prev_offsets: np.ndarray | None = None
         self._delays: dict[int, float] = {}
+
+    def _add_noise(self, out: np.ndarray, rng: np.random.Generator) -> None:
+        """White Gaussian noise of ``noise_rms`` from a circular bank drawn once from ``rng``
+        (fresh draws cost ~4 ms a sweep). Every channel reads its own window at an independent
+        random offset, never overlapping that channel's window of the previous sweep, so no
+        channel repeats noise from one sweep to the next; other windows share samples only by
+        chance (about 2n/L of a window in expectation, ~0.8 % with the default bank of 2^22)."""
+        n, big = self.n, self.noise_bank_samples
+        if self._bank is None:
+            bank = np.empty(big + n, np.float32)
+            bank[:big] = rng.standard_normal(big, dtype=np.float32)
+            bank[big:] = bank[:n]  # the wrap-around of the circle, so every window is one slice
+            self._bank = bank
+        if self._prev_offsets is None:
+            off = rng.integers(0, big, size=self.n_channels)
+        else:
+            # a start in [prev + n, prev + big - n] (mod big): disjoint from the previous window
+            off = (self._prev_offsets + n + rng.integers(0, big - 2 * n + 1, size=self.n_channels)) % big
+        self._prev_offsets = off
+        k = np.float32(self.noise_rms)
+        for ch, o in enumerate(off.tolist()):
+            out[ch] += k * self._bank[o : o + n]
 
     def _delay(self, emitter: int) -> float:
         """Firing delay of an emitter after the sweep start (the sonar room's staggered firing)."""
@@ -323,11 +347,7 @@ class SweepSynthesizer:
             if m > 0:
                 out[a.channel, n0 : n0 + m] += np.float32(a.amplitude) * tpl[:m]
         if self.noise_rms > 0:
-            if self._bank is None:
-                self._bank = rng.standard_normal((self.n_channels + 4, n + 4096), dtype=np.float32)
-            r0 = int(rng.integers(0, 5))
-            c0 = int(rng.integers(0, 4097))
-            out += np.float32(self.noise_rms) * self._bank[r0 : r0 + self.n_channels, c0 : c0 + n]
+            self._add_noise(out, rng)
         if cfg.clip_level is not None:
             np.clip(out, -cfg.clip_level, cfg.clip_level, out=out)
         return out

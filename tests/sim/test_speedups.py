@@ -1,0 +1,133 @@
+"""The simulator's shortcuts give the answers of the direct computations they replace: array bounds
+of many solids against the per-solid ones, the collision check's motion bound against a full check
+at every step, the sonar noise bank against independent draws, and same seed -> same bytes."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sim_helpers import quiet_config, straight_scenario
+
+from forkpilot.bus import schema as s
+from forkpilot.bus.schema import Pose2D
+from forkpilot.sim.camera import ImagingGeometry, box_rects, sphere_rects
+from forkpilot.sim.scenario import load_scenario
+from forkpilot.sim.truck import CollisionChecker, TruckModel
+from forkpilot.sim.world import World
+from forkpilot.vehicle.spec import default_spec
+
+SPEC = default_spec()
+GEOM = ImagingGeometry(SPEC.sensors.camera)
+
+coord = st.tuples(st.floats(-20.0, 60.0), st.floats(-30.0, 30.0), st.floats(-1.0, 10.0))
+
+
+@settings(max_examples=40, deadline=None)
+@given(centres=st.lists(coord, min_size=1, max_size=12), radii=st.lists(st.floats(0.1, 4.0), min_size=12, max_size=12))
+def test_sphere_bounds_of_many_equal_the_single_closed_form(centres, radii):
+    c = np.array(centres)
+    r = np.array(radii[: len(c)])
+    status, r0, r1, c0, c1 = sphere_rects(GEOM, c, r)
+    for i in range(len(c)):
+        one = GEOM.sphere_rect(*c[i], r[i])
+        if one is False:
+            assert status[i] == -1
+        elif one is None:
+            assert status[i] == 0
+        else:
+            assert status[i] == 1 and (r0[i], r1[i], c0[i], c1[i]) == one
+
+
+@settings(max_examples=40, deadline=None)
+@given(centres=st.lists(coord, min_size=1, max_size=10), size=st.floats(0.2, 6.0), yaw=st.floats(-3.2, 3.2))
+def test_box_bounds_of_many_equal_the_per_solid_projection(centres, size, yaw):
+    loc = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * size / 2
+    c, sn = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    corners = np.array([np.asarray(p) + loc @ rot.T for p in centres])
+    status, r0, r1, c0, c1 = box_rects(GEOM, corners)
+    for i in range(len(corners)):
+        one = GEOM.rect_of(corners[i])
+        if status[i] == -1:
+            continue  # straddles the near plane: the caller clips it with rect_of itself
+        if one is None:
+            assert status[i] == 0
+        else:
+            assert status[i] == 1 and (r0[i], r1[i], c0[i], c1[i]) == one
+
+
+def test_collision_motion_bound_answers_like_a_full_check_at_every_step():
+    # a walking person crossing the lane ahead and a box beside it: the checker that skips queries
+    # under its motion bound must report what a fresh checker (no memory) reports at every step
+    obstacles = [
+        {"kind": "person", "at": {"x_m": 30.0, "y_m": -6.0}, "radius_m": 0.25, "height_m": 1.7, "speed_mps": 1.2, "waypoints": [{"x_m": 30.0, "y_m": 6.0}]},
+        {"kind": "box", "at": {"x_m": 18.0, "y_m": 2.2}, "length_m": 1.0, "width_m": 1.0, "height_m": 1.0},
+    ]
+    world = World(straight_scenario(obstacles=obstacles), quiet_config())
+    cached = CollisionChecker(world)
+    truck = TruckModel(SPEC, quiet_config().truck, Pose2D(0.0, 0.0, 0.0), np.random.default_rng(0))
+    skipped = seen_near = 0
+    for i in range(2500):
+        t = i * 0.01
+        truck.step(0.01, 0.05 * math.sin(0.3 * t), 14.0)
+        fp = truck.footprint_world()
+        before = cached._free
+        got = cached.check(fp, t)
+        want = CollisionChecker(world).check(fp, t)
+        assert got == want, (i, got, want)
+        skipped += before is not None and cached._free is before
+        seen_near += math.isfinite(want[1])
+    assert skipped > 100 and seen_near > 100  # both regimes were exercised
+
+
+def test_sonar_noise_is_uncorrelated_from_sweep_to_sweep():
+    from forkpilot.sim.ultrasonic import SweepSynthesizer
+    from forkpilot.sonar.config import SonarSignalConfig
+
+    cfg = SonarSignalConfig.default().model_copy(update={"clip_level": None})
+    syn = SweepSynthesizer(20, 0.032, config=cfg, noise_rms=1.0)
+    rng = np.random.default_rng(5)
+    sweeps = [syn.synthesize([], rng) - syn.ringing for _ in range(6)]
+    n = sweeps[0].shape[1]
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    worst = 0.0
+    for a, b in zip(sweeps[:-1], sweeps[1:]):
+        # each channel against itself in the next sweep, at every lag (a shifted copy of the same
+        # noise, what a bank sliced at nearby offsets gives, would reach the overlap fraction)
+        xc = np.fft.irfft(np.fft.rfft(a, nfft, axis=1) * np.conj(np.fft.rfft(b, nfft, axis=1)), nfft, axis=1)
+        xc /= (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))[:, None]
+        worst = max(worst, float(np.abs(xc).max()))
+    # independent Gaussian noise: the largest of 5 x 20 x 32768 correlations of std 1/sqrt(n)
+    # stays below ~5.5/sqrt(n) (the old 5-row bank shifted by < 4097 samples reached ~0.7)
+    assert worst < 6.0 / math.sqrt(n)
+    # channels of one sweep are independent too (zero lag), and the noise keeps its level
+    for w in sweeps:
+        c = np.corrcoef(w)
+        assert np.abs(c[~np.eye(20, dtype=bool)]).max() < 6.0 / math.sqrt(n)
+    assert abs(float(np.std(np.concatenate(sweeps))) - 1.0) < 0.01
+
+
+def _digest(seed: int) -> str:
+    from forkpilot.sim.nodes import SimulatorNode
+
+    node = SimulatorNode(load_scenario("obstacles"), seed=seed)
+    cmd = s.ActuatorCommand(t_ns=0, steer_rad=0.01, wheel_radps=12.0)
+    h = hashlib.sha1()
+    for i in range(40):
+        out = node.update(i * node.period_ns, {"vehicle/drive_command": cmd})
+        for k in sorted(out):
+            m = out[k]
+            arr = getattr(m, "image", None) or getattr(m, "waveforms", None)
+            h.update(k.encode())
+            h.update(arr.to_numpy().tobytes() if arr is not None else repr(m).encode())
+    return h.hexdigest()
+
+
+def test_same_seed_gives_the_same_bytes_and_another_seed_does_not():
+    a, b, c = _digest(7), _digest(7), _digest(8)
+    assert a == b
+    assert a != c

@@ -64,3 +64,33 @@ def test_coefficient_conversion_round_trip(a, b, c):
     y = np.array([120.0, 180.0, 239.0])
     assert np.allclose(regressor(y).T @ th, a * y**2 + b * y + c, atol=1e-6)
     assert np.allclose(theta_to_coeffs(th), (a, b, c), rtol=1e-9, atol=1e-9)
+
+
+def test_straightness_pseudo_measurement_matches_the_penalised_batch_solution(rng):
+    """With straight_weight = ws every block adds ws·α² to its cost, so the batch reference is
+    the weighted least squares of the forgetting test plus lam^(T-k)·ws on the α diagonal."""
+    lam, p0, ws = 0.6, np.array([1e4, 1e4, 100.0]), 1.0
+    rls = VergeRLS(lam, tuple(p0))
+    T = 4
+    A = lam**T * np.diag(1 / p0)
+    rhs = np.zeros(3)
+    for k in range(1, T + 1):
+        y = rng.uniform(120, 239, 8)
+        x = 100 + 0.3 * (y - 180) + 4e-3 * (y - 180) ** 2 + rng.normal(0, 2, 8)
+        w = rng.uniform(0.1, 1.0, 8)
+        rls.update(y, x, w, straight_weight=ws)
+        phi = regressor(y)
+        A += lam ** (T - k) * ((phi * w) @ phi.T + np.diag([0.0, 0.0, ws]))
+        rhs += lam ** (T - k) * (phi * w) @ x
+    ref = np.linalg.solve(A, rhs)
+    assert np.allclose(rls.theta, ref, rtol=1e-9, atol=1e-7)
+    # and the prior pulls the bend towards zero: |α| below the unpenalised fit's
+    free = VergeRLS(lam, tuple(p0))
+    rng2 = np.random.default_rng(0)
+    stiff = VergeRLS(lam, tuple(p0))
+    for _ in range(3):
+        y = rng2.uniform(120, 239, 8)
+        x = 100 + 5e-3 * (y - 180) ** 2
+        free.update(y, x)
+        stiff.update(y, x, straight_weight=ws)
+    assert abs(stiff.theta[2]) < abs(free.theta[2])

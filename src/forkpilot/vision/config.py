@@ -33,6 +33,7 @@ class MethodConfig(BaseModel):
     edge_snap_rel: float = Field(gt=0.0, le=1.0)
     prior_weight: float = Field(ge=0.0, le=1.0)
     adapt_gate: float = Field(ge=0.0, le=1e6)
+    straight_weight: float = Field(default=0.0, ge=0.0, le=1e6)
 
     @field_validator("features")
     @classmethod

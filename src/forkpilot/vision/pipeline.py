@@ -454,14 +454,14 @@ class VergeTracker:
             keep = self._consensus(y, x, w)
             y, x, w = y[keep], x[keep], w[keep]
             if len(y) >= t.min_points:
-                self.rls.update(y, x, w)
+                self.rls.update(y, x, w, straight_weight=m.straight_weight)
         else:
             y, x, w = self._candidates(comp, score, band_score, None)
             if len(y) >= t.min_points:
                 keep = self._consensus(y, x, w)
                 y, x, w = y[keep], x[keep], w[keep]
                 self.rls.reset()
-                self.rls.update(y, x, w, forgetting=1.0)
+                self.rls.update(y, x, w, forgetting=1.0, straight_weight=m.straight_weight)
         problem, rms = self._check(y, x, w)
         if problem is None:
             sep = classifier.separation()

@@ -23,6 +23,7 @@ import numpy as np
 
 ROW_CENTRE = 180.0
 ROW_SCALE = 60.0
+_STRAIGHT_ROW = np.array([[0.0], [0.0], [1.0]])  # regressor of the pseudo-measurement α = 0
 
 
 def regressor(y: np.ndarray) -> np.ndarray:
@@ -72,8 +73,14 @@ class VergeRLS:
         """Equation (a): x predicted at rows y [px]."""
         return regressor(y).T @ self.theta
 
-    def update(self, y: np.ndarray, x: np.ndarray, w: np.ndarray | None = None, forgetting: float | None = None) -> None:
-        """One frame's block of points (rows y, columns x [px], weights w > 0): equations (a)-(c)."""
+    def update(self, y: np.ndarray, x: np.ndarray, w: np.ndarray | None = None, forgetting: float | None = None, straight_weight: float = 0.0) -> None:
+        """One frame's block of points (rows y, columns x [px], weights w > 0): equations (a)-(c).
+
+        ``straight_weight`` > 0 adds the pseudo-measurement α = 0 (regressor row (0, 0, 1)) with
+        that weight to the block. Interpretation: a straight verge on flat ground projects to a
+        straight image line, so a bend must be supported by the points; unlike the P0 prior, which
+        forgetting erases after a few frames, this prior is renewed in every frame. It penalises
+        a bend as one point would whose residual is the bend's sagitta over the zone, |α| px."""
         y = np.asarray(y, dtype=float)
         x = np.asarray(x, dtype=float)
         n = len(y)
@@ -82,6 +89,10 @@ class VergeRLS:
         w = np.ones(n) if w is None else np.clip(np.asarray(w, dtype=float), 1e-6, None)
         lam = self.forgetting if forgetting is None else float(forgetting)
         phi = regressor(y)
+        if straight_weight > 0:
+            phi = np.concatenate([phi, _STRAIGHT_ROW], axis=1)
+            x = np.append(x, 0.0)
+            w = np.append(w, float(straight_weight))
         x_hat = phi.T @ self.theta  # (a)
         pphi = self.P @ phi
         s = lam * np.diag(1.0 / w) + phi.T @ pphi

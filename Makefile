@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 setup: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/forkpilot vehicle demo
+	$(BIN)/forkpilot run
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadfile -q

@@ -364,14 +364,19 @@ class ColourCamera:
                 layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         return out, layers
 
+    def prime_noise(self, rng: np.random.Generator) -> None:
+        """Draw the noise bank now (otherwise on the first frame)."""
+        if self._bank is None and (self.cfg.noise_std > 0 or self.cfg.shot_noise > 0):
+            h, w = self.geom.shape
+            self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
+
     def expose(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
         cfg = self.cfg
         h, w = self.geom.shape
         dn = cv2.multiply(radiance, (float(self.gain),) * 3)
         if cfg.noise_std > 0 or cfg.shot_noise > 0:
-            if self._bank is None:
-                self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
+            self.prime_noise(rng)
             oy, ox = rng.integers(0, 17, size=2)
             noise = self._bank[oy : oy + h, ox : ox + w]
             # std of read and photon noise, sqrt(read^2 + shot^2 DN), from the signal itself
@@ -528,6 +533,12 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
 
 
+def _dot3(v: np.ndarray, d) -> np.ndarray:
+    """Rows of ``v`` (N, 3) dotted with one direction, without a BLAS call (whose worker threads
+    spin on a shared core for such thin products)."""
+    return v[:, 0] * d[0] + v[:, 1] * d[1] + v[:, 2] * d[2]
+
+
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
     in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
@@ -556,7 +567,7 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
         if not hit.any():
             continue
         nh = hit_normals(sol, cam_w, dw[hit.ravel()], t[hit]).astype(np.float32)
-        cos_sun = np.maximum(nh @ sun_dir, 0.0)
+        cos_sun = np.maximum(_dot3(nh, sun_dir), 0.0)
         sky_f = 0.5 + 0.5 * nh[:, 2]
         albedo = np.array([sol.ir], np.float32) if infrared else sol.rgb.astype(np.float32)
         out[r0:r1, c0:c1][hit] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
@@ -617,7 +628,7 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
     sphw = is_sph[own]
     inv = 1.0 / rad[own]
     nrm = np.stack([px * inv, py * inv, np.where(sphw, pz * inv, 0.0)], axis=1).astype(np.float32)
-    cos_sun = np.maximum(nrm @ world.sun_dir.astype(np.float32), 0.0)
+    cos_sun = np.maximum(_dot3(nrm, world.sun_dir.astype(np.float32)), 0.0)
     sky_f = 0.5 + 0.5 * nrm[:, 2]
     if infrared:
         albedo = np.array([[b[1].ir] for b in batch], np.float32)[own]

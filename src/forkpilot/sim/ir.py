@@ -87,7 +87,8 @@ class IrCamera:
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         o_w = np.concatenate([truck_to_world(pose, self.laser_origin[:2]), [self.laser_origin[2]]])
-        d_w = self.fan_truck @ rot.T
+        f = self.fan_truck
+        d_w = np.stack([c * f[:, 0] - s * f[:, 1], s * f[:, 0] + c * f[:, 1], f[:, 2]], axis=1)
         with np.errstate(divide="ignore"):
             t_ground = np.where(d_w[:, 2] < -1e-9, -o_w[2] / d_w[:, 2], np.inf)
         t_max = np.minimum(t_ground, cfg.max_range_m)
@@ -128,7 +129,7 @@ class IrCamera:
         g = np.cross(nrm, sd)
         g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
         thick = cfg.sheet_sigma_m + cfg.divergence_rad * rng_m
-        delta = thick / np.maximum(np.abs(g @ n_w), 1e-3)
+        delta = thick / np.maximum(np.abs(g[:, 0] * n_w[0] + g[:, 1] * n_w[1] + g[:, 2] * n_w[2]), 1e-3)
         p2 = pts + delta[:, None] * g
         p2_t = np.concatenate([world_to_truck(pose, p2[:, :2]), p2[:, 2:3]], axis=1)
         uv2, _ = project_truck_points(self.mount, p2_t)
@@ -176,6 +177,15 @@ class IrCamera:
         draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), bg[..., None], depth, np.full(g.shape, -1, np.int32), np.zeros(g.shape, np.int16), infrared=True)
         return bg
 
+    def prime_noise(self, rng: np.random.Generator) -> None:
+        """Draw the read-noise bank now (otherwise on the first frame)."""
+        if self._bank is None and self.cfg.noise_std > 0:
+            h, w = self.mount.height, self.mount.width
+            # read noise in whole codes, split into its positive and negative parts so it is
+            # applied with two saturating 8-bit operations
+            n = np.rint(rng.standard_normal((h + 16, w + 16), dtype=np.float32) * np.float32(self.cfg.noise_std))
+            self._bank = (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
+
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, truth: bool = False):
         """uint8 (H, W) frame; with ``truth`` also the stripe dictionary of :meth:`stripe`."""
         world, cfg = self.world, self.cfg
@@ -202,11 +212,7 @@ class IrCamera:
                 # the band adds to the upsampled background codes (not a second float upsampling)
                 frame[r_lo:r_hi] = cv2.convertScaleAbs(cv2.add(frame[r_lo:r_hi], band.astype(np.float32), dtype=cv2.CV_32F))
         if cfg.noise_std > 0:
-            if self._bank is None:
-                # read noise in whole codes, split into its positive and negative parts so it is
-                # applied with two saturating 8-bit operations
-                n = np.rint(rng.standard_normal((h + 16, w + 16), dtype=np.float32) * np.float32(cfg.noise_std))
-                self._bank = (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
+            self.prime_noise(rng)
             oy, ox = rng.integers(0, 17, size=2)
             pos, neg = self._bank
             frame = cv2.subtract(cv2.add(frame, pos[oy : oy + h, ox : ox + w]), neg[oy : oy + h, ox : ox + w])

@@ -103,6 +103,10 @@ class SimulatorNode(NodeCore):
             self.sonar = SweepSynthesizer(self.n_channels, self.config.sonar.duration_s)
             self.sonar_fs = self.sonar.cfg.fs_hz
             self.sonar_emitters = tuple(sig.emitter_channels(self.n_channels, self.sonar.cfg))
+        # noise banks drawn now, in a fixed order, so the running loop never pays for them
+        for sensor in (self.camera, self.ir, self.sonar):
+            if sensor is not None:
+                sensor.prime_noise(self.rng)
         self._periods = {
             "camera": int(round(1e9 / rates.camera_hz)),
             "ir": int(round(1e9 / rates.ir_hz)),

@@ -296,6 +296,15 @@ class SweepSynthesizer:
         self._prev_offsets: np.ndarray | None = None
         self._delays: dict[int, float] = {}
 
+    def prime_noise(self, rng: np.random.Generator) -> None:
+        """Draw the noise bank now (otherwise on the first sweep; ~50 ms for 2^22 samples)."""
+        if self._bank is None and self.noise_rms > 0:
+            n, big = self.n, self.noise_bank_samples
+            bank = np.empty(big + n, np.float32)
+            bank[:big] = rng.standard_normal(big, dtype=np.float32)
+            bank[big:] = bank[:n]  # the wrap-around of the circle, so every window is one slice
+            self._bank = bank
+
     def _add_noise(self, out: np.ndarray, rng: np.random.Generator) -> None:
         """White Gaussian noise of ``noise_rms`` from a circular bank drawn once from ``rng``
         (fresh draws cost ~4 ms a sweep). Every channel reads its own window at an independent
@@ -303,11 +312,7 @@ class SweepSynthesizer:
         channel repeats noise from one sweep to the next; other windows share samples only by
         chance (about 2n/L of a window in expectation, ~0.8 % with the default bank of 2^22)."""
         n, big = self.n, self.noise_bank_samples
-        if self._bank is None:
-            bank = np.empty(big + n, np.float32)
-            bank[:big] = rng.standard_normal(big, dtype=np.float32)
-            bank[big:] = bank[:n]  # the wrap-around of the circle, so every window is one slice
-            self._bank = bank
+        self.prime_noise(rng)
         if self._prev_offsets is None:
             off = rng.integers(0, big, size=self.n_channels)
         else:

@@ -484,7 +484,7 @@ class VergeTracker:
             return FrameResult(None, empty, "non-finite window features")
         mirrored = self.side == "right"
         if mirrored:
-            feats = feats[:, ::-1]
+            feats = np.ascontiguousarray(feats[:, ::-1])  # one copy instead of one per reshape below
         band = zf if self.method.refine_subwindow else None
         self._zf = zf
         self._mirrored = mirrored

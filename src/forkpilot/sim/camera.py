@@ -590,37 +590,42 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
         owner_parts.append(np.full(len(pix), j, np.int32))
     idx = np.concatenate(idx_parts)
     own = np.concatenate(owner_parts)
-    n = len(batch)
-    cx = np.array([b[1].x_m for b in batch]) - cam_w[0]
-    cy = np.array([b[1].y_m for b in batch]) - cam_w[1]
-    cz = np.array([b[1].z0_m for b in batch]) - cam_w[2]
-    rad = np.array([b[1].radius_m for b in batch])
+    # per solid, in float64 (float32 loses millimetres to cancellation in b - sqrt(disc) at
+    # 100 m): centre relative to the camera, the constant term |q|^2 - r^2 of the quadratic, the
+    # weight of the vertical axis (spheres 1, cylinders 0) and the z range of a cylinder's side
+    # (unbounded for spheres)
+    fdt = np.float64
+    cam_z = float(cam_w[2])
     is_sph = np.array([b[1].shape == SPHERE for b in batch])
-    z_lo = np.array([b[1].z0_m for b in batch])
-    z_hi = np.array([b[1].z0_m + (b[1].height_m if b[1].shape == CYLINDER else 0.0) for b in batch])
+    cx = (np.array([b[1].x_m for b in batch]) - float(cam_w[0])).astype(fdt)
+    cy = (np.array([b[1].y_m for b in batch]) - float(cam_w[1])).astype(fdt)
+    cz = (np.array([b[1].z0_m for b in batch]) - cam_z).astype(fdt)
+    rad = np.array([b[1].radius_m for b in batch], fdt)
+    wz = is_sph.astype(fdt)
+    cc_s = cx * cx + cy * cy + wz * cz * cz - rad * rad
+    z_lo = np.array([-np.inf if b[1].shape == SPHERE else b[1].z0_m for b in batch], fdt)
+    z_hi = np.array([np.inf if b[1].shape == SPHERE else b[1].z0_m + b[1].height_m for b in batch], fdt)
     rx0, ry0, rz = g.rays_planes[0].ravel()[idx], g.rays_planes[1].ravel()[idx], g.rays_planes[2].ravel()[idx]
     dx = c * rx0 - s_ * ry0
     dy = s_ * rx0 + c * ry0
-    qx, qy, qz, rr = cx[own], cy[own], cz[own], rad[own]
-    sph = is_sph[own]
+    wzp = wz[own]
     with np.errstate(invalid="ignore", divide="ignore"):
-        # sphere: |t d - q|^2 = r^2 with |d| = 1; cylinder: the same in the horizontal plane
-        a = np.where(sph, 1.0, dx * dx + dy * dy)
-        b = dx * qx + dy * qy + np.where(sph, rz * qz, 0.0)
-        cc = qx * qx + qy * qy + np.where(sph, qz * qz, 0.0) - rr * rr
-        disc = b * b - a * cc
+        # sphere: |t d - q|^2 = r^2; cylinder: the same in the horizontal plane
+        a = dx * dx + dy * dy + wzp * rz * rz
+        b = dx * cx[own] + dy * cy[own] + rz * (wzp * cz[own])
+        disc = b * b - a * cc_s[own]
         t = (b - np.sqrt(disc)) / a
-        zhit = cam_w[2] + t * rz
-        ok = (t > 1e-6) & (sph | ((zhit >= z_lo[own]) & (zhit <= z_hi[own])))
+        zhit = cam_z + t * rz
+        ok = (t > 1e-6) & (zhit >= z_lo[own]) & (zhit <= z_hi[own])
     dflat = depth.reshape(-1)
     ok &= t < dflat[idx]
     if not ok.any():
         return
     idx, own, t, dx, dy, rz = idx[ok], own[ok], t[ok], dx[ok], dy[ok], rz[ok]
-    order = np.lexsort((t, idx))
-    first = np.ones(len(order), bool)
-    first[1:] = idx[order][1:] != idx[order][:-1]
-    win = order[first]
+    # nearest hit per pixel: an unbuffered minimum into the depth buffer (cheaper than sorting
+    # the pairs); the pairs that equal it win (an exact tie keeps the later solid)
+    np.minimum.at(dflat, idx, t)
+    win = np.flatnonzero(t == dflat[idx])
     idx, own, t = idx[win], own[win], t[win]
     px = t * dx[win] - cx[own]
     py = t * dy[win] - cy[own]

@@ -125,8 +125,11 @@ class IrCamera:
         peak = cfg.laser_peak * albedo * cos_inc / rng_m
         # stripe width in the image
         n_w = self.plane_n @ rot.T
-        sd = np.cross(n_w, nrm)
-        g = np.cross(nrm, sd)
+        # sd = n_w x nrm (along the stripe), g = nrm x sd (across it, in the surface), by
+        # components: np.cross costs more than the arithmetic for (N, 3) rows
+        nx, ny, nz = nrm[:, 0], nrm[:, 1], nrm[:, 2]
+        sx, sy, sz = n_w[1] * nz - n_w[2] * ny, n_w[2] * nx - n_w[0] * nz, n_w[0] * ny - n_w[1] * nx
+        g = np.stack([ny * sz - nz * sy, nz * sx - nx * sz, nx * sy - ny * sx], axis=1)
         g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
         thick = cfg.sheet_sigma_m + cfg.divergence_rad * rng_m
         delta = thick / np.maximum(np.abs(g[:, 0] * n_w[0] + g[:, 1] * n_w[1] + g[:, 2] * n_w[2]), 1e-3)

@@ -139,5 +139,7 @@ def test_sphere_bounds_hold_every_pixel_that_sees_the_sphere(x, y, z, r):
     assert np.all((rows >= r0) & (rows < r1) & (cols >= c0) & (cols < c1))
     h, w = g.shape
     if len(rows) and r0 > 0 and c0 > 0 and r1 < h and c1 < w:
-        # and, when the silhouette is wholly in the frame, tight: within the margin of the pixels seen
-        assert rows.min() - r0 <= 3 and r1 - rows.max() <= 4 and cols.min() - c0 <= 3 and c1 - cols.max() <= 4
+        # and, when the silhouette is wholly in the frame, tight: r0 = floor(v0) - 2 and the first
+        # pixel centre inside can be one row past ceil(v0) (a grazing row whose chord holds no
+        # centre), so at most 4 rows above the pixels seen; r1 = ceil(v1) + 3 (exclusive): 5 below
+        assert rows.min() - r0 <= 4 and r1 - rows.max() <= 5 and cols.min() - c0 <= 4 and c1 - cols.max() <= 5

@@ -131,3 +131,20 @@ def test_same_seed_gives_the_same_bytes_and_another_seed_does_not():
     a, b, c = _digest(7), _digest(7), _digest(8)
     assert a == b
     assert a != c
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_box_hit_distance_equals_the_general_intersection(seed):
+    from forkpilot.sim.world import BOX, Solid, hit_distance, intersect
+
+    rng = np.random.default_rng(seed)
+    box = Solid("box", BOX, rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3.2, 3.2), rng.uniform(0.2, 3), rng.uniform(0.2, 3), 0.0, rng.uniform(0.3, 4), 0.0, np.zeros(3), 0.5)
+    o = np.array([rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(0.1, 3)])
+    d = rng.normal(size=(2000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    want, _ = intersect(box, o, d)
+    got = hit_distance(box, o, d)
+    assert np.array_equal(np.isfinite(got), np.isfinite(want))
+    hit = np.isfinite(want)
+    np.testing.assert_allclose(got[hit], want[hit], rtol=0, atol=1e-9)

@@ -603,6 +603,23 @@ def hit_distance(s: Solid, o: np.ndarray, d: np.ndarray) -> np.ndarray:
             t = (-b - np.sqrt(disc)) / a
             z = o[2] + t * dz
             return np.where((t > 1e-6) & (z >= s.z0_m) & (z <= s.z0_m + s.height_m), t, np.inf)
+        if s.shape == BOX:
+            # slab test in the box frame with the origin's terms as scalars; fmin/fmax skip the
+            # NaN of a ray parallel to a face through the origin (as intersect's -inf/inf do)
+            c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+            px, py = float(o[0]) - s.x_m, float(o[1]) - s.y_m
+            lx, ly, lz = c * px + sn * py, -sn * px + c * py, float(o[2])
+            tn = tf = None
+            for pos, dd, lo, hi in (
+                (lx, c * dx + sn * dy, -s.half_length_m, s.half_length_m),
+                (ly, -sn * dx + c * dy, -s.half_width_m, s.half_width_m),
+                (lz, dz, s.z0_m, s.z0_m + s.height_m),
+            ):
+                inv = 1.0 / dd
+                t1, t2 = (lo - pos) * inv, (hi - pos) * inv
+                a, b = np.fmin(t1, t2), np.fmax(t1, t2)
+                tn, tf = (a, b) if tn is None else (np.fmax(tn, a), np.fmin(tf, b))
+            return np.where((tn <= tf) & (tn > 1e-6), tn, np.inf)
     t, _ = intersect(s, o, d)
     return t
 

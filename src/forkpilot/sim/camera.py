@@ -101,6 +101,11 @@ class ImagingGeometry:
         far = np.where(self.ground_mask, tg.reshape(self.shape), 0.0).max(axis=1) > FAR_GROUND_M
         self.split_row = int(max(self.first_ground_row, np.flatnonzero(far)[-1] + 1 if far.any() else 0))
         self.sky_idx = np.flatnonzero(~np.isfinite(tg))
+        #: when every pixel sees the ground, the farthest ground point seen (horizontally, from the
+        #: camera): nothing beyond it can be in front of the ground, so solids there are not drawn
+        self.max_ground_xy_m = np.inf
+        if len(gi) == len(tg):
+            self.max_ground_xy_m = float((tg * np.hypot(self.rays[:, 0], self.rays[:, 1])).max())
         # ground point of pixel (u, v): [X w, Y w, w] = M R K^-1 [u, v, 1] with M = [[-z,0,ox],[0,-z,oy],[0,0,1]]
         m = np.array([[-mount.z_m, 0.0, mount.x_m], [0.0, -mount.z_m, mount.y_m], [0.0, 0.0, 1.0]])
         self.h_img2truck = m @ rotation_camera2truck(mount) @ np.linalg.inv(intrinsic_matrix(mount))
@@ -545,7 +550,7 @@ def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Sol
     updated in place through views of each rectangle."""
     cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
     c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-    max_view = world.config.world.max_view_m
+    max_view = min(world.config.world.max_view_m, g.max_ground_xy_m)
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
     rx, ry, rz = g.rays_planes
     sun_dir = world.sun_dir.astype(np.float32)

@@ -296,6 +296,10 @@ class VergeTracker:
         half = max(1, int(round(GRID_COLS * p.centre_fraction / 2)))
         prior[GRID_ROWS - p.rows :, GRID_COLS // 2 - half : GRID_COLS // 2 + half] = True
         self.prior = prior
+        # the road seed's window indices, the other windows' and how many of those seed non-road
+        others = np.nonzero(~prior.ravel())[0]
+        k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
+        self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
         self.reset()
 
     def reset(self) -> None:
@@ -334,19 +338,15 @@ class VergeTracker:
         fraction rather than a fixed distance threshold adapts to each image's contrast."""
         c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         x = feats.reshape(-1, feats.shape[-1])
-        seed = self.prior.ravel()
+        seed, others, k = self._seed
         m, cov = GaussianBayes.class_stats(x[seed])
-        cov = cov + self.config.classifier.regularisation * np.eye(len(m))
-        d = x - m
+        cov += self.config.classifier.regularisation * np.eye(len(m))
+        d = x[others] - m
         maha = ((d @ np.linalg.inv(cov)) * d).sum(axis=1)
-        others = np.nonzero(~seed)[0]
-        k = max(self.config.classifier.min_samples, int(round(self.config.prior.nonroad_fraction * len(others))))
-        k = min(k, len(others) - 1)
-        non = np.zeros_like(seed)
-        non[others[np.argpartition(-maha[others], k)[:k]]] = True
-        labels = seed.copy()
-        train = seed | non
-        c.fit(x[train], labels[train], 2)
+        train = np.concatenate([seed, others[np.argpartition(-maha, k)[:k]]])
+        labels = np.zeros(len(train), dtype=bool)
+        labels[: len(seed)] = True
+        c.fit(x[train], labels, 2)
         return c
 
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:

@@ -92,7 +92,10 @@ class IrCamera:
         with np.errstate(divide="ignore"):
             t_ground = np.where(d_w[:, 2] < -1e-9, -o_w[2] / d_w[:, 2], np.inf)
         t_max = np.minimum(t_ground, cfg.max_range_m)
-        near = [q for q in solids if math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < cfg.max_range_m + q.bound_radius_m and q.bottom_m < o_w[2] + cfg.max_range_m]
+        # a fan that only descends never reaches above the emitter: solids wholly higher (tree
+        # crowns) cannot be lit
+        top = o_w[2] if np.all(d_w[:, 2] < 0) else o_w[2] + cfg.max_range_m
+        near = [q for q in solids if q.bottom_m < top and math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < cfg.max_range_m + q.bound_radius_m]
         t_hit, idx, nrm = world.raycast(o_w, d_w, near, t_max)
         lit_pt = np.isfinite(t_hit) & ((idx >= 0) | (t_ground <= cfg.max_range_m))
         on_ground = idx < 0
@@ -103,7 +106,11 @@ class IrCamera:
         cam_w = np.concatenate([truck_to_world(pose, self.cam_origin[:2]), [self.cam_origin[2]]])
         to_cam = cam_w - pts
         facing = np.einsum("ij,ij->i", nrm, to_cam) > 0
-        t_occ, _, _ = world.raycast(pts, to_cam, near, 1.0)
+        # occluders must reach into the box spanned by the points and the camera
+        lo = np.minimum(pts.min(axis=0), cam_w)
+        hi = np.maximum(pts.max(axis=0), cam_w)
+        occluders = [q for q in solids if q.bottom_m < hi[2] and lo[0] - q.bound_radius_m < q.x_m < hi[0] + q.bound_radius_m and lo[1] - q.bound_radius_m < q.y_m < hi[1] + q.bound_radius_m]
+        t_occ, _, _ = world.raycast(pts, to_cam, occluders, 1.0)
         visible = lit_pt & facing & (t_occ >= 1.0 - 1e-6)
         pts_t = np.concatenate([world_to_truck(pose, pts[:, :2]), pts[:, 2:3]], axis=1)
         uv, zc = project_truck_points(self.mount, pts_t)

@@ -18,8 +18,11 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(BIN)/forkpilot run
 
+# Multi-process tests over Zenoh pace themselves by the wall clock: they run after the rest, alone,
+# so that a loaded machine cannot make their timing bounds flaky.
 test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --dist loadfile -q
+	$(BIN)/python -m pytest -n 2 --dist loadfile -q -m "not zenoh"
+	$(BIN)/python -m pytest -q -m zenoh
 
 bench: $(STAMP)
 	$(BIN)/forkpilot bench

@@ -7,14 +7,13 @@ Every tunable of the bus, recorder, replay and ping lives in it; code takes its 
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from forkpilot.errors import ConfigError
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 
 _STRICT = ConfigDict(extra="forbid")
 
@@ -58,40 +57,17 @@ class BusConfig(BaseModel):
     ping: PingParams
 
 
-def _format(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def config_from_dict(data: object, source: str = "bus config") -> BusConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return BusConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format(exc, source)) from None
+    return model_from_dict(BusConfig, data, source)
 
 
 def load_bus_config(path: str | Path | None = None) -> BusConfig:
     """The shipped ``bus.yaml`` (``path=None``) or another file of the same shape."""
     if path is None:
         return bus_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"bus config {p} not found")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return load_model(BusConfig, path, "bus config")
 
 
 @lru_cache(maxsize=1)
 def bus_config() -> BusConfig:
-    text = resources.files("forkpilot.bus").joinpath("bus.yaml").read_text()
-    return config_from_dict(yaml.safe_load(text), "bus.yaml")
+    return config_from_dict(yaml.safe_load(packaged_text("forkpilot.bus", "bus.yaml")), "bus.yaml")

@@ -7,15 +7,14 @@ is refused with a :class:`~forkpilot.errors.ConfigError` naming the key and its 
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import yaml
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from forkpilot.errors import ConfigError
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -75,27 +74,12 @@ class DeployConfig(BaseModel):
     launch: LaunchConfig
 
 
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def config_from_dict(data: object, source: str = "deploy config") -> DeployConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return DeployConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(DeployConfig, data, source)
 
 
 def default_config_text() -> str:
-    return resources.files("forkpilot.deploy").joinpath("deploy.yaml").read_text()
+    return packaged_text("forkpilot.deploy", "deploy.yaml")
 
 
 @lru_cache(maxsize=1)
@@ -107,11 +91,4 @@ def load_config(path: str | Path | None = None) -> DeployConfig:
     """Load and validate a deploy YAML file; ``None`` gives the shipped defaults."""
     if path is None:
         return default_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"deploy config {p} not found (pass a YAML file like the shipped deploy.yaml)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return load_model(DeployConfig, path, "deploy config", "pass a YAML file like the shipped deploy.yaml")

@@ -5,14 +5,13 @@ naming the key and its allowed range."""
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from forkpilot.errors import ConfigError
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -83,29 +82,12 @@ class InfraredConfig(BaseModel):
     node: NodeConfig
 
 
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    if "expected" in ctx:
-        bounds.append(f"one of {ctx['expected']}")
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def config_from_dict(data: object, source: str = "infrared config") -> InfraredConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return InfraredConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(InfraredConfig, data, source)
 
 
 def default_config_text() -> str:
-    return resources.files("forkpilot.infrared").joinpath("infrared.yaml").read_text()
+    return packaged_text("forkpilot.infrared", "infrared.yaml")
 
 
 @lru_cache(maxsize=1)
@@ -117,14 +99,7 @@ def load_config(path: str | Path | None = None) -> InfraredConfig:
     """Load and validate an infrared config YAML; ``None`` gives the shipped one."""
     if path is None:
         return default_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"infrared config {p} not found (copy the shipped infrared.yaml and edit it)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return load_model(InfraredConfig, path, "infrared config", "copy the shipped infrared.yaml and edit it")
 
 
 def with_overrides(cfg: InfraredConfig, section: str, **values) -> InfraredConfig:

@@ -7,14 +7,12 @@ naming the key and the allowed range (same format as the vehicle spec).
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from forkpilot.errors import ConfigError
-from forkpilot.vehicle.spec import _format_error
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -166,30 +164,18 @@ class SonarConfig(BaseModel):
 
 
 def config_from_dict(data: object, source: str = "sonar config") -> SonarConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return SonarConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(SonarConfig, data, source)
 
 
 def load_config(path: str | Path | None = None) -> SonarConfig:
     """Load and validate a sonar YAML file; ``None`` gives the shipped ``sonar.yaml``."""
     if path is None:
         return default_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sonar config {p} not found (pass a YAML file like the shipped sonar.yaml)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return load_model(SonarConfig, path, "sonar config", "pass a YAML file like the shipped sonar.yaml")
 
 
 def default_config_text() -> str:
-    return resources.files("forkpilot.sonar").joinpath("sonar.yaml").read_text()
+    return packaged_text("forkpilot.sonar", "sonar.yaml")
 
 
 @lru_cache(maxsize=1)

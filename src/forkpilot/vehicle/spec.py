@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from forkpilot.errors import ConfigError
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -169,70 +168,19 @@ class VehicleSpec(BaseModel):
         return 2.0 * math.pi / (1 << self.steering.encoder_bits)
 
 
-def _field_bounds(model: type[BaseModel], loc: tuple) -> str:
-    """The allowed range of the field at ``loc`` as text ("> 0.1 and <= 10.0"), from its metadata."""
-    import typing
-
-    import annotated_types as at
-
-    cls, info = model, None
-    for part in loc:
-        if isinstance(part, int) or cls is None:
-            continue
-        info = cls.model_fields.get(str(part))
-        if info is None:
-            return ""
-        ann = info.annotation
-        cls = None
-        for cand in (ann, *typing.get_args(ann)):
-            if isinstance(cand, type) and issubclass(cand, BaseModel):
-                cls = cand
-    if info is None:
-        return ""
-    parts = []
-    for m in info.metadata:
-        for typ, attr, sym in ((at.Gt, "gt", ">"), (at.Ge, "ge", ">="), (at.Lt, "lt", "<"), (at.Le, "le", "<=")):
-            if isinstance(m, typ):
-                parts.append(f"{sym} {getattr(m, attr)}")
-    return " and ".join(parts)
-
-
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    msg = err["msg"]
-    bounds = _field_bounds(VehicleSpec, tuple(err["loc"]))
-    allowed = f" (allowed: {bounds})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
-    more = f" (+{len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-    return f"{source}: {key}: {msg}{allowed}{got}{more}"
-
-
 def spec_from_dict(data: object, source: str = "vehicle spec") -> VehicleSpec:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return VehicleSpec.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(VehicleSpec, data, source)
 
 
 def load_spec(path: str | Path | None = None) -> VehicleSpec:
     """Load and validate a vehicle spec YAML file; ``None`` gives the paper's truck."""
     if path is None:
         return default_spec()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"vehicle spec {p} not found (pass a YAML file like the shipped forklift.yaml)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return spec_from_dict(data, str(p))
+    return load_model(VehicleSpec, path, "vehicle spec", "pass a YAML file like the shipped forklift.yaml")
 
 
 def default_spec_text() -> str:
-    return resources.files("forkpilot.vehicle").joinpath("forklift.yaml").read_text()
+    return packaged_text("forkpilot.vehicle", "forklift.yaml")
 
 
 @lru_cache(maxsize=1)

@@ -82,10 +82,11 @@ class Truck:
         )
 
 
-def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), method=None, obstacles=(), side="right", speed=None):
+def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), method=None, obstacles=(), side="right", speed=None, verge_drop_s=None):
     """Path generation + tracking + central unit against the kinematic truck. ``obstacles``: list of
     (N, 2) world outlines given to path generation as IR virtual obstacles (truck frame, when
-    within 5 m ahead). Returns arrays of t, pose, cross-track from ``ref_xy`` and clearance."""
+    within 5 m ahead). ``verge_drop_s`` = (t0, t1): no new verge message in that window (the vision
+    node dead: a "latest" input keeps handing over its last message). Returns arrays of t, pose, cross-track from ``ref_xy`` and clearance."""
     from forkpilot.guidance.central import CentralUnitNode
     from forkpilot.guidance.path import PathGenerationNode
     from forkpilot.guidance.tracking import PathTrackingNode
@@ -95,7 +96,7 @@ def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), met
     trk = PathTrackingNode(spec, cfg, method=method)
     cu = CentralUnitNode(spec, cfg)
     truck = Truck(spec, *start)
-    latest_path = latest_prop = None
+    latest_path = latest_prop = last_verge = None
     cmd = None
     odo_queue = []
     rows = []
@@ -106,7 +107,10 @@ def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), met
         odo_queue.append(od)
         if k % 10 == 0:
             pose = (truck.x, truck.y, truck.th)
-            inputs = {"vision/verge": verge_estimate(t, pose, verge_xy, side=side), "vehicle/odometry": odo_queue, "ir/obstacles": None, "sonar/grid": None}
+            dropped = verge_drop_s is not None and verge_drop_s[0] <= t * 1e-9 < verge_drop_s[1]
+            if not dropped or last_verge is None:
+                last_verge = verge_estimate(t, pose, verge_xy, side=side)
+            inputs = {"vision/verge": last_verge, "vehicle/odometry": odo_queue, "ir/obstacles": None, "sonar/grid": None}
             if obstacles:
                 polys = []
                 for o in obstacles:

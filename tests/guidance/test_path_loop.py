@@ -232,3 +232,48 @@ def test_an_obstacle_under_the_laser_plane_is_not_forgotten():
     kept = np.array(list(gen._obstacles)) * 0.1 + 0.05
     assert 0 < len(kept) < n0
     assert (kept[:, 0] < 3.1).all()  # the near box stays; the cells the stripe sees again (and misses) go
+
+
+def test_stale_verge_slows_then_stops_and_resumes():
+    """Core level: the vision node stops publishing (a "latest" input keeps its last message). The
+    path's speed is capped by the closed-form ramp of ``stale_speed_cap`` and reaches 0, and lifts
+    again once a new verge arrives."""
+    p = CFG.path
+    gen = PathGenerationNode(SPEC, CFG)
+    verge = straight_verge(-2.0)
+    last = None
+    caps = []
+    for k in range(80):
+        t = k * 100 * MS
+        pose = (0.1 * k if k <= 30 else 3.0, 0.0, 0.0)  # drives 3 m, then (stopped) stands
+        if k <= 20 or k >= 70:
+            last = verge_estimate(t, pose, verge)
+        out = gen.update(t, {"vision/verge": last, "vehicle/odometry": [odo(t, *pose, dist=pose[0])], "ir/obstacles": None, "sonar/grid": None})["guidance/path"]
+        caps.append((k, max(out.speeds_mps) if out.speeds_mps else 0.0, out.reason))
+    for k, vmax, reason in caps:
+        age_s = (k - 20) * 0.1 if 20 < k < 70 else 0.0
+        if age_s <= p.verge_stale_s:
+            assert "stale" not in reason
+            continue
+        driven = min(0.1 * k, 3.0) - 2.0
+        ref = min(p.cruise_speed_mps * max(0.0, (p.verge_stop_s - age_s) / (p.verge_stop_s - p.verge_stale_s)), math.sqrt(2 * p.decel_mps2 * max(0.0, p.verge_blind_m - driven)))
+        assert vmax <= ref + 1e-9
+        assert "verge stale" in reason
+    assert caps[20 + int(p.verge_stop_s / 0.1) + 1][1] == 0.0  # standing once the verge is verge_stop_s old
+    assert caps[-1][1] == pytest.approx(p.cruise_speed_mps) and "stale" not in caps[-1][2]  # resumed
+
+
+def test_loop_stops_when_the_vision_node_dies_and_resumes():
+    """Closed loop: no new verge for 5 s at 1 m/s. Without the cap the remembered path carried the
+    truck on at ~1 m/s for 4 s; now it stands within ``verge_blind_m`` of where the last verge was
+    seen and drives on once the verge returns."""
+    verge = straight_verge(-2.0)
+    ref = straight_verge(-0.5)
+    rows, _, _ = run_loop(SPEC, CFG, verge, ref, 16.0, start=(0.0, -0.5, 0.0), verge_drop_s=(5.0, 10.0))
+    t, x, v = rows[:, 0], rows[:, 1], rows[:, 5]
+    x_last = x[np.searchsorted(t, 5.0)]  # last verge frame at t < 5 s (10 Hz)
+    during = (t > 5.0 + CFG.path.verge_stop_s + 0.5) & (t < 10.0)
+    assert np.all(v[during] < 0.01)  # standing
+    assert x[t < 10.0].max() - x_last <= CFG.path.verge_blind_m
+    assert v[-1] == pytest.approx(CFG.path.cruise_speed_mps, abs=0.05)  # resumed
+    assert np.max(np.abs(rows[:, 4])) < 0.05  # on the road path throughout

@@ -78,6 +78,9 @@ class PathConfig(BaseModel):
     gate_curvature_1pm: float = Field(ge=0.0, le=2.0)
     reacquire_s: float = Field(gt=0.0, le=60.0)
     extrapolate_m: float = Field(ge=0.0, le=20.0)
+    verge_stale_s: float = Field(gt=0.0, le=30.0)
+    verge_stop_s: float = Field(gt=0.0, le=60.0)
+    verge_blind_m: float = Field(gt=0.0, le=50.0)
     cruise_speed_mps: float = Field(gt=0.0, le=10.0)
     lateral_accel_mps2: float = Field(gt=0.0, le=10.0)
     decel_mps2: float = Field(gt=0.0, le=10.0)
@@ -99,6 +102,8 @@ class PathConfig(BaseModel):
     def _order(self) -> "PathConfig":
         if self.min_path_m >= self.horizon_m:
             raise ValueError(f"path.min_path_m = {self.min_path_m} must be < path.horizon_m = {self.horizon_m}")
+        if self.verge_stop_s <= self.verge_stale_s:
+            raise ValueError(f"path.verge_stop_s = {self.verge_stop_s} must be > path.verge_stale_s = {self.verge_stale_s}")
         return self
 
 

@@ -41,6 +41,9 @@ path:
   gate_curvature_1pm: 0.1       # ... the gate widening ½·κ·d² beyond the remembered stretch (roads bend no sharper than R 10 m)
   reacquire_s: 1.5              # frames rejected for this long: the memory is cleared and the vision trusted again
   extrapolate_m: 1.0            # the path may run this far beyond the farthest remembered verge point
+  verge_stale_s: 1.0            # no usable verge for longer than this: slow down ...
+  verge_stop_s: 3.0             # ... linearly to a stop at this age of the last usable verge
+  verge_blind_m: 3.0            # ... and stand at the latest this far past it (sqrt(2 a d) cap)
   cruise_speed_mps: 1.0
   lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
   decel_mps2: 0.8               # speed cap sqrt(2 a d) to the end of the path

@@ -129,6 +129,7 @@ class PathGenerationNode(NodeCore):
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
         self._last_verge_ns: int | None = None
+        self._verge_seen: tuple[int, float] | None = None  # (t, odometry distance) of the last usable verge
         self._rejecting_since: int | None = None
         self.rejected_frames = 0
         self.reacquisitions = 0
@@ -167,6 +168,7 @@ class PathGenerationNode(NodeCore):
         if verge is not None and verge.t_ns != self._last_verge_ns:
             self._last_verge_ns = verge.t_ns
             if verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side:
+                self._verge_seen = (t_ns, self._poses[-1][4] if self._poses else 0.0)
                 pose = self._pose_at(verge.t_ns)
                 pts = path_points_from_verge(verge, self.cfg.verge_offset_m)
                 if pose is not None and len(pts):
@@ -434,10 +436,35 @@ class PathGenerationNode(NodeCore):
             d, ramp, xy = chosen
             status = "road" if d == 0.0 and abs(self._offset_now) < 1e-3 else f"skirting (shift {d:+.1f} m)"
         self._set_ramp(d, ramp, dist_m)
-        self.last_status = status
         speeds = self._speeds(xy, clr)
+        cap, stale = self.stale_speed_cap(t_ns, dist_m)
+        if stale:
+            speeds = np.minimum(speeds, cap)
+            status = f"{status}; verge stale: {'stopped' if cap <= 0.0 else 'slowing'}"
+        self.last_status = status
         world = world_from_truck(pose, xy)
         return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds), reason=status)
+
+    def stale_speed_cap(self, t_ns: int, dist_m: float) -> tuple[float, bool]:
+        """Speed cap while no usable verge arrives (vision node dead, its output dropped or invalid).
+
+        Interpretation: the remembered path alone lets the truck drive on for several metres at
+        cruise speed (the deploy test: ~1 m/s for 4 s with the vision node killed); the paper keeps
+        the verge as the fundamental reference, so driving on memory is allowed only briefly. Once the
+        last usable verge is older than ``verge_stale_s``, the speed falls linearly to 0 at
+        ``verge_stop_s`` and is also held to √(2·a·(``verge_blind_m`` − driven since)), so that the
+        truck stands at the latest ``verge_blind_m`` past the last verge whatever its speed. A new
+        usable verge lifts the cap. Returns (cap, stale)."""
+        cfg = self.cfg
+        if self._verge_seen is None:
+            return math.inf, False
+        age_s = (t_ns - self._verge_seen[0]) * 1e-9
+        if age_s <= cfg.verge_stale_s:
+            return math.inf, False
+        driven_m = dist_m - self._verge_seen[1]
+        by_time = self.cruise_mps * max(0.0, (cfg.verge_stop_s - age_s) / (cfg.verge_stop_s - cfg.verge_stale_s))
+        by_dist = math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.verge_blind_m - driven_m))
+        return min(by_time, by_dist), True
 
     def _speeds(self, xy: np.ndarray, clearance: np.ndarray) -> np.ndarray:
         cfg = self.cfg

@@ -57,7 +57,7 @@ def format_validation_error(exc: ValidationError, source: str, model: type[BaseM
             parts.append(f"one of {ctx['expected']}")
         bounds = " and ".join(parts)
     allowed = f" (allowed: {bounds})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
+    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], (dict, list, tuple)) else ""
     more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
     return f"{source}: {key}: {err['msg']}{allowed}{got}{more}"
 

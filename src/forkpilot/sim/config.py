@@ -7,13 +7,13 @@ refused with a :class:`~forkpilot.errors.ConfigError` naming the key and the all
 from __future__ import annotations
 
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
+from forkpilot.configkit import model_from_dict, packaged_text, read_yaml
 from forkpilot.errors import ConfigError
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -116,23 +116,8 @@ class SimConfig(BaseModel):
     truck: TruckCfg
 
 
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], (dict, list, tuple)) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        cfg = SimConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    cfg = model_from_dict(SimConfig, data, source)
     from forkpilot.sim.scenario import Material
 
     missing = [m for m in Material.__args__ if m not in cfg.materials]
@@ -146,7 +131,7 @@ def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
 
 
 def default_config_text() -> str:
-    return resources.files("forkpilot.sim").joinpath("sim.yaml").read_text()
+    return packaged_text("forkpilot.sim", "sim.yaml")
 
 
 @lru_cache(maxsize=1)
@@ -157,14 +142,7 @@ def default_config() -> SimConfig:
 def load_config(path: str | Path | None = None) -> SimConfig:
     if path is None:
         return default_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sim config {p} not found (start from the shipped sim.yaml)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return config_from_dict(read_yaml(path, "sim config", "start from the shipped sim.yaml"), str(path))
 
 
 def with_overrides(cfg: SimConfig, **sections: dict) -> SimConfig:

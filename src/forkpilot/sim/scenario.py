@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from forkpilot.configkit import model_from_dict
 from forkpilot.errors import ConfigError
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -237,23 +238,8 @@ class Scenario(BaseModel):
 BUILTIN = ("campus", "shadows", "obstacles", "narrow", "dusk")
 
 
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], (dict, list, tuple)) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def scenario_from_dict(data: object, source: str = "scenario") -> Scenario:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(Scenario, data, source)
 
 
 def builtin_text(name: str) -> str:

@@ -40,8 +40,8 @@ EXPECTED_VIZ = {
     "viz/vehicle/odometry": "foxglove.PoseInFrame",
     "viz/tf": "foxglove.FrameTransform",
     "viz/sim/truth": "foxglove.PoseInFrame",
-    "viz/sensors/camera": "foxglove.RawImage",
-    "viz/sensors/laser": "foxglove.RawImage",
+    "viz/sensors/camera": "foxglove.CompressedImage",
+    "viz/sensors/laser": "foxglove.CompressedImage",
     "viz/sonar/grid": "foxglove.Grid",
     "viz/ir/points": "foxglove.PointCloud",
     "viz/ir/obstacles": "foxglove.SceneUpdate",
@@ -134,12 +134,20 @@ def test_foxglove_payloads_carry_the_values(log):
     assert (xyz[1], xyz[2]) == (odo.pose.x_m, odo.pose.y_m)
     q = {n: struct.unpack("<d", v)[0] for n, _, v in pb_fields(orientation)}
     assert q[3] == pytest.approx(np.sin(odo.pose.theta_rad / 2)) and q[4] == pytest.approx(np.cos(odo.pose.theta_rad / 2))
-    # RawImage: the pixel bytes travel unchanged, with width 320 and height 240 somewhere in it
+    # CompressedImage: a JPEG that decodes to the frame. JPEG keeps each 8x8 block's mean (its DC
+    # term) nearly exactly even for this noise image, so block means are compared
+    import cv2
+
     fields = pb_fields(got["viz/sensors/camera"])
-    assert any(wt == 2 and v == cam.image.data for _, wt, v in fields)
-    ints = {struct.unpack("<I", v)[0] if wt == 5 else v for _, wt, v in fields if wt in (0, 5)}
-    assert {320, 240, 960} <= ints
-    assert any(wt == 2 and v == b"rgb8" for _, wt, v in fields)
+    assert any(wt == 2 and v == b"jpeg" for _, wt, v in fields)
+    jpeg = next(v for _, wt, v in fields if wt == 2 and v[:2] == b"\xff\xd8")
+    decoded = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+    original = cam.image.to_numpy()
+    assert decoded.shape == original.shape == (240, 320, 3)
+    def block_means(im):
+        return im.astype(float).reshape(30, 8, 40, 8, 3).mean(axis=(1, 3))
+
+    assert np.abs(block_means(decoded) - block_means(original)).mean() < 4.0
 
 
 def test_log_info_counts_and_rates(tmp_path):

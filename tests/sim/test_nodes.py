@@ -48,7 +48,7 @@ def test_topics_types_and_rates(short_run):
     assert las.image.to_numpy().shape == (480, 640)
     son = next(o["sensors/sonar"] for o in outs if "sensors/sonar" in o)
     wf = son.waveforms.to_numpy()
-    assert wf.shape[0] == 20 and wf.dtype == np.float32 and son.fs_hz == 500000.0
+    assert wf.shape[0] == 20 and wf.dtype == np.float16 and son.fs_hz == 500000.0
     assert son.emitters and all(e % 4 in (0, 3) for e in son.emitters)
 
 

@@ -13,8 +13,8 @@ topic                     channel                         schema
 vehicle/odometry          viz/vehicle/odometry            foxglove.PoseInFrame
 vehicle/odometry          viz/tf                          foxglove.FrameTransform (world -> truck)
 sim/truth                 viz/sim/truth                   foxglove.PoseInFrame
-sensors/camera            viz/sensors/camera              foxglove.RawImage
-sensors/laser             viz/sensors/laser               foxglove.RawImage (mono8)
+sensors/camera            viz/sensors/camera              foxglove.CompressedImage (jpeg)
+sensors/laser             viz/sensors/laser               foxglove.CompressedImage (jpeg)
 sonar/grid                viz/sonar/grid                  foxglove.Grid (float32 field "cv")
 ir/points                 viz/ir/points                   foxglove.PointCloud (x, y, z float32)
 ir/obstacles              viz/ir/obstacles                foxglove.SceneUpdate (line loops)
@@ -97,16 +97,37 @@ def _raw_image(t_ns: int, a: s.Array, encoding: str, frame: str):
     return fm.RawImage(timestamp=_ts(t_ns), frame_id=frame, width=w, height=h, encoding=encoding, step=step, data=a.data)
 
 
+def _compressed_image(t_ns: int, image, fmt: str, frame: str):
+    """Viewing copies are JPEG: the raw channel already holds the exact pixels for replay, and raw
+    copies would double a log's size (a PNG of the laser image's noisy background is 9x a JPEG)."""
+    import cv2
+    import foxglove.messages as fm
+
+    if fmt == "jpeg":
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    else:
+        ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        return None
+    return fm.CompressedImage(timestamp=_ts(t_ns), frame_id=frame, data=buf.tobytes(), format=fmt)
+
+
 def _viz_camera(msg: s.CameraFrame):
     if msg.image.dtype != "|u1" or len(msg.image.shape) != 3 or msg.image.shape[2] != 3:
         return
-    yield "viz/sensors/camera", _raw_image(msg.t_ns, msg.image, msg.encoding if msg.encoding in ("rgb8", "bgr8") else "rgb8", msg.camera)
+    img = msg.image.to_numpy()
+    bgr = img[:, :, ::-1] if msg.encoding != "bgr8" else img  # OpenCV encodes BGR
+    out = _compressed_image(msg.t_ns, bgr, "jpeg", msg.camera)
+    if out is not None:
+        yield "viz/sensors/camera", out
 
 
 def _viz_laser(msg: s.LaserImage):
     if msg.image.dtype != "|u1" or len(msg.image.shape) != 2:
         return
-    yield "viz/sensors/laser", _raw_image(msg.t_ns, msg.image, "mono8", "ir_camera")
+    out = _compressed_image(msg.t_ns, msg.image.to_numpy(), "jpeg", "ir_camera")
+    if out is not None:
+        yield "viz/sensors/laser", out
 
 
 def _viz_grid(msg: s.OccupancyGrid):

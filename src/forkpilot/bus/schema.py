@@ -104,7 +104,7 @@ class LaserImage(Message, frozen=True, kw_only=True):
 
 
 class SonarSweep(Message, frozen=True, kw_only=True):
-    """One sweep of the ultrasonic module: received waveforms, float32 (channels, samples), one channel
+    """One sweep of the ultrasonic module: received waveforms, float16 or float32 (channels, samples), one channel
     per transducer (sensor-major: sensor s, transducer k -> channel 4 s + k), sampled at ``fs_hz``
     from ``t_ns`` (the emission instant). ``emitters`` lists the channels that emitted in this sweep.
     ``pose`` is the odometry pose at emission when the driver knows it."""

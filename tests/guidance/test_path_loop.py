@@ -277,3 +277,64 @@ def test_loop_stops_when_the_vision_node_dies_and_resumes():
     assert x[t < 10.0].max() - x_last <= CFG.path.verge_blind_m
     assert v[-1] == pytest.approx(CFG.path.cruise_speed_mps, abs=0.05)  # resumed
     assert np.max(np.abs(rows[:, 4])) < 0.05  # on the road path throughout
+
+
+def _standing_before(gen, box, steps=15, verge_shift_after=None, k0=0):
+    """The truck stands at the origin on the road path (y = -0.5 in the world); ``box`` a world
+    outline given as an IR obstacle every frame. From step ``verge_shift_after`` on, the verge the
+    vision reports is 1 m further left (a drifting estimate)."""
+    out = None
+    for k in range(k0, k0 + steps):
+        t = k * 100 * MS
+        pose = (0.0, -0.5, 0.0)
+        shifted = verge_shift_after is not None and k >= verge_shift_after
+        v = verge_estimate(t, pose, straight_verge(-1.0 if shifted else -2.0))
+        poly = s.Polygon(xs=tuple(box[:, 0]), ys=tuple(box[:, 1] + 0.5))
+        out = gen.update(t, {"vision/verge": v, "vehicle/odometry": [odo(t, *pose)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=(poly,)), "sonar/grid": None})["guidance/path"]
+    return out
+
+
+def test_standing_truck_skirts_a_close_obstacle_with_a_tight_ramp():
+    """A pallet 0.5 m ahead of the front edge (seen late, the truck stopped short): with the tight
+    ramp offered at low speed the path gets round it, and the footprint placed along the published
+    path (shapely, independent of the node's clearance code) keeps the clearance; without the
+    tight ramp (tight_speed_mps = 0) there is no way round."""
+    from shapely import affinity
+    from shapely.geometry import Polygon, box as sbox
+
+    g = SPEC.geometry
+    front = g.length_m - g.rear_overhang_m
+    pallet = np.array([[front + 0.5, -0.9], [front + 1.7, -0.9], [front + 1.7, -0.1], [front + 0.5, -0.1]])
+    gen = PathGenerationNode(SPEC, CFG)
+    out = _standing_before(gen, pallet)
+    assert out.reason.startswith("skirting") and gen._ramp == pytest.approx(CFG.path.tight_ramp_m)
+    xy = np.stack([out.xs, out.ys], axis=1)
+    heading = np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))
+    body = sbox(-g.rear_overhang_m, -g.width_m / 2, front, g.width_m / 2)
+    pal = Polygon(pallet)
+    gaps = [affinity.translate(affinity.rotate(body, h, origin=(0, 0), use_radians=True), px, py).distance(pal) for (px, py), h in zip(xy, heading)]
+    assert min(gaps) >= CFG.path.clearance_m - 0.05  # 0.25 m path samples: a few cm between them
+    assert xy[-1, 1] - (-0.5) > 0.4 + 0.4 + g.width_m / 2  # it ends beside the pallet, on its left
+
+    no_tight = PathGenerationNode(SPEC, CFG, overrides={"path": {"tight_speed_mps": 0.0}})
+    assert not _standing_before(no_tight, pallet).reason.startswith("skirting")
+
+
+def test_verge_is_not_used_while_skirting_and_the_skirt_is_distance_capped():
+    """While skirting, a verge estimate that jumps 1 m (the camera looking across the road) leaves
+    the remembered road path unchanged; the skirt speed cap is √(2·a·(skirt_blind_m − driven))."""
+    pallet = np.array([[2.5, -0.9], [3.7, -0.9], [3.7, -0.1], [2.5, -0.1]])
+    gen = PathGenerationNode(SPEC, CFG)
+    _standing_before(gen, pallet, steps=10)
+    assert gen.last_status.startswith("skirting")
+    x = np.array([0.0, 2.0, 4.0])
+    before = gen.road_fit(10 * 100 * MS, (0.0, -0.5, 0.0), x)[0]
+    _standing_before(gen, pallet, steps=20, verge_shift_after=10, k0=10)
+    after = gen.road_fit(10 * 100 * MS, (0.0, -0.5, 0.0), x)[0]
+    np.testing.assert_allclose(after, before, atol=1e-9)
+    np.testing.assert_allclose(before, 0.0, atol=0.02)  # the road path through the truck
+    p = CFG.path
+    seen_t, seen_d = gen._verge_seen
+    cap, stale = gen.stale_speed_cap(seen_t + int(30e9), seen_d + 4.0)  # no time limit while skirting
+    assert stale and cap == pytest.approx(math.sqrt(2 * p.decel_mps2 * (p.skirt_blind_m - 4.0)))
+    assert gen.stale_speed_cap(seen_t + int(30e9), seen_d + p.skirt_blind_m)[0] == 0.0

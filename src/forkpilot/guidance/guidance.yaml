@@ -44,6 +44,9 @@ path:
   verge_stale_s: 1.0            # no usable verge for longer than this: slow down ...
   verge_stop_s: 3.0             # ... linearly to a stop at this age of the last usable verge
   verge_blind_m: 3.0            # ... and stand at the latest this far past it (sqrt(2 a d) cap)
+  skirt_blind_m: 12.0           # skirting (verge not used, may be out of view): drive on the remembered road and odometry this far past the last verge used
+  tight_speed_mps: 0.35         # below this speed the tight ramp is offered too (0: never)
+  tight_ramp_m: 1.0             # ramp length of a tight skirt (planned slow or standing)
   cruise_speed_mps: 1.0
   lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
   decel_mps2: 0.8               # speed cap sqrt(2 a d) to the end of the path
@@ -56,7 +59,7 @@ path:
   obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
   sonar_reflectors: true        # sonar reflectors with a listening angle are obstacle points too (earlier than the stripe)
   sonar_max_range_m: 5.0
-  grid_occupied_cv: 0.3         # sonar grid cells above this certainty are obstacles
+  grid_occupied_cv: 0.8         # sonar grid cells above this certainty are obstacles (range-only cells smear sideways: see docs)
   grid_radius_m: 7.0            # only cells this close to P are considered
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed

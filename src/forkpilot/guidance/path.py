@@ -165,7 +165,12 @@ class PathGenerationNode(NodeCore):
             if o.valid:
                 self._poses.append((o.t_ns, o.pose.x_m, o.pose.y_m, o.pose.theta_rad, o.distance_m))
         verge = inputs.get("vision/verge")
-        if verge is not None and verge.t_ns != self._last_verge_ns:
+        # Interpretation: while skirting, the camera looks past the obstacle or across the road (the
+        # truck yaws by tens of degrees) and the verge it reports drifts with low confidence (the first
+        # skirt of `obstacles` followed such a drift 2.3 m across the road and lost the verge for
+        # good); the road is then the remembered one, driven on odometry, for at most skirt_blind_m
+        skirting = self._skirting()
+        if verge is not None and verge.t_ns != self._last_verge_ns and not skirting:
             self._last_verge_ns = verge.t_ns
             if verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side:
                 self._verge_seen = (t_ns, self._poses[-1][4] if self._poses else 0.0)
@@ -190,7 +195,8 @@ class PathGenerationNode(NodeCore):
             for refl in inputs.get("sonar/reflectors") or []:
                 self._ingest_reflectors(refl)
         mem_ns = int(self.cfg.memory_s * 1e9)
-        self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
+        if not skirting:
+            self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
         self._forget_obstacles(t_ns)
 
     def _forget_obstacles(self, t_ns: int) -> None:
@@ -366,6 +372,19 @@ class PathGenerationNode(NodeCore):
         self.last_status = why
         return s.PathMsg(t_ns=t_ns, valid=valid, xs=(), ys=(), speeds_mps=(), reason=why)
 
+    def _speed_now(self) -> float:
+        """Speed from the odometry distance over the last ~0.1 s of the pose history."""
+        if len(self._poses) < 2:
+            return 0.0
+        t1, d1 = self._poses[-1][0], self._poses[-1][4]
+        for p in reversed(self._poses):
+            if t1 - p[0] >= 100_000_000:
+                break
+        return (d1 - p[4]) / max(1e-9, (t1 - p[0]) * 1e-9)
+
+    def _skirting(self) -> bool:
+        return abs(self._target) > 1e-3 or abs(self._offset_now) > 0.05
+
     def _plan(self, t_ns: int, grid) -> s.PathMsg:
         if not self._poses:
             return self._no_path(t_ns, "no odometry", False)
@@ -379,6 +398,16 @@ class PathGenerationNode(NodeCore):
             return self._no_path(t_ns, "no verge in memory", False)
         yroad, dyroad, x_support = fit
         x_end = min(cfg.horizon_m, x_support + cfg.extrapolate_m)
+        if self._skirting() and x_support < cfg.horizon_m:
+            # Interpretation: shifted round an obstacle the verge may leave the camera's view; the road
+            # is then carried on as the tangent of the remembered path at its end (dead reckoning on
+            # odometry), for at most skirt_blind_m past the last usable verge (stale_speed_cap)
+            x_end = cfg.horizon_m
+            i = int(np.searchsorted(x, x_support))
+            i = min(max(i - 1, 0), len(x) - 1)
+            beyond = x > x[i]
+            yroad = np.where(beyond, yroad[i] + dyroad[i] * (x - x[i]), yroad)
+            dyroad = np.where(beyond, dyroad[i], dyroad)
         if x_end < cfg.min_path_m:
             return self._no_path(t_ns, "remembered road too short", False)
         keep = x <= x_end + 1e-9
@@ -405,7 +434,12 @@ class PathGenerationNode(NodeCore):
         shifts = np.arange(-cfg.max_shift_right_m, cfg.max_shift_left_m + 1e-9, cfg.shift_step_m)
         shifts = shifts[np.argsort(np.abs(shifts) - 1e-6 * side_in * shifts)]  # nearest first, interior first
         chosen = None
-        order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for r in (cfg.ramp_m, 0.6 * cfg.ramp_m) for d in shifts]
+        ramps = (cfg.ramp_m, 0.6 * cfg.ramp_m)
+        if self._speed_now() < cfg.tight_speed_mps:
+            # slow or standing (stopped short of an obstacle seen late): tight turns are cheap, so
+            # the short ramp is offered too; at cruise speed its curvature would not be driveable
+            ramps = ramps + (cfg.tight_ramp_m,)
+        order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for r in ramps for d in shifts]
         clr = None
         for d, ramp in order[:2]:  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
@@ -454,7 +488,10 @@ class PathGenerationNode(NodeCore):
         last usable verge is older than ``verge_stale_s``, the speed falls linearly to 0 at
         ``verge_stop_s`` and is also held to √(2·a·(``verge_blind_m`` − driven since)), so that the
         truck stands at the latest ``verge_blind_m`` past the last verge whatever its speed. A new
-        usable verge lifts the cap. Returns (cap, stale)."""
+        usable verge lifts the cap. While skirting an obstacle (the path shifted off the road path,
+        where the verge may be out of the camera's view) only the distance counts, up to
+        ``skirt_blind_m``: the truck drives the skirt on odometry, then stops if the verge has not
+        come back. Returns (cap, stale)."""
         cfg = self.cfg
         if self._verge_seen is None:
             return math.inf, False
@@ -462,6 +499,8 @@ class PathGenerationNode(NodeCore):
         if age_s <= cfg.verge_stale_s:
             return math.inf, False
         driven_m = dist_m - self._verge_seen[1]
+        if self._skirting():
+            return math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.skirt_blind_m - driven_m)), True
         by_time = self.cruise_mps * max(0.0, (cfg.verge_stop_s - age_s) / (cfg.verge_stop_s - cfg.verge_stale_s))
         by_dist = math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.verge_blind_m - driven_m))
         return min(by_time, by_dist), True

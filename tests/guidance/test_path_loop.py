@@ -308,6 +308,7 @@ def test_standing_truck_skirts_a_close_obstacle_with_a_tight_ramp():
     gen = PathGenerationNode(SPEC, CFG)
     out = _standing_before(gen, pallet)
     assert out.reason.startswith("skirting") and gen._ramp == pytest.approx(CFG.path.tight_ramp_m)
+    assert max(out.speeds_mps) <= CFG.path.skirt_speed_mps + 1e-12  # skirts are driven slowly
     xy = np.stack([out.xs, out.ys], axis=1)
     heading = np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))
     body = sbox(-g.rear_overhang_m, -g.width_m / 2, front, g.width_m / 2)

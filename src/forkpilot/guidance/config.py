@@ -84,6 +84,7 @@ class PathConfig(BaseModel):
     skirt_blind_m: float = Field(gt=0.0, le=50.0)
     tight_speed_mps: float = Field(ge=0.0, le=5.0)
     tight_ramp_m: float = Field(gt=0.1, le=50.0)
+    skirt_speed_mps: float = Field(gt=0.0, le=10.0)
     cruise_speed_mps: float = Field(gt=0.0, le=10.0)
     lateral_accel_mps2: float = Field(gt=0.0, le=10.0)
     decel_mps2: float = Field(gt=0.0, le=10.0)

@@ -47,6 +47,7 @@ path:
   skirt_blind_m: 12.0           # skirting (verge not used, may be out of view): drive on the remembered road and odometry this far past the last verge used
   tight_speed_mps: 0.35         # below this speed the tight ramp is offered too (0: never)
   tight_ramp_m: 1.0             # ramp length of a tight skirt (planned slow or standing)
+  skirt_speed_mps: 0.5          # speed cap while the path is shifted round an obstacle (and ramping back)
   cruise_speed_mps: 1.0
   lateral_accel_mps2: 0.5       # speed cap sqrt(a / |curvature|)
   decel_mps2: 0.8               # speed cap sqrt(2 a d) to the end of the path

@@ -471,6 +471,11 @@ class PathGenerationNode(NodeCore):
             status = "road" if d == 0.0 and abs(self._offset_now) < 1e-3 else f"skirting (shift {d:+.1f} m)"
         self._set_ramp(d, ramp, dist_m)
         speeds = self._speeds(xy, clr)
+        if self._skirting():
+            # a skirt is planned on what the sensors have revealed so far; slow, the truck can still
+            # stop short or take a tight ramp when more of the obstacle shows (the box at s = 60 m of
+            # `obstacles`, revealed over 3 m at 1 m/s, left no way round from where it stopped)
+            speeds = np.minimum(speeds, cfg.skirt_speed_mps)
         cap, stale = self.stale_speed_cap(t_ns, dist_m)
         if stale:
             speeds = np.minimum(speeds, cap)

@@ -339,3 +339,21 @@ def test_verge_is_not_used_while_skirting_and_the_skirt_is_distance_capped():
     cap, stale = gen.stale_speed_cap(seen_t + int(30e9), seen_d + 4.0)  # no time limit while skirting
     assert stale and cap == pytest.approx(math.sqrt(2 * p.decel_mps2 * (p.skirt_blind_m - 4.0)))
     assert gen.stale_speed_cap(seen_t + int(30e9), seen_d + p.skirt_blind_m)[0] == 0.0
+
+
+def test_obstacle_is_not_forgotten_by_time_while_skirting():
+    """An obstacle in the band where the stripe meets the ground is normally forgotten after
+    obstacle_memory_s unseen; while the truck is skirting it, it stays (beside the truck the
+    infrared node no longer reports it, and forgetting it turned the ramp back towards it)."""
+    laser = SPEC.sensors.laser
+    x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
+    pallet = np.array([[x_ground - 0.4, -0.9], [x_ground - 0.1, -0.9], [x_ground - 0.1, -0.1], [x_ground - 0.4, -0.1]])
+    gen = PathGenerationNode(SPEC, CFG)
+    _standing_before(gen, pallet, steps=5)
+    assert gen.last_status.startswith("skirting")
+    n_cells = len(gen._obstacles)
+    steps = int((CFG.path.obstacle_memory_s + 2.0) / 0.1)
+    for k in range(5, 5 + steps):
+        t = k * 100 * MS
+        gen.update(t, {"vision/verge": verge_estimate(t, (0.0, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, 0.0, -0.5, 0.0)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=()), "sonar/grid": None})
+    assert gen.last_status.startswith("skirting") and len(gen._obstacles) == n_cells

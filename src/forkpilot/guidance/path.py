@@ -205,7 +205,9 @@ class PathGenerationNode(NodeCore):
         of the ground (the last 0.5 m before it meets the ground). Closer, a low obstacle is under
         the plane and out of sight; forgetting it there by time let a truck that had stopped short
         of a pallet drive into it once the memory ran out."""
-        if not self._obstacles or not self._poses:
+        if not self._obstacles or not self._poses or self._skirting():
+            # skirting, the obstacle is beside the truck and the stripe no longer covers it: unseen
+            # there says nothing, and the ramp back to the road must still keep clear of it
             return
         obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
         old = [k for k, v in self._obstacles.items() if t_ns - v > obs_ns]

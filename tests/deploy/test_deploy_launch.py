@@ -52,7 +52,7 @@ def test_killed_node_stops_the_truck_is_restarted_and_the_truck_resumes(tmp_path
     # and the truck stands still within the bound the kill-central-unit scenario asserts in simulation
     assert r["stopped_after_s"] is not None and r["stopped_after_s"] <= get_scenario("kill-central-unit").expect.stop_within_s
     assert la["health"]["central_unit"] == "up"  # it came back ...
-    # ... and the truck drove again (a restart takes 0.5 s of back-off plus a process start-up of
+    # ... and the truck drove again (a restart takes 1 s of back-off plus a process start-up of
     # 1-3 s on a loaded machine; the truck is back near its 1 m/s well before the end)
     assert res["final_speed_mps"] > 0.8
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from forkpilot.configkit import load_model, model_from_dict, packaged_text
 from forkpilot.errors import ConfigError
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -133,27 +133,12 @@ class GuidanceConfig(BaseModel):
     tracking: TrackingConfig
 
 
-def _format_error(exc: ValidationError, source: str) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    ctx = err.get("ctx") or {}
-    bounds = [f"{sym} {ctx[k]}" for k, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")) if k in ctx]
-    allowed = f" (allowed: {' and '.join(bounds)})" if bounds else ""
-    got = f", got {err['input']!r}" if "input" in err and not isinstance(err["input"], dict) else ""
-    return f"{source}: {key}: {err['msg']}{allowed}{got}"
-
-
 def config_from_dict(data: object, source: str = "guidance config") -> GuidanceConfig:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
-    try:
-        return GuidanceConfig.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(_format_error(exc, source)) from None
+    return model_from_dict(GuidanceConfig, data, source)
 
 
 def default_config_text() -> str:
-    return resources.files("forkpilot.guidance").joinpath("guidance.yaml").read_text()
+    return packaged_text("forkpilot.guidance", "guidance.yaml")
 
 
 @lru_cache(maxsize=1)
@@ -165,14 +150,7 @@ def load_config(path: str | Path | None = None) -> GuidanceConfig:
     """Load and validate a guidance YAML file; ``None`` gives the shipped defaults."""
     if path is None:
         return default_config()
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"guidance config {p} not found (start from the shipped guidance.yaml)")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(p))
+    return load_model(GuidanceConfig, path, "guidance config", "start from the shipped guidance.yaml")
 
 
 def with_overrides(cfg: GuidanceConfig, **sections: dict) -> GuidanceConfig:

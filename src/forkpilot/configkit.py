@@ -10,7 +10,7 @@ from __future__ import annotations
 import typing
 from importlib import resources
 from pathlib import Path
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 import annotated_types as at
 import yaml
@@ -93,3 +93,47 @@ def load_model(model: type[M], path: str | Path, what: str, hint: str = "") -> M
 def packaged_text(package: str, name: str) -> str:
     """The text of a YAML file shipped inside ``package``."""
     return resources.files(package).joinpath(name).read_text()
+
+
+class ConfigLoader(Generic[M]):
+    """The loaders of one room's configuration: the shipped file (``package``/``filename``, parsed once),
+    a user's file, a mapping, and validated copies with some keys replaced."""
+
+    def __init__(self, model: type[M], package: str, filename: str, what: str, hint: str = "", check=None):
+        """``check(cfg, source)``: an extra consistency check after validation (raises ConfigError)."""
+        self.model, self.package, self.filename, self.what, self.hint = model, package, filename, what, hint
+        self.check = check
+        self._default: M | None = None
+
+    def from_dict(self, data: object, source: str | None = None) -> M:
+        cfg = model_from_dict(self.model, data, source or self.what)
+        if self.check is not None:
+            self.check(cfg, source or self.what)
+        return cfg
+
+    def default_text(self) -> str:
+        return packaged_text(self.package, self.filename)
+
+    def default(self) -> M:
+        if self._default is None:
+            self._default = self.from_dict(yaml.safe_load(self.default_text()), self.filename)
+        return self._default
+
+    def load(self, path: str | Path | None = None) -> M:
+        """The shipped configuration for ``None``, else the user's YAML file validated."""
+        if path is None:
+            return self.default()
+        return self.from_dict(read_yaml(path, self.what, self.hint), str(path))
+
+    def with_overrides(self, cfg: M, sections: dict[str, object]) -> M:
+        """A copy of ``cfg`` with keys of some sections replaced (a whole section when the value is not
+        a mapping), validated again like the file."""
+        data = cfg.model_dump(mode="python")
+        for section, values in sections.items():
+            if section not in data:
+                raise ConfigError(f"{self.what} has no section {section!r} (sections: {', '.join(data)})")
+            if isinstance(data[section], dict) and isinstance(values, dict):
+                data[section].update(values)
+            else:
+                data[section] = values
+        return self.from_dict(data, f"{self.what} (overridden)")

@@ -6,14 +6,12 @@ Every tunable of the bus, recorder, replay and ping lives in it; code takes its 
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from forkpilot.configkit import load_model, model_from_dict, packaged_text
+from forkpilot.configkit import ConfigLoader
 
 _STRICT = ConfigDict(extra="forbid")
 
@@ -57,17 +55,17 @@ class BusConfig(BaseModel):
     ping: PingParams
 
 
+LOADER = ConfigLoader(BusConfig, "forkpilot.bus", "bus.yaml", "bus config")
+
+
 def config_from_dict(data: object, source: str = "bus config") -> BusConfig:
-    return model_from_dict(BusConfig, data, source)
+    return LOADER.from_dict(data, source)
 
 
 def load_bus_config(path: str | Path | None = None) -> BusConfig:
     """The shipped ``bus.yaml`` (``path=None``) or another file of the same shape."""
-    if path is None:
-        return bus_config()
-    return load_model(BusConfig, path, "bus config")
+    return LOADER.load(path)
 
 
-@lru_cache(maxsize=1)
 def bus_config() -> BusConfig:
-    return config_from_dict(yaml.safe_load(packaged_text("forkpilot.bus", "bus.yaml")), "bus.yaml")
+    return LOADER.default()

@@ -6,15 +6,13 @@ is refused with a :class:`~forkpilot.errors.ConfigError` naming the key and its 
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
-import yaml
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from forkpilot.configkit import load_model, model_from_dict, packaged_text
+from forkpilot.configkit import ConfigLoader
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -74,21 +72,21 @@ class DeployConfig(BaseModel):
     launch: LaunchConfig
 
 
+LOADER = ConfigLoader(DeployConfig, "forkpilot.deploy", "deploy.yaml", "deploy config", "pass a YAML file like the shipped deploy.yaml")
+
+
 def config_from_dict(data: object, source: str = "deploy config") -> DeployConfig:
-    return model_from_dict(DeployConfig, data, source)
+    return LOADER.from_dict(data, source)
 
 
 def default_config_text() -> str:
-    return packaged_text("forkpilot.deploy", "deploy.yaml")
+    return LOADER.default_text()
 
 
-@lru_cache(maxsize=1)
 def default_config() -> DeployConfig:
-    return config_from_dict(yaml.safe_load(default_config_text()), "deploy.yaml")
+    return LOADER.default()
 
 
 def load_config(path: str | Path | None = None) -> DeployConfig:
     """Load and validate a deploy YAML file; ``None`` gives the shipped defaults."""
-    if path is None:
-        return default_config()
-    return load_model(DeployConfig, path, "deploy config", "pass a YAML file like the shipped deploy.yaml")
+    return LOADER.load(path)

@@ -7,14 +7,13 @@ range; there are no hidden defaults in code (every field is required in the file
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from forkpilot.configkit import load_model, model_from_dict, packaged_text
+from forkpilot.configkit import ConfigLoader
 from forkpilot.errors import ConfigError
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -133,34 +132,29 @@ class GuidanceConfig(BaseModel):
     tracking: TrackingConfig
 
 
+LOADER = ConfigLoader(GuidanceConfig, "forkpilot.guidance", "guidance.yaml", "guidance config", "start from the shipped guidance.yaml")
+
+
 def config_from_dict(data: object, source: str = "guidance config") -> GuidanceConfig:
-    return model_from_dict(GuidanceConfig, data, source)
+    return LOADER.from_dict(data, source)
 
 
 def default_config_text() -> str:
-    return packaged_text("forkpilot.guidance", "guidance.yaml")
+    return LOADER.default_text()
 
 
-@lru_cache(maxsize=1)
 def default_config() -> GuidanceConfig:
-    return config_from_dict(yaml.safe_load(default_config_text()), "guidance.yaml")
+    return LOADER.default()
 
 
 def load_config(path: str | Path | None = None) -> GuidanceConfig:
     """Load and validate a guidance YAML file; ``None`` gives the shipped defaults."""
-    if path is None:
-        return default_config()
-    return load_model(GuidanceConfig, path, "guidance config", "start from the shipped guidance.yaml")
+    return LOADER.load(path)
 
 
 def with_overrides(cfg: GuidanceConfig, **sections: dict) -> GuidanceConfig:
     """A copy of ``cfg`` with some fields of some sections replaced, validated again."""
-    data = cfg.model_dump(mode="python")
-    for section, fields in sections.items():
-        if section not in data:
-            raise ConfigError(f"guidance config has no section {section!r} (sections: {', '.join(data)})")
-        data[section].update(fields)
-    return config_from_dict(data, "guidance config (overridden)")
+    return LOADER.with_overrides(cfg, sections)
 
 
 def resolve(config: "GuidanceConfig | str | Path | None" = None, overrides: dict | None = None) -> GuidanceConfig:

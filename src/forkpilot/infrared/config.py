@@ -4,14 +4,12 @@ naming the key and its allowed range."""
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from forkpilot.configkit import load_model, model_from_dict, packaged_text
+from forkpilot.configkit import ConfigLoader
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -82,24 +80,24 @@ class InfraredConfig(BaseModel):
     node: NodeConfig
 
 
+LOADER = ConfigLoader(InfraredConfig, "forkpilot.infrared", "infrared.yaml", "infrared config", "copy the shipped infrared.yaml and edit it")
+
+
 def config_from_dict(data: object, source: str = "infrared config") -> InfraredConfig:
-    return model_from_dict(InfraredConfig, data, source)
+    return LOADER.from_dict(data, source)
 
 
 def default_config_text() -> str:
-    return packaged_text("forkpilot.infrared", "infrared.yaml")
+    return LOADER.default_text()
 
 
-@lru_cache(maxsize=1)
 def default_config() -> InfraredConfig:
-    return config_from_dict(yaml.safe_load(default_config_text()), "infrared.yaml")
+    return LOADER.default()
 
 
 def load_config(path: str | Path | None = None) -> InfraredConfig:
     """Load and validate an infrared config YAML; ``None`` gives the shipped one."""
-    if path is None:
-        return default_config()
-    return load_model(InfraredConfig, path, "infrared config", "copy the shipped infrared.yaml and edit it")
+    return LOADER.load(path)
 
 
 def with_overrides(cfg: InfraredConfig, section: str, **values) -> InfraredConfig:

@@ -6,14 +6,12 @@ refused with a :class:`~forkpilot.errors.ConfigError` naming the key and the all
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from forkpilot.configkit import model_from_dict, packaged_text, read_yaml
+from forkpilot.configkit import ConfigLoader
 from forkpilot.errors import ConfigError
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
@@ -116,8 +114,8 @@ class SimConfig(BaseModel):
     truck: TruckCfg
 
 
-def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
-    cfg = model_from_dict(SimConfig, data, source)
+def _check_catalogues(cfg: SimConfig, source: str) -> None:
+    """Every material a scenario can name, and every object kind, must have its parameters."""
     from forkpilot.sim.scenario import Material
 
     missing = [m for m in Material.__args__ if m not in cfg.materials]
@@ -127,32 +125,27 @@ def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
     missing = [m for m in needed if m not in cfg.objects]
     if missing:
         raise ConfigError(f"{source}: objects: missing {', '.join(missing)}")
-    return cfg
+
+
+LOADER = ConfigLoader(SimConfig, "forkpilot.sim", "sim.yaml", "sim config", "start from the shipped sim.yaml", check=_check_catalogues)
+
+
+def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
+    return LOADER.from_dict(data, source)
 
 
 def default_config_text() -> str:
-    return packaged_text("forkpilot.sim", "sim.yaml")
+    return LOADER.default_text()
 
 
-@lru_cache(maxsize=1)
 def default_config() -> SimConfig:
-    return config_from_dict(yaml.safe_load(default_config_text()), "sim.yaml")
+    return LOADER.default()
 
 
 def load_config(path: str | Path | None = None) -> SimConfig:
-    if path is None:
-        return default_config()
-    return config_from_dict(read_yaml(path, "sim config", "start from the shipped sim.yaml"), str(path))
+    return LOADER.load(path)
 
 
 def with_overrides(cfg: SimConfig, **sections: dict) -> SimConfig:
     """A copy of ``cfg`` with some keys of some sections replaced, validated again."""
-    data = cfg.model_dump()
-    for section, values in sections.items():
-        if section not in data:
-            raise ConfigError(f"sim config: no section {section!r}")
-        if isinstance(data[section], dict):
-            data[section].update(values)
-        else:
-            data[section] = values
-    return config_from_dict(data, "sim config (overridden)")
+    return LOADER.with_overrides(cfg, sections)

@@ -6,13 +6,11 @@ naming the key and the allowed range (same format as the vehicle spec).
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from forkpilot.configkit import load_model, model_from_dict, packaged_text
+from forkpilot.configkit import ConfigLoader
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -163,21 +161,21 @@ class SonarConfig(BaseModel):
     node: NodeConfig
 
 
+LOADER = ConfigLoader(SonarConfig, "forkpilot.sonar", "sonar.yaml", "sonar config", "pass a YAML file like the shipped sonar.yaml")
+
+
 def config_from_dict(data: object, source: str = "sonar config") -> SonarConfig:
-    return model_from_dict(SonarConfig, data, source)
+    return LOADER.from_dict(data, source)
+
+
+def default_config_text() -> str:
+    return LOADER.default_text()
+
+
+def default_config() -> SonarConfig:
+    return LOADER.default()
 
 
 def load_config(path: str | Path | None = None) -> SonarConfig:
     """Load and validate a sonar YAML file; ``None`` gives the shipped ``sonar.yaml``."""
-    if path is None:
-        return default_config()
-    return load_model(SonarConfig, path, "sonar config", "pass a YAML file like the shipped sonar.yaml")
-
-
-def default_config_text() -> str:
-    return packaged_text("forkpilot.sonar", "sonar.yaml")
-
-
-@lru_cache(maxsize=1)
-def default_config() -> SonarConfig:
-    return config_from_dict(yaml.safe_load(default_config_text()), "sonar.yaml")
+    return LOADER.load(path)

@@ -235,8 +235,9 @@ def test_faults_on_a_recorded_log_and_replay_of_the_faulty_log(tmp_path):
     rep = replay(out, "motor_control")
     assert rep.error is None and rep.mismatch_count > 0
     first = min(m.t_ns for m in rep.mismatches if m.t_ns is not None)
-    # the last command before the gap is at 4.98 s; motor control calls it stale 0.2 s later
-    assert 5.18e9 <= first <= 5.25e9
+    # the last command before the gap is at 4.98 s; motor control starts slowing three central-unit
+    # periods (0.06 s) after it, at its next 10 ms step
+    assert 5.04e9 < first <= 5.06e9
 
 
 def test_corrupted_log_records_are_refused_on_replay(tmp_path):

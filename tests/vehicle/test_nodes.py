@@ -88,3 +88,55 @@ def test_motor_stops_on_stale_command():
     assert "stale" in outs[-1].limits
     assert outs[-1].wheel_radps == 0.0
     assert max(o.wheel_radps for o in outs) * SPEC.geometry.wheel_radius_m <= SPEC.drive.max_accel_mps2 * 0.21 + 1e-9
+
+
+def _cruise_then_silence(node, silence_at_ms, steps, period_ms=20):
+    """Commands at the central unit's 50 Hz until ``silence_at_ms``, then none: the last one stays."""
+
+    def commands(t):
+        last = min(t // (period_ms * MS), (silence_at_ms - period_ms) // period_ms) * period_ms * MS
+        return cmd(last, 0.1, 10.0)
+
+    return run_motor(node, commands, steps)
+
+
+def test_motor_slows_within_three_periods_of_a_vanished_central_unit():
+    node = MotorControlNode(SPEC, command_timeout_s=0.2, command_period_s=0.02, late_periods=3)
+    outs = _cruise_then_silence(node, silence_at_ms=3000, steps=400)
+    v = [o.wheel_radps * SPEC.geometry.wheel_radius_m for o in outs]  # rim speed of the drive wheel
+    # the last command was stamped 2.98 s; the central unit's next one was due at 3.00 s
+    first_late = next(k for k, o in enumerate(outs) if "late" in o.limits)
+    late_after_s = first_late * 0.01 - 2.98
+    assert 0.06 < late_after_s <= 0.06 + 0.01 + 1e-9  # three central periods, then the next motor step
+    assert (late_after_s - 0.02) / 0.02 <= 3.0 + 0.5  # counted from the missed command: within three periods
+    # while late: steering held, speed ramps down at the normal deceleration, not the emergency one
+    late = [k for k, o in enumerate(outs) if "late" in o.limits]
+    assert all(outs[k].steer_rad == pytest.approx(0.1) for k in late)
+    drops = [v[k - 1] - v[k] for k in late]
+    assert max(drops) == pytest.approx(SPEC.drive.max_decel_mps2 * 0.01, rel=1e-6)
+    # then stale at the timeout, braked to zero
+    first_stale = next(k for k, o in enumerate(outs) if "stale" in o.limits)
+    assert first_stale * 0.01 - 2.98 == pytest.approx(0.21, abs=0.011)
+    assert outs[-1].wheel_radps == 0.0
+
+
+def test_motor_rides_through_single_lost_commands():
+    node = MotorControlNode(SPEC)
+
+    def every_other(t):  # the central unit's 50 Hz with every second command lost: 40 ms gaps
+        return cmd((t // (40 * MS)) * 40 * MS, 0.0, 10.0)
+
+    outs = run_motor(node, every_other, 600)
+    assert not any("late" in o.limits or "stale" in o.limits for o in outs)
+    assert outs[-1].wheel_radps == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [({"late_periods": 0.0}, "late_periods"), ({"command_period_s": math.nan}, "command_period_s"), ({"late_periods": 20.0}, "command_timeout_s")],
+)
+def test_motor_refuses_bad_timing_parameters(kwargs, key):
+    from forkpilot.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=key):
+        MotorControlNode(SPEC, **kwargs)

@@ -6,6 +6,7 @@ import math
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
+from forkpilot.errors import ConfigError
 from forkpilot.vehicle.kinematics import TractionLimiter, steering_speed_factor
 from forkpilot.vehicle.odometry import DeadReckoning
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
@@ -60,28 +61,56 @@ class MotorControlNode(NodeCore):
 
     - a command with NaN/inf, or outside the vehicle's limits (|φ| > max angle, speed beyond the
       forward/reverse maxima) is refused: the truck brakes to a stop and the refusal is counted;
-    - a command older than ``command_timeout_s`` (the central unit went quiet) brakes to a stop;
+    - no new command for ``late_periods`` of the central unit's period (``command_period_s``)
+      starts the slow-down: the steering holds the last command and the wheel speed ramps down at the
+      normal deceleration (``drive.max_decel_mps2``), so that a central unit that vanished is answered
+      within three of its periods; a fresh command ends it;
+    - a command older than ``command_timeout_s`` (the central unit went quiet) brakes to a stop at
+      the emergency deceleration;
     - the steering set-point moves at most ``max_rate_radps``; the wheel speed is reduced while the
       wheel is still turning towards its command (:func:`steering_speed_factor`) and then limited in
       acceleration, deceleration and jerk (:class:`TractionLimiter`).
 
-    ``limits`` of the output names what fired (``refused:<why>``, ``stale``, ``steer_rate``,
-    ``steer_factor``, ``jerk``, ``acceleration``, ``deceleration``, ``velocity``)."""
+    ``limits`` of the output names what fired (``refused:<why>``, ``late``, ``stale``, ``steer_rate``,
+    ``steer_factor``, ``jerk``, ``acceleration``, ``deceleration``, ``velocity``).
+
+    Interpretation: the paper's motor node obeys the last command of the central unit; a command
+    lost now and then (one period late) must not jerk the truck, so the slow-down begins after three
+    missed periods and is gentle (normal deceleration), and only a silence of ``command_timeout_s``
+    (10 periods) brakes hard. Between the two the truck loses at most
+    ``max_decel_mps2 * (timeout - late)`` = 0.14 m/s of speed at the paper's parameters."""
 
     name = "motor_control"
     inputs = {"vehicle/actuator_command": "latest", "vehicle/wheel_state": "latest"}
     outputs = ("vehicle/drive_command",)
 
-    def __init__(self, spec: VehicleSpec | None = None, period_s: float = 0.01, command_timeout_s: float = 0.2):
+    def __init__(
+        self,
+        spec: VehicleSpec | None = None,
+        period_s: float = 0.01,
+        command_timeout_s: float = 0.2,
+        command_period_s: float = 0.02,
+        late_periods: float = 3.0,
+    ):
+        for key, value in (("period_s", period_s), ("command_timeout_s", command_timeout_s), ("command_period_s", command_period_s), ("late_periods", late_periods)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"motor_control.{key}: must be a positive number, got {value!r}")
+        if late_periods * command_period_s > command_timeout_s:
+            raise ConfigError(
+                f"motor_control.late_periods x command_period_s = {late_periods * command_period_s:g} s must be <= command_timeout_s = {command_timeout_s:g} s"
+            )
         self.spec = spec or default_spec()
         self.period_s = period_s
         self.timeout_ns = int(command_timeout_s * 1e9)
+        self.late_ns = int(round(late_periods * command_period_s * 1e9))
         self.limiter = TractionLimiter(
             max_velocity=self.spec.drive.max_speed_mps,
             max_acceleration=self.spec.drive.max_accel_mps2,
             max_deceleration=self.spec.drive.emergency_decel_mps2,
             max_jerk=math.nan,  # jerk is shaped by the central unit; braking must not wait for it
         )
+        self._cmd_stamp: int | None = None
+        self._cmd_seen_ns = 0
         self._steer = 0.0
         self._v0 = 0.0
         self._v1 = 0.0
@@ -118,6 +147,16 @@ class MotorControlNode(NodeCore):
             else:
                 steer_target = cmd.steer_rad
                 speed_target = cmd.wheel_radps * self.spec.geometry.wheel_radius_m
+                if cmd.t_ns != self._cmd_stamp:
+                    self._cmd_stamp, self._cmd_seen_ns = cmd.t_ns, t_ns
+                # late = no NEW command for three periods (the central unit vanished); a command
+                # that keeps arriving but late (a loaded network) is bounded by the timeout instead
+                if t_ns - self._cmd_seen_ns > self.late_ns:
+                    limits.append("late")
+                    step = self.spec.drive.max_decel_mps2 * self.period_s
+                    # towards zero from the current speed, never faster than commanded
+                    slowed = max(abs(self._v0) - step, 0.0)
+                    speed_target = math.copysign(min(slowed, abs(speed_target)), speed_target)
         dt = self.period_s
         max_step = self.spec.steering.max_rate_radps * dt
         dsteer = steer_target - self._steer

@@ -148,3 +148,23 @@ def test_box_hit_distance_equals_the_general_intersection(seed):
     assert np.array_equal(np.isfinite(got), np.isfinite(want))
     hit = np.isfinite(want)
     np.testing.assert_allclose(got[hit], want[hit], rtol=0, atol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), rows=st.integers(1, 25), cols=st.integers(1, 3000))
+def test_float16_conversion_equals_numpy_bit_for_bit(seed, rows, cols):
+    from forkpilot.sim.nodes import to_float16
+
+    rng = np.random.default_rng(seed)
+    # every float32 bit pattern that is finite: normals, subnormals, halfway cases, overflow
+    bits = rng.integers(0, 2**32, size=(rows, cols), dtype=np.uint64).astype(np.uint32)
+    a = bits.view(np.float32)
+    a = np.where(np.isfinite(a), a, np.float32(1.0))
+    a[0, 0] = np.float32(65520.0)  # halfway to the next half: rounds to inf
+    if cols > 1:
+        a[0, 1] = np.float32(2.0**-25)  # halfway to the smallest subnormal: rounds to 0 (even)
+    with np.errstate(over="ignore"):
+        want = a.astype(np.float16)
+    got = to_float16(a)
+    assert got.dtype == np.float16 and got.shape == a.shape
+    assert np.array_equal(got.view(np.uint16), want.view(np.uint16))

@@ -25,6 +25,21 @@ from forkpilot.sim.world import World
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
 
+def to_float16(a: np.ndarray) -> np.ndarray:
+    """``a.astype(np.float16)``, bit for bit (IEEE round to nearest even), through OpenCV's
+    vectorised half-float conversion: numpy's cast costs ~1.8 ms for a 20 x 16000 sweep, a tenth
+    of the simulator's budget per simulated second; OpenCV's ~0.15 ms."""
+    import cv2
+
+    a = np.ascontiguousarray(a, np.float32)
+    if a.ndim == 2 and a.shape[1] >= 8:  # OpenCV reads tiny arrays as scalars
+        out = cv2.multiply(a, 1.0, dtype=cv2.CV_16F)
+        if out.shape == a.shape:
+            return out
+    with np.errstate(over="ignore"):  # beyond 65504: inf, as OpenCV gives
+        return a.astype(np.float16)
+
+
 def start_pose(world: World) -> s.Pose2D:
     st = world.scenario.start
     x, y, h = world.lane.point_at(st.s_m, st.lateral_offset_m)
@@ -191,7 +206,7 @@ class SimulatorNode(NodeCore):
                 t_ns=t_ns,
                 # float16 carries ~11 bits of mantissa, more than a sonar ADC's 12-bit counts give,
                 # and halves the bus and log traffic (a sweep is 20 x 16000 samples at 10 Hz)
-                waveforms=s.Array.from_numpy(wf.astype(np.float16)),
+                waveforms=s.Array.from_numpy(to_float16(wf)),
                 fs_hz=self.sonar_fs,
                 emitters=self.sonar_emitters,
                 temperature_c=self.config.sonar.temperature_c,

@@ -26,7 +26,7 @@ import numpy as np
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import Inputs, NodeCore, Outputs
 from forkpilot.sonar.config import SonarConfig, default_config, load_config
-from forkpilot.sonar.echoes import DetectedEchoes, processor_for
+from forkpilot.sonar.echoes import DetectedEchoes, as_float32, processor_for
 from forkpilot.sonar.ham import HamGrid, HamTemplates
 from forkpilot.sonar.sensor import SensorProcessor, SensorReading
 from forkpilot.sonar.signal import TRANSDUCERS_PER_SENSOR, code_index, point_poses, speed_of_sound_mps
@@ -170,7 +170,7 @@ class SonarNode(NodeCore):
             self.seq += 1
             pose, why = self._pose_for(sw, odom, t_ns)
             try:
-                wf = np.asarray(sw.waveforms.to_numpy(), dtype=np.float32)
+                wf = as_float32(sw.waveforms.to_numpy())
                 res = self.pipeline.process(wf, sw.fs_hz, sw.temperature_c, pose)
             except (ValueError, ArithmeticError) as exc:  # a malformed sweep: report, never crash
                 reason = f"sweep {sw.seq} rejected: {exc}"

@@ -219,14 +219,20 @@ class SensorProcessor:
     def readings(self, det: DetectedEchoes, speed_of_sound_mps: float, n_sensors: int) -> list[SensorReading]:
         c = speed_of_sound_mps
         out: list[SensorReading] = []
+        # the echoes grouped once by (channel, code): the per-sensor look-ups below are then dict hits
+        # instead of a pass over every echo of the sweep each
+        groups: dict[tuple[int, int], list[float]] = {}
+        for ch, k, t in zip(det.channel.tolist(), det.code.tolist(), det.tof_s.tolist()):
+            groups.setdefault((ch, k), []).append(t)
+        none = np.zeros(0)
         for s in range(n_sensors):
             base = s * TRANSDUCERS_PER_SENSOR
             ca = code_index(base + 0, self.signal)
             cb = code_index(base + 3, self.signal)
 
             def paths(code: int, slot: int) -> np.ndarray:
-                i = det.select(base + slot, code)
-                return np.sort(det.tof_s[i]) * c
+                got = groups.get((base + slot, code))
+                return none if got is None else np.sort(np.array(got)) * c
 
             a_end = self._end((0, 1, 3), paths(ca, 0), paths(ca, 1), (paths(cb, 0), paths(cb, 1)))
             b_end = self._end((3, 2, 0), paths(cb, 3), paths(cb, 2), (paths(ca, 3), paths(ca, 2)))

@@ -24,6 +24,19 @@ def test_fault_list_and_run_print_one_json_document():
     assert doc["passed"] and [x["scenario"] for x in doc["results"]] == ["kill-central-unit", "forged-overspeed"]
 
 
+def test_fault_run_prints_the_reaction_table():
+    r = forkpilot("fault", "run", "kill-central-unit")
+    assert r.returncode == 0, r.stderr
+    for column in ("node / fault", "period", "reaction", "periods to react", "stop after", "recovered after"):
+        assert column in r.stdout
+    # the central unit's 20 ms period comes from the drive-loop graph; motor control's "late" answers its loss
+    row = next(line for line in r.stdout.splitlines() if "kill-central-unit" in line)
+    assert "20 ms" in row and "vehicle/drive_command" in row
+    doc = json.loads(forkpilot("fault", "run", "kill-central-unit", "--json").stdout)
+    o = doc["results"][0]["outcome"]
+    assert o["period_s"] == pytest.approx(0.02) and o["reaction_periods"] == pytest.approx(o["reaction_s"] / 0.02)
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

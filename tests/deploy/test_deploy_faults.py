@@ -190,7 +190,7 @@ def test_checks_fail_when_the_expected_reaction_is_absent():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["truck-kill-dead-reckoning", "truck-forged-commands"])
+@pytest.mark.parametrize("name", ["truck-forged-commands"])  # the kills: test_deploy_node_faults.py
 def test_whole_truck_scenarios_show_their_reaction(name):
     pytest.importorskip("forkpilot.guidance.run", reason="forkpilot run's graph builder is not in this build")
     try:

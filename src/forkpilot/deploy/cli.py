@@ -59,17 +59,29 @@ def fault_list(as_json: bool = typer.Option(False, "--json", help="Print one JSO
     Console().print(t)
 
 
+def _fmt_s(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f} s"
+
+
 @fault_app.command("run")
 def fault_run(
     names: list[str] = typer.Argument(None, help="Scenario names (default: every scenario whose graph is shipped)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the fault draws."),
+    checks: bool = typer.Option(False, "--checks", help="Also list every check (default: only the failed ones)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
 ) -> None:
-    """Run scenarios on the local bus (simulated time) and check each expected reaction. Exit 1 if one fails."""
+    """Run scenarios on the local bus (simulated time) and check each expected reaction. Exit 1 if one fails.
+
+    The table gives, per scenario: what was taken away (a killed node, an unplugged sensor), its
+    period read from the graph, the first slow-down or stop demand, how many of those periods it
+    took, when the truck stood still (from the fault's start) and when it was back to speed (from
+    the fault's end)."""
     from forkpilot.deploy.scenarios import get_scenario, graph_path, run_scenario, scenario_names
     from forkpilot.errors import InputError
 
     chosen = list(names) if names else []
+    for n in chosen:
+        get_scenario(n)  # an unknown name fails before anything runs
     if not chosen:
         for n in scenario_names():
             try:
@@ -84,13 +96,24 @@ def fault_run(
         from rich.console import Console
         from rich.table import Table
 
-        t = Table(title=f"fault scenarios, seed {seed}")
-        for c in ("scenario", "check", "value", "limit", "ok", "detail"):
+        console = Console(width=max(Console().width, 160))
+        t = Table(title=f"fault scenarios, seed {seed} (simulated time)")
+        for c in ("scenario", "node / fault", "period", "reaction", "periods to react", "stop after", "recovered after", "ok"):
             t.add_column(c)
         for r in results:
-            for c in r.checks:
-                t.add_row(r.name, c.name, "-" if c.value is None else f"{c.value:.3f}", "-" if c.limit is None else f"{c.limit:g}", "yes" if c.passed else "NO", c.detail)
-        Console().print(t)
+            o = r.outcome
+            limit = get_scenario(r.name).expect.react_within_periods
+            n = "-" if o.reaction_periods is None else f"{o.reaction_periods:.1f}" + ("" if limit is None else f" (<= {limit:g})")
+            t.add_row(r.name, o.faulted, "-" if o.period_s is None else f"{o.period_s * 1e3:g} ms", o.reaction or "none", n, _fmt_s(o.stop_after_s), _fmt_s(o.recovered_after_s), "yes" if r.passed else "NO")
+        console.print(t)
+        rows = [(r.name, c) for r in results for c in r.checks if checks or not c.passed]
+        if rows:
+            ct = Table(title="checks" if checks else "failed checks")
+            for c in ("scenario", "check", "value", "limit", "ok", "detail"):
+                ct.add_column(c)
+            for name, c in rows:
+                ct.add_row(name, c.name, "-" if c.value is None else f"{c.value:.3f}", "-" if c.limit is None else f"{c.limit:g}", "yes" if c.passed else "NO", c.detail)
+            console.print(ct)
     if not all(r.passed for r in results):
         raise typer.Exit(1)
 

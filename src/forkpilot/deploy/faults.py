@@ -271,7 +271,44 @@ class Forge(Fault):
         return out
 
 
-FAULT_KINDS: dict[str, type[Fault]] = {"drop": Drop, "loss": Loss, "delay": Delay, "spikes": Spikes, "corrupt": Corrupt, "forge": Forge}
+@dataclass
+class Kill(Fault):
+    """The process of ``node`` dies at ``start_s``: the node stops stepping (no outputs, no state
+    change). ``restart`` says how it comes back at ``end_s``: ``fresh`` (rebuilt from its graph
+    parameters, as the launcher restarts a crashed process), ``never`` (it stays down: ``end_s``
+    is ignored), or ``None``: the node's restart policy in the deploy config (``on-failure`` ->
+    ``fresh``). The topics it hits are the node's outputs, filled in from the graph by the scenario.
+
+    Interpretation: "kill a node" on the local bus is the process vanishing, so the inner core must
+    not go on integrating its inputs meanwhile (a dropped-outputs fault would let it); a restarted
+    process has lost its state, so it is rebuilt, never resumed."""
+
+    node: str = ""
+    restart: str | None = None
+
+    def __post_init__(self) -> None:
+        self.kind = "kill"
+        if not self.node:
+            raise ConfigError("fault kill: name the node to kill (node: NAME)")
+        if self.restart is None:
+            from forkpilot.deploy.config import default_config
+
+            self.restart = "fresh" if default_config().launch.policy(self.node) == "on-failure" else "never"
+        if self.restart not in ("fresh", "never"):
+            raise ConfigError(f"fault kill: restart must be fresh or never, got {self.restart!r}")
+        if self.restart == "never":
+            self.end_s = None
+        super().__post_init__()
+
+    def hits(self, item):
+        return False  # a killed node publishes nothing: see KilledNode
+
+    def describe(self) -> str:
+        window = f"{self.start_s:g} s .. {'never back' if self.end_s is None else f'{self.end_s:g} s (restarted fresh)'}"
+        return f"kill {self.node} ({window})"
+
+
+FAULT_KINDS: dict[str, type[Fault]] = {"drop": Drop, "loss": Loss, "delay": Delay, "spikes": Spikes, "corrupt": Corrupt, "forge": Forge, "kill": Kill}
 
 
 def fault_from_dict(d: dict) -> Fault:
@@ -282,6 +319,8 @@ def fault_from_dict(d: dict) -> Fault:
         raise ConfigError(f"fault kind {kind!r} unknown; choose from {', '.join(FAULT_KINDS)}")
     if "topics" in d:
         d["topics"] = tuple(d["topics"])
+    elif cls is Kill:
+        d["topics"] = ()  # a killed node's outputs: the scenario reads them from the graph
     try:
         return cls(**d)
     except TypeError as exc:
@@ -411,6 +450,37 @@ class FaultyNode(NodeCore):
             for msg in value if isinstance(value, list) else [value]:
                 self.injector.feed(t_ns, topic, msg)
         return _collect(self.injector.due(t_ns), self)
+
+
+class KilledNode(NodeCore):
+    """A node core whose process is killed for the :class:`Kill` fault's window: it does not step
+    at all meanwhile, and at ``end_s`` it comes back built anew by ``rebuild`` (``restart: fresh``),
+    or never. The kill and the restart are logged in ``log``."""
+
+    def __init__(self, inner: NodeCore, kill: Kill, rebuild: Callable[[], NodeCore], log: EventLog):
+        self.inner, self.kill, self.rebuild, self.log = inner, kill, rebuild, log
+        self.name = inner.name
+        self.period_s = inner.period_s
+        self.inputs = inner.inputs
+        self.outputs = inner.outputs
+        if hasattr(inner, "offset_ns"):
+            self.offset_ns = inner.offset_ns
+        self.state = "up"
+        self.restarts = 0
+
+    def update(self, t_ns, inputs):
+        start, end = _ns(self.kill.start_s), _ns(self.kill.end_s)
+        if self.state == "up" and t_ns >= start and self.restarts == 0:
+            self.state = "down"
+            self.log.record(t_ns, "fault_start", self.kill.describe())
+        if self.state == "down":
+            if end is None or t_ns < end:
+                return {}
+            self.inner = self.rebuild()
+            self.state = "up"
+            self.restarts += 1
+            self.log.record(t_ns, "fault_end", f"{self.name} restarted fresh from its graph parameters")
+        return self.inner.update(t_ns, inputs)
 
 
 def _collect(items: list[Item], owner) -> dict:

@@ -10,6 +10,12 @@
 thresholds:
   stop_speed_mps: 0.02
   recover_fraction: 0.9
+  # a slow-down or stop demand: a limit of the central unit's or motor control's command containing
+  # one of these, or a safety demand at one of these levels
+  demand_markers:
+    vehicle/actuator_command: [safety_, odometry_, no_proposal, proposal_stop, stale, missing, invalid, slow]
+    vehicle/drive_command: [late, stale, no-command, refused]
+    safety/demand: [slow, stop, estop]
 scenarios:
   kill-central-unit:
     description: the central unit's process dies for 4 s and comes back; motor control sees stale commands
@@ -94,37 +100,108 @@ scenarios:
     expect:
       recover_within_s: 2.0
   # ---- the whole truck (simulator + every node, filled in as forkpilot run does; campus road)
-  truck-kill-dead-reckoning:
-    description: dead reckoning dies for 4 s; central unit and safety see stale odometry and stop the truck
+  # One scenario per node of the truck graph (issue 9: "a node that disappears or goes stale is
+  # invalid input; stop or slow the truck within three of that node's periods; the event is logged").
+  # The simulator's sensors are unplugged one at a time (the simulator itself is the world);
+  # the nodes are killed (no steps, no outputs) at 5 s, and come back at 8 s rebuilt from their
+  # graph parameters (the launcher's 1 s back-off plus a process start-up of up to 2 s), except
+  # those whose restart policy is never (dead reckoning, safety: deploy.yaml), which stay down.
+  # Stop bound: the stale input's longer timeout (<= 0.5 s) + a controlled stop from 1 m/s at
+  # 1.5 m/s^2 (0.67 s) + the speed loop's lag to 2 % (0.6 s): 1.8 s, rounded to 2 s.
+  truck-camera-unplugged:
+    description: the camera's frames stop for 3 s; vision's outputs go stale, the truck slows and stops
     graph: truck
-    duration_s: 14.0
+    duration_s: 12.0
     faults:
-      - {kind: drop, topics: [vehicle/odometry], start_s: 5.0, end_s: 9.0}
-    expect:
-      # 0.1 s odometry timeout + controlled stop from 0.9 m/s at 1.5 m/s^2 (0.6 s) + speed-loop lag
-      stop_within_s: 1.5
-      recover_within_s: 4.0
-      reaction: {topic: vehicle/actuator_command, contains: odometry_}
-  truck-kill-safety:
-    description: the safety node dies for 4 s; the central unit sees its demand go stale and stops
-    graph: truck
-    duration_s: 14.0
-    faults:
-      - {kind: drop, topics: [safety/demand], start_s: 5.0, end_s: 9.0}
-    expect:
-      stop_within_s: 1.5
-      recover_within_s: 4.0
-      reaction: {topic: vehicle/actuator_command, contains: safety_}
+      - {kind: drop, topics: [sensors/camera], start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
   truck-sonar-unplugged:
-    description: the sonar's waveforms stop for 4 s; the safety watchdog stops the truck
+    description: the sonar's waveforms stop for 3 s; the safety watchdog stops the truck
     graph: truck
-    duration_s: 14.0
+    duration_s: 12.0
     faults:
-      - {kind: drop, topics: [sensors/sonar], start_s: 5.0, end_s: 9.0}
+      - {kind: drop, topics: [sensors/sonar], start_s: 5.0, end_s: 8.0}
     expect:
+      react_within_periods: 3.0
       stop_within_s: 2.0
       recover_within_s: 4.0
       reaction: {topic: safety/demand, contains: watchdog}
+  truck-laser-unplugged:
+    description: the laser-stripe camera's images stop for 3 s; the safety watchdog stops the truck
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: drop, topics: [sensors/laser], start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-encoders-unplugged:
+    description: the encoder ticks stop for 3 s; dead reckoning flags its odometry invalid, the truck stops
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: drop, topics: [sensors/encoders], start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-vision:
+    description: the vision node's process dies at 5 s and is restarted at 8 s
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: vision, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-sonar:
+    description: the ultrasonic node's process dies at 5 s and is restarted at 8 s
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: sonar, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-infrared:
+    description: the infrared node's process dies at 5 s and is restarted at 8 s
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: infrared, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-path-generation:
+    description: the path generation process dies at 5 s and is restarted at 8 s
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: path_generation, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-path-tracking:
+    description: the path tracking process dies at 5 s and is restarted at 8 s
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: path_tracking, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+  truck-kill-dead-reckoning:
+    description: dead reckoning dies at 5 s and stays down (restart policy never); the truck stops and stays stopped
+    graph: truck
+    duration_s: 9.0
+    faults:
+      - {kind: kill, node: dead_reckoning, start_s: 5.0}
+    expect:
+      react_within_periods: 3.0
+      stop_within_s: 2.0
+      reaction: {topic: vehicle/actuator_command, contains: odometry_}
+  truck-kill-safety:
+    description: the safety node dies at 5 s and stays down (restart policy never); the central unit stops the truck
+    graph: truck
+    duration_s: 9.0
+    faults:
+      - {kind: kill, node: safety, start_s: 5.0}
+    expect:
+      react_within_periods: 3.0
+      stop_within_s: 2.0
+      reaction: {topic: vehicle/actuator_command, contains: safety_}
+  truck-kill-central-unit:
+    description: the central unit dies at 5 s and is restarted at 8 s; motor control slows, then brakes the truck
+    graph: truck
+    duration_s: 12.0
+    faults:
+      - {kind: kill, node: central_unit, start_s: 5.0, end_s: 8.0}
+    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
   truck-forged-commands:
     description: a rogue process floods 5 m/s actuator commands; motor control refuses them, the truck stops
     graph: truck

@@ -18,6 +18,7 @@ bus (:mod:`forkpilot.deploy.acl`) keeps them off the wire instead.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -30,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from forkpilot.bus import schema as s
 from forkpilot.deploy.events import Event, EventLog
-from forkpilot.deploy.faults import FaultInjector, FaultyNode, Forge, ForgerNode, fault_from_dict
+from forkpilot.deploy.faults import FaultInjector, FaultyNode, Forge, ForgerNode, Kill, KilledNode, fault_from_dict
 from forkpilot.errors import ConfigError, InputError
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -45,6 +46,9 @@ class Reaction(BaseModel):
 
 class Expect(BaseModel):
     model_config = _STRICT
+    # the first slow-down or stop demand (thresholds.demand_markers) within this many of the faulted
+    # node's periods (a killed node: its period in the graph; a dropped sensor: its stream's period)
+    react_within_periods: float | None = Field(default=None, gt=0.0, le=1000.0)
     stop_within_s: float | None = Field(default=None, gt=0.0, le=60.0)
     slow_within_s: float | None = Field(default=None, gt=0.0, le=60.0)
     slow_speed_mps: float | None = Field(default=None, gt=0.0, le=10.0)
@@ -70,6 +74,9 @@ class Thresholds(BaseModel):
     model_config = _STRICT
     stop_speed_mps: float = Field(gt=0.0, le=1.0)
     recover_fraction: float = Field(gt=0.0, le=1.0)
+    # topic -> markers: a message on the topic is a slow-down or stop demand when one of its limits
+    # (actuator and drive commands) contains a marker, or its level (safety demand) is one
+    demand_markers: dict[str, tuple[str, ...]] = Field(min_length=1)
 
 
 class ScenarioFile(BaseModel):
@@ -133,6 +140,20 @@ class Check:
 
 
 @dataclass
+class Outcome:
+    """What the truck did, whatever the scenario expected: the row of ``forkpilot fault run``'s table.
+    Times in seconds from the fault's start (``recovered_after_s``: from its end)."""
+
+    faulted: str  # "kill <node>" or the faulted topics
+    period_s: float | None  # the faulted node's (or sensor stream's) period, read from the graph
+    reaction: str | None = None  # the first slow-down or stop demand: "topic: what it shows"
+    reaction_s: float | None = None
+    reaction_periods: float | None = None
+    stop_after_s: float | None = None
+    recovered_after_s: float | None = None
+
+
+@dataclass
 class ScenarioResult:
     name: str
     passed: bool
@@ -140,12 +161,14 @@ class ScenarioResult:
     fault_window_s: tuple[float, float]
     events: list[Event] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    outcome: Outcome | None = None
 
     def to_dict(self) -> dict:
         return {
             "scenario": self.name,
             "passed": self.passed,
             "fault_window_s": list(self.fault_window_s),
+            "outcome": None if self.outcome is None else self.outcome.__dict__,
             "checks": [c.__dict__ for c in self.checks],
             "events": [e.__dict__ for e in self.events],
             "counters": self.counters,
@@ -182,6 +205,57 @@ def _reaction_text(msg: s.Message) -> str:
     return " ".join(parts)
 
 
+def demand_text(topic: str, msg: s.Message, markers: dict[str, tuple[str, ...]]) -> str | None:
+    """What a slow-down or stop demand shows (None when ``msg`` is none): the limits of an actuator
+    or drive command that contain one of the topic's markers, or a safety demand's level (and
+    reason) when the level is one of them."""
+    marks = markers.get(topic)
+    if not marks:
+        return None
+    limits = getattr(msg, "limits", None)
+    if limits is not None:
+        hit = [l for l in limits if any(m in l for m in marks)]
+        return ",".join(hit) if hit else None
+    level = getattr(msg, "level", None)
+    if level is not None and level in marks:
+        reason = getattr(msg, "reason", "")
+        return f"{level}: {reason}" if reason else str(level)
+    return None
+
+
+_NUMBER = re.compile(r"-?\d+(\.\d+)?")
+
+
+def demand_key(text: str | None) -> str | None:
+    """A demand without its numbers (ages, distances), so that a log records when the kind of
+    reaction changes, not every step of it."""
+    return None if text is None else _NUMBER.sub("#", text)
+
+
+def faulted_period(sc: ScenarioSpec, nodes) -> tuple[str, float | None]:
+    """What the scenario takes away and its period [s], read from the built graph: a killed node's
+    ``period_s``; for a dropped or lost topic, the period at which its producer delivers it, the
+    longer of the producer's period and the registry's 1/rate (the simulator steps every 10 ms but
+    delivers a camera frame every 100 ms)."""
+    from forkpilot.bus.registry import TOPICS
+
+    faults = [fault_from_dict(f) for f in sc.faults]
+    by_name = {n.name: n for n in nodes}
+    for f in faults:
+        if isinstance(f, Kill):
+            node = by_name.get(f.node)
+            return f"kill {f.node}", None if node is None else float(node.period_s)
+    for f in faults:
+        if f.kind in ("drop", "loss", "delay") and f.topics:
+            periods = []
+            for topic in f.topics:
+                prod = [n for n in nodes if topic in n.outputs]
+                rate = TOPICS[topic].rate_hz
+                periods.append(max([float(n.period_s) for n in prod] + [1.0 / rate]))
+            return f"{f.kind} {','.join(f.topics)}", max(periods)
+    return "; ".join(f.describe() for f in faults), None
+
+
 def _periods_of_faulted(sc: ScenarioSpec, dt_s: float | None) -> list[tuple[str, float]]:
     """The reaction delay in periods (registry rate) of each dropped or lost topic: the issue asks
     for a reaction within three periods of a vanished node."""
@@ -198,8 +272,9 @@ def _periods_of_faulted(sc: ScenarioSpec, dt_s: float | None) -> list[tuple[str,
     return out
 
 
-def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]], events: list[Event], spec: VehicleSpec | None = None) -> ScenarioResult:
-    """Judge a recorded run (``(t_ns, topic, msg)`` in publish order) against the scenario."""
+def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]], events: list[Event], spec: VehicleSpec | None = None, faulted: tuple[str, float | None] | None = None) -> ScenarioResult:
+    """Judge a recorded run (``(t_ns, topic, msg)`` in publish order) against the scenario.
+    ``faulted`` is (what, period [s]) of :func:`faulted_period`, needed by ``react_within_periods``."""
     spec = spec or default_spec()
     th = scenario_file().thresholds
     t0, t1 = _fault_window(sc)
@@ -235,6 +310,30 @@ def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]],
         after = np.flatnonzero((ts >= t1) & (v >= target))
         dt = float(ts[after[0]] - t1) if after.size else None
         checks.append(Check("recover_within_s", dt is not None and dt <= e.recover_within_s, dt, e.recover_within_s, f"speed >= {target:.3g} m/s"))
+    what, period_s = faulted if faulted is not None else (", ".join(fault_from_dict(f).describe() for f in sc.faults), None)
+    outcome = Outcome(what, period_s)
+    first_demand = next(((t, tp, txt) for t, tp, m in log if t >= t0 * 1e9 for txt in [demand_text(tp, m, th.demand_markers)] if txt is not None), None)
+    if first_demand is not None:
+        outcome.reaction = f"{first_demand[1]}: {first_demand[2]}"
+        outcome.reaction_s = first_demand[0] / 1e9 - t0
+        if period_s:
+            outcome.reaction_periods = outcome.reaction_s / period_s
+    t_stop = _first_hold(ts, v <= th.stop_speed_mps, t0, t1)
+    outcome.stop_after_s = None if t_stop is None else t_stop - t0
+    pre = v[(ts >= t0 - 1.0) & (ts < t0)]
+    if pre.size and t1 < ts[-1]:
+        target = th.recover_fraction * float(np.median(pre))
+        slowed = bool(np.any(v[(ts >= t0) & (ts < t1)] < target))
+        after = np.flatnonzero((ts >= t1) & (v >= target))
+        # None: the truck never slowed (nothing to recover from) or never got back to speed
+        outcome.recovered_after_s = float(ts[after[0]] - t1) if slowed and after.size else None
+    if e.react_within_periods is not None:
+        n = outcome.reaction_periods
+        ok = n is not None and n <= e.react_within_periods
+        detail = f"first demand: {outcome.reaction or 'none'}" + ("" if period_s else "; the faulted period is unknown")
+        checks.append(Check("react_within_periods", ok, n, e.react_within_periods, detail))
+        logged = first_demand is not None and any(ev.kind == "reaction" and ev.t_ns >= first_demand[0] for ev in events)
+        checks.append(Check("reaction_logged", logged, float(logged), 1.0, "a reaction event at or after the first demand"))
     if e.reaction is not None:
         first = next((t for t, tp, m in log if tp == e.reaction.topic and t >= t0 * 1e9 and e.reaction.contains in _reaction_text(m)), None)
         dt = None if first is None else first / 1e9 - t0
@@ -243,7 +342,7 @@ def evaluate(name: str, sc: ScenarioSpec, log: list[tuple[int, str, s.Message]],
         if periods:
             detail += "; " + ", ".join(f"{n:.1f} periods of {topic}" for topic, n in periods)
         checks.append(Check("reaction", first is not None, dt, None, detail))
-    return ScenarioResult(name, all(c.passed for c in checks), checks, (t0, t1), list(events))
+    return ScenarioResult(name, all(c.passed for c in checks), checks, (t0, t1), list(events), outcome=outcome)
 
 
 def _scenario_graph(sc: ScenarioSpec, seed: int):
@@ -264,24 +363,64 @@ def _scenario_graph(sc: ScenarioSpec, seed: int):
     return graph_from_text(text, f"truck graph for fault scenario ({opts.scenario}, seed {seed})")
 
 
+#: who shows a demand on each topic
+_DEMAND_SOURCE = {"vehicle/actuator_command": "central_unit", "vehicle/drive_command": "motor_control", "safety/demand": "safety"}
+
+
+def reaction_events(log: list[tuple[int, str, s.Message]], markers: dict[str, tuple[str, ...]]) -> list[Event]:
+    """The reactions as a log records them: one ``reaction`` event each time the kind of slow-down
+    or stop demand on a topic changes (``reaction_end`` when it is gone)."""
+    prev: dict[str, str | None] = {}
+    out = []
+    for t, tp, m in log:
+        if tp not in markers:
+            continue
+        text = demand_text(tp, m, markers)
+        key = demand_key(text)
+        if key != prev.get(tp):
+            if text is not None:
+                out.append(Event(t, _DEMAND_SOURCE.get(tp, tp), "reaction", f"{tp}: {text}"))
+            elif prev.get(tp) is not None:
+                out.append(Event(t, _DEMAND_SOURCE.get(tp, tp), "reaction_end", tp))
+            prev[tp] = key
+    return out
+
+
 def run_scenario(name: str, seed: int = 0, nodes=None, spec: VehicleSpec | None = None) -> ScenarioResult:
     """Run a shipped scenario on the local bus (``nodes`` overrides the graph's, for tests)."""
     from forkpilot.bus.graph import build_nodes, load_graph
     from forkpilot.bus.local import LocalBus
 
+    import copy
+
+    from forkpilot.bus.graph import build_node
+
     sc = get_scenario(name)
+    graph = None
     if nodes is None:
-        nodes = build_nodes(_scenario_graph(sc, seed))
+        graph = _scenario_graph(sc, seed)
+        nodes = build_nodes(graph)
     rng = np.random.default_rng(seed)
     faults = [fault_from_dict(f) for f in sc.faults]
     forged = [f for f in faults if isinstance(f, Forge)]
-    stream = [f for f in faults if not isinstance(f, Forge)]
+    kills = {f.node: f for f in faults if isinstance(f, Kill)}
+    stream = [f for f in faults if not isinstance(f, (Forge, Kill))]
+    unknown = set(kills) - {n.name for n in nodes}
+    if unknown:
+        raise InputError(f"scenario {name}: kill names {', '.join(sorted(unknown))}, not a node of graph {sc.graph!r} ({', '.join(n.name for n in nodes)})")
+    faulted = faulted_period(sc, nodes)
     log_events = EventLog("faults")
     wrapped = []
     injectors = []
     for node in nodes:
         mine = [f for f in stream if set(f.topics) & set(node.outputs)]
-        if mine:
+        if node.name in kills:
+            # a restarted process starts from its graph parameters (a copy of the initial core
+            # when the caller passed nodes of its own)
+            pristine = copy.deepcopy(node) if graph is None else None
+            rebuild = (lambda nm=node.name: build_node(graph.node(nm))) if graph is not None else (lambda p=pristine: copy.deepcopy(p))
+            wrapped.append(KilledNode(node, kills[node.name], rebuild, log_events))
+        elif mine:
             inj = FaultInjector(mine, rng, log_events)
             injectors.append(inj)
             wrapped.append(FaultyNode(node, inj))
@@ -305,16 +444,8 @@ def run_scenario(name: str, seed: int = 0, nodes=None, spec: VehicleSpec | None 
             counters[f"{n.name}.refused"] = int(n.refused) if not isinstance(n.refused, dict) else sum(n.refused.values())
     counters["payloads_refused"] = sum(w.refused_payloads for w in wrapped if isinstance(w, FaultyNode)) + (forger.refused_payloads if forger else 0)
     counters["messages_affected"] = sum(sum(i.affected.values()) for i in injectors) + (sum(forger.injector.affected.values()) if forger else 0)
-    # the reaction as the log shows it: every change of the limits that fired at the motors
-    prev = None
-    for t, tp, m in log:
-        if tp == "vehicle/drive_command":
-            key = tuple(sorted(x for x in m.limits if x.startswith(("stale", "refused", "no-command"))))
-            if key != prev:
-                if key:
-                    events.append(Event(t, "motor_control", "reaction", ",".join(key)))
-                prev = key
+    events.extend(reaction_events(log, scenario_file().thresholds.demand_markers))
     events.sort(key=lambda ev: ev.t_ns)
-    result = evaluate(name, sc, log, events, spec)
+    result = evaluate(name, sc, log, events, spec, faulted)
     result.counters = counters
     return result

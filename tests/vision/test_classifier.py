@@ -1,8 +1,10 @@
 """Gaussian Bayes discriminants against closed forms."""
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from forkpilot.vision.classifier import GaussianBayes
+from forkpilot.vision.classifier import GaussianBayes, inverse, log_det
 
 
 def _fit(kind, rng, cov0, cov1, n=4000):
@@ -83,3 +85,13 @@ def test_linear_score_constant_matches_the_textbook_form(rng):
     m0, m1 = c.means
     ref = x @ (inv @ (m1 - m0)) - 0.5 * (m1 @ inv @ m1 - m0 @ inv @ m0)
     assert np.allclose(c.score(x), ref, atol=1e-9)
+
+
+@given(st.integers(2, 6), st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_small_matrix_inverse_and_log_det_equal_numpy(d, seed):
+    a = np.random.default_rng(seed).normal(size=(d, d + 3))
+    spd = a @ a.T + 1e-4 * np.eye(d)
+    assert np.allclose(inverse(spd) @ spd, np.eye(d), atol=1e-8)
+    assert np.allclose(inverse(spd), np.linalg.inv(spd), rtol=1e-8, atol=1e-8)
+    assert np.isclose(log_det(spd), np.linalg.slogdet(spd)[1], rtol=1e-10, atol=1e-10)

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from forkpilot.vision.evaluate import score_frame
-from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, preprocess, window_features
+from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, preprocess, to_working, to_working_zone, window_features
 from forkpilot.vision.synth import RoadScene, render
 from forkpilot.vision.truth import verge_truth
 
@@ -177,3 +177,27 @@ def test_consensus_interpolants_equal_the_vandermonde_solve(xs, order):
     idx = _triples(len(x))
     ref = np.linalg.solve(phi[idx], x[idx][..., None])[..., 0]
     assert np.allclose(_interpolants(phi[:, 1], x, idx), ref, rtol=1e-9, atol=1e-7)
+
+
+@pytest.mark.parametrize("size", [(480, 360), (640, 480), (1280, 720), (400, 300), (321, 241), (200, 150), (355, 262)])
+def test_zone_only_scaling_equals_scaling_the_whole_frame(size, rng):
+    """Area averaging of the lower half alone is exactly the lower half of the scaled frame."""
+    w, h = size
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    assert np.array_equal(to_working_zone(img), to_working(img)[120:])
+
+
+def test_process_scaled_equals_process_of_the_scaled_frame(rng):
+    import cv2
+
+    frames = [cv2.resize(render(RoadScene(offset_m=0.1 * k), rng)[0], (480, 360), interpolation=cv2.INTER_CUBIC) for k in range(4)]
+    a, b = VergeTracker("right", "paper"), VergeTracker("right", "paper")
+    found = 0
+    for f in frames:
+        ra, rb = a.process(to_working(f)), b.process_scaled(f)
+        assert np.array_equal(ra.windows, rb.windows) and ra.reason == rb.reason
+        assert (ra.verge is None) == (rb.verge is None)
+        if ra.verge is not None:
+            found += 1
+            assert ra.verge.coeffs == rb.verge.coeffs
+    assert found >= 3

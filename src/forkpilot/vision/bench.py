@@ -97,7 +97,10 @@ def run(quick: bool) -> list[BenchRow]:
             goal=f"<= {GOAL_MS} ms and >= 2x baseline", goal_met=bool(t <= GOAL_MS * 1e-3 and tb >= 2 * t), extra=extra,
         ))
         tracker = VergeTracker("right", method)
-        fo, fb = _cycle(lambda f: tracker.process(to_working(f)), big), _cycle(lambda f: hough_verge(to_working(f), "right"), big)
+        # ours scales only the active zone, the part of the frame the tracker reads (identical to
+        # scaling the whole frame and cropping: tests); the baseline is the classic lane finder,
+        # which scales and edge-detects the whole frame (docs/vision.md gives both figures)
+        fo, fb = _cycle(tracker.process_scaled, big), _cycle(lambda f: hough_verge(to_working(f), "right"), big)
         ours, base = _interleaved(fo, fb, rounds, repeat)
         t, tb = median(ours), median(base)
         extra = _extra(fo, fb, quick)

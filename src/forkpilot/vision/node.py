@@ -24,7 +24,7 @@ from forkpilot.bus.schema import Array, CameraFrame, CommandProposal, Preeminenc
 from forkpilot.vehicle.spec import CameraMount, default_spec
 from forkpilot.vision.config import VisionConfig, default_config
 from forkpilot.vision.ground import lateral_heading, pursuit_curvature
-from forkpilot.vision.pipeline import HEIGHT, WIDTH, VergeTracker, to_working
+from forkpilot.vision.pipeline import HEIGHT, WIDTH, VergeTracker
 
 CAMERA = "sensors/camera"
 VERGE = "vision/verge"
@@ -95,7 +95,7 @@ class VisionNode(NodeCore):
         rgb, problem = self._rgb(frame)
         if problem is not None:
             return self._invalid(t_ns, problem)
-        result = self.tracker.process(to_working(rgb))
+        result = self.tracker.process_scaled(rgb)
         if result.verge is None:
             return self._invalid(t_ns, f"verge lost: {result.reason}")
         v = result.verge

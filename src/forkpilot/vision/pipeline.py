@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forkpilot.vision.classifier import GaussianBayes
+from forkpilot.vision.classifier import GaussianBayes, inverse
 from forkpilot.vision.config import MethodConfig, VisionConfig, default_config
 from forkpilot.vision.rls import VergeRLS, regressor
 
@@ -89,6 +89,23 @@ def to_working(rgb: np.ndarray) -> np.ndarray:
         return rgb
     interp = cv2.INTER_AREA if (w >= WIDTH and h >= HEIGHT) else cv2.INTER_LINEAR
     return cv2.resize(rgb, (WIDTH, HEIGHT), interpolation=interp)
+
+
+def to_working_zone(rgb: np.ndarray) -> np.ndarray:
+    """The active zone (rows 120..239) of :func:`to_working` of an (H, W, 3) uint8 RGB image,
+    scaling only the lower half of the frame, which is all the tracker reads.
+
+    When shrinking a frame of even height, area averaging of the lower half alone gives exactly
+    the lower half of the scaled frame (the boundary between output rows 119 and 120 falls on
+    source row H/2), at half the cost; otherwise the whole frame is scaled and cropped."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if (w, h) == (WIDTH, HEIGHT):
+        return rgb[ZONE_TOP:]
+    if w >= WIDTH and h >= HEIGHT and h % 2 == 0:
+        return cv2.resize(rgb[h // 2 :], (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
+    return to_working(rgb)[ZONE_TOP:]
 
 
 def preprocess(rgb: np.ndarray) -> np.ndarray:
@@ -201,13 +218,13 @@ def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
     return ZoneFeatures(zone, features).windows
 
 
-def frame_problem(rgb: np.ndarray) -> str | None:
-    """Why a frame cannot be used (None when it can)."""
+def frame_problem(rgb: np.ndarray, zone_only: bool = False) -> str | None:
+    """Why a frame (or, with ``zone_only``, its active zone) cannot be used (None when it can)."""
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         return f"expected a colour image (H, W, 3), got shape {tuple(rgb.shape)}"
     import cv2
 
-    zone = rgb[ZONE_TOP:]
+    zone = rgb if zone_only else rgb[ZONE_TOP:]
     mean_c, std_c = cv2.meanStdDev(zone)
     mean = float(mean_c.mean())
     if mean < 4.0:
@@ -252,6 +269,8 @@ _TRIPLES: dict[int, np.ndarray] = {}
 _RIDGE3 = 1e-9 * np.eye(3)
 _PHI_CENTRES = regressor(ROW_CENTRES).T  # (12, 3): the regressor of the window-row centres, fixed
 _PHI_BOTTOM = regressor(np.array([float(BOTTOM_ROW)]))[:, 0]  # keeps the 3x3 normal equations solvable for degenerate point sets
+_X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column j = 1..31
+_GRID_ROW_INDEX = np.arange(GRID_ROWS)
 
 
 def _triples(n: int) -> np.ndarray:
@@ -342,7 +361,7 @@ class VergeTracker:
         m, cov = GaussianBayes.class_stats(x[seed])
         cov += self.config.classifier.regularisation * np.eye(len(m))
         d = x[others] - m
-        maha = ((d @ np.linalg.inv(cov)) * d).sum(axis=1)
+        maha = ((d @ inverse(cov)) * d).sum(axis=1)
         train = np.concatenate([seed, others[np.argpartition(-maha, k)[:k]]])
         labels = np.zeros(len(train), dtype=bool)
         labels[: len(seed)] = True
@@ -360,17 +379,15 @@ class VergeTracker:
     def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None):
         """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
-        cols = np.arange(1, GRID_COLS)
-        x_step = WIN * cols - 0.5  # boundary left of window column j
         if predicted is None:
             # outermost step of each row (the ego road's edge)
             valid = steps.any(axis=1)
-            j = np.where(valid, steps.argmax(axis=1), 0)
+            j = steps.argmax(axis=1)
         else:
-            dist = np.abs(x_step[None, :] - predicted[:, None])
-            dist = np.where(steps & (dist <= self.config.tracker.margin_px), dist, np.inf)
+            dist = np.abs(_X_STEP[None, :] - predicted[:, None])
+            dist[~steps | (dist > self.config.tracker.margin_px)] = np.inf
             j = dist.argmin(axis=1)
-            valid = np.isfinite(dist[np.arange(GRID_ROWS), j])
+            valid = dist[_GRID_ROW_INDEX, j] < np.inf
         rows = np.nonzero(valid)[0]
         jj = j[rows] + 1  # window column where the road starts
         x = WIN * jj - 0.5
@@ -383,17 +400,17 @@ class VergeTracker:
         if self.method.edge_snap_px > 0 and band_score is not None and len(rows):
             x = self._edge_snap(rows, x)
         # weight: the posterior contrast across the step (sigmoid of the two windows' scores)
-        g = np.minimum(np.maximum(score[rows[None, :], np.array([jj, jj - 1])], -30.0), 30.0)
-        p = 1.0 / (1.0 + np.exp(-g))
-        w = np.abs(p[0] - p[1])
+        # |σ(a) − σ(b)| = |tanh(a/2) − tanh(b/2)| / 2, bounded for any score
+        w = 0.5 * np.abs(np.tanh(0.5 * score[rows, jj]) - np.tanh(0.5 * score[rows, jj - 1]))
         w[~(w >= 0.1)] = 0.1  # also a NaN contrast
-        np.minimum(w, 1.0, out=w)
         return ROW_CENTRES[rows], x, w
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Indices of the points that agree with the best quadratic through any three of them
         (exhaustive RANSAC: at most C(12, 3) = 220 hypotheses, solved at once); hypotheses with an
         implausible curvature are not considered."""
+        import cv2
+
         n = len(y)
         if n <= 3:
             return np.arange(n)
@@ -403,8 +420,9 @@ class VergeTracker:
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         with np.errstate(all="ignore"):
-            th = np.linalg.solve(pw @ phi + _RIDGE3, pw @ x)  # weighted normal equations
-            if np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
+            solved, th = cv2.solve(pw @ phi + _RIDGE3, (pw @ x)[:, None], flags=cv2.DECOMP_CHOLESKY)  # weighted normal equations
+            th = th[:, 0]
+            if solved and np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
                 return np.arange(n)
             theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
         ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
@@ -472,13 +490,24 @@ class VergeTracker:
 
     def process(self, rgb: np.ndarray) -> FrameResult:
         """Track the verge in one 320x240 RGB uint8 frame."""
-        empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
         if rgb.shape[:2] != (HEIGHT, WIDTH):
+            empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
             return FrameResult(None, empty, f"expected a {WIDTH}x{HEIGHT} frame, got {rgb.shape[1]}x{rgb.shape[0]}")
-        problem = frame_problem(rgb)
+        return self.process_zone(rgb[ZONE_TOP:])
+
+    def process_scaled(self, rgb: np.ndarray) -> FrameResult:
+        """Track the verge in an RGB uint8 frame of any size, scaling only its active zone
+        (:func:`to_working_zone`): the same result as ``process(to_working(rgb))``."""
+        return self.process_zone(to_working_zone(rgb))
+
+    def process_zone(self, zone: np.ndarray) -> FrameResult:
+        """Track the verge in the active zone (120, 320, 3) uint8 of a 320x240 RGB frame."""
+        empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
+        problem = frame_problem(zone, zone_only=True)
+        if problem is None and zone.shape[:2] != (HEIGHT - ZONE_TOP, WIDTH):
+            problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, empty, problem)
-        zone = rgb[ZONE_TOP:]
         zf = ZoneFeatures(zone, self.method.features)
         feats = zf.windows
         if not np.isfinite(feats).all():  # defence in depth: features are finite by construction
@@ -501,7 +530,7 @@ class VergeTracker:
                 # road (a shadow or a vehicle over the seed would otherwise flip the classes)
                 d = feats.reshape(-1, feats.shape[-1])[self.prior.ravel()].mean(axis=0) - clf.means[1]
                 cov = clf.covs[1] + self.config.classifier.regularisation * np.eye(len(d))
-                if float(d @ np.linalg.solve(cov, d)) <= self.config.prior.agree_chi2:
+                if float(d @ inverse(cov) @ d) <= self.config.prior.agree_chi2:
                     clf = clf.blended(self._prior_classifier(feats), self.method.prior_weight)
             result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
@@ -597,7 +626,7 @@ class VergeTracker:
             # the road component must not drag the road statistics towards it
             m, cov = classifier.means[1], classifier.covs[1] + self.config.classifier.regularisation * np.eye(x.shape[1])
             d = x - m
-            road &= ((d @ np.linalg.inv(cov)) * d).sum(axis=1) <= gate * x.shape[1]
+            road &= ((d @ inverse(cov)) * d).sum(axis=1) <= gate * x.shape[1]
         c = classifier.copy()
         cc = self.config.classifier
         c.fit(x, road, cc.min_samples, cc.adapt_rate)

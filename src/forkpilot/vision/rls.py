@@ -95,8 +95,14 @@ class VergeRLS:
             w = np.append(w, float(straight_weight))
         x_hat = phi.T @ self.theta  # (a)
         pphi = self.P @ phi
-        s = lam * np.diag(1.0 / w) + phi.T @ pphi
-        gain = np.linalg.solve(s, pphi.T).T  # P φ S⁻¹ (S symmetric)
+        s = phi.T @ pphi
+        s.flat[:: len(w) + 1] += lam / w  # λ W⁻¹ + φᵀ P φ without building the diagonal matrix
+        # P φ S⁻¹ (S symmetric positive definite); OpenCV's Cholesky solve has a fraction of
+        # np.linalg.solve's per-call cost on these 4x4 to 13x13 blocks
+        import cv2
+
+        ok, sol = cv2.solve(s, np.ascontiguousarray(pphi.T), flags=cv2.DECOMP_CHOLESKY)
+        gain = (sol if ok else np.linalg.lstsq(s, pphi.T, rcond=None)[0]).T
         self.P = (self.P - gain @ pphi.T) / lam  # (b)
         self.P = 0.5 * (self.P + self.P.T)
         self.theta = self.theta + self.P @ (phi @ (w * (x - x_hat)))  # (c)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from unittest.mock import patch
 
 import pytest
 from hypothesis import given, settings
@@ -10,7 +11,7 @@ from hypothesis import strategies as st
 
 from forkpilot.bus import schema as s
 from forkpilot.bus.graph import load_graph
-from forkpilot.bus.local import BusError, LocalBus, run_graph
+from forkpilot.bus.local import BusError, LocalBus, _Schedule, run_graph
 from forkpilot.bus.node import NodeCore
 from forkpilot.errors import ConfigError
 
@@ -163,6 +164,60 @@ def test_delivery_matches_reference_model(spec, horizon):
     """Random mixes of publishers and listeners with random periods and phases (in ms): what each
     listener sees equals an independent model of the documented rule — a message published at
     (t_pub, rank_pub) is visible at a step (t, rank) iff (t_pub, rank_pub) < (t, rank)."""
+    _check_delivery(spec, horizon)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(st.tuples(st.sampled_from(["pub", "latest", "queue"]), st.integers(1, 7), st.integers(0, 5)), min_size=2, max_size=6),
+    st.integers(0, 40),
+)
+def test_delivery_matches_reference_model_on_the_heap_schedule(spec, horizon):
+    """The same model with the tick table switched off (the heap schedule of graphs whose
+    hyperperiod is too long to tabulate)."""
+    with patch.object(_Schedule, "MAX_TICKS", 0):
+        _check_delivery(spec, horizon)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(1, 40), st.integers(0, 60)), min_size=1, max_size=5),
+    st.integers(0, 400),
+    st.integers(0, 7),
+    st.sampled_from([1, 1000, 1_000_000]),
+)
+def test_schedule_table_and_heap_match_enumeration(nodes, horizon, start, unit_ns):
+    """Both schedules give, time after time, exactly the nodes that an enumeration of
+    start + offset + k·period puts there, in node order (periods and offsets in ``unit_ns``)."""
+    periods = [p * unit_ns for p, _ in nodes]
+    offsets = [o * unit_ns for _, o in nodes]
+    until = start + horizon * unit_ns
+    expected: dict[int, list[int]] = {}
+    for i, (p, o) in enumerate(zip(periods, offsets)):
+        for t in range(start + o, until + 1, p):
+            expected.setdefault(t, []).append(i)
+    want = [(t, tuple(expected[t])) for t in sorted(expected)]
+    for max_ticks in (_Schedule.MAX_TICKS, 0):
+        with patch.object(_Schedule, "MAX_TICKS", max_ticks):
+            sched = _Schedule(start, offsets, periods)
+        got = []
+        while sched.next_ns is not None and sched.next_ns <= until:
+            t = sched.next_ns
+            got.append((t, sched.take()))
+        assert got == want, f"MAX_TICKS={max_ticks}"
+
+
+def test_long_hyperperiod_uses_the_heap_and_keeps_the_schedule():
+    """Coprime periods whose hyperperiod has millions of ticks are not tabulated; the steps still
+    follow the closed form."""
+    a, b = Ticker("a", 0.000997), Ticker("b", 0.001009)
+    bus = LocalBus([a, b])
+    assert bus._schedule.heap is not None
+    bus.run(1_000_000_000)
+    assert (a.k, b.k) == (1_000_000_000 // 997_000 + 1, 1_000_000_000 // 1_009_000 + 1)
+
+
+def _check_delivery(spec, horizon):
     ms = 1_000_000
     nodes, pubs = [], []
     for i, (kind, period, offset) in enumerate(spec):

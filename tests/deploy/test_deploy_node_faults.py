@@ -16,17 +16,9 @@ from forkpilot.errors import ConfigError, InputError
 
 NODE_SCENARIOS = [n for n in sc_mod.scenario_names() if sc_mod.get_scenario(n).expect.react_within_periods is not None]
 
-_GUIDANCE = "central unit / safety node: slow at 3 periods of a stale input not landed yet (guidance room)"
 #: scenarios whose reaction is not yet within three periods, and why (measured on seed 0)
 WAITING = {
-    "truck-camera-unplugged": _GUIDANCE + "; today path generation stops after verge_stale_s (26 camera periods)",
-    "truck-kill-vision": _GUIDANCE + "; today path generation stops after verge_stale_s (26 vision periods)",
-    "truck-sonar-unplugged": _GUIDANCE + "; today the safety watchdog's 0.35 s (3.2 sonar periods)",
-    "truck-encoders-unplugged": "dead reckoning flags odometry invalid 40 ms after the last tick (4 encoder periods; vehicle room)",
-    "truck-kill-path-generation": _GUIDANCE + "; today path tracking drives on the last path, then vision's proposal wins: no reaction",
-    "truck-kill-path-tracking": _GUIDANCE + "; today guidance/proposal expires and vision's proposal wins: no reaction",
-    "truck-kill-dead-reckoning": _GUIDANCE + "; today central.odometry_timeout_s 0.1 s (10 periods)",
-    "truck-kill-safety": _GUIDANCE + "; today central.safety_timeout_s 0.1 s (5 periods)",
+    "truck-encoders-unplugged": "dead reckoning flags its odometry invalid 40 ms after the last tick, seen at 4 encoder periods (vehicle room)",
 }
 
 
@@ -170,6 +162,11 @@ def test_demands_are_told_from_normal_commands():
     assert sc_mod.demand_text("vehicle/drive_command", cmd("steer_rate"), m) is None
     assert sc_mod.demand_text("safety/demand", s.SafetyDemand(t_ns=0, level="clear", speed_limit_mps=2.0), m) is None
     assert sc_mod.demand_text("safety/demand", s.SafetyDemand(t_ns=0, level="stop", speed_limit_mps=0.0, reason="watchdog: x stale (120 ms)"), m) == "stop: watchdog: x stale (120 ms)"
+    prop = lambda reason, valid=True: s.CommandProposal(t_ns=0, valid=valid, source="stanley", preeminence=s.Preeminence.VISION, curvature_1pm=0.0, speed_mps=0.5, expiry_ns=1, reason=reason)  # noqa: E731
+    assert sc_mod.demand_text("guidance/proposal", prop("path late (310 ms): slowing"), m) == "path late (310 ms): slowing"
+    assert sc_mod.demand_text("guidance/proposal", prop(""), m) is None
+    assert sc_mod.demand_text("guidance/proposal", prop("path late", valid=False), m) is None  # an invalid proposal asks nothing
+    assert sc_mod.demand_text("vision/proposal", prop("late"), m) is None  # a topic without markers
     # the log records a change of the kind of demand, not every step of a growing age
     assert sc_mod.demand_key("stop: watchdog: x stale (120 ms)") == sc_mod.demand_key("stop: watchdog: x stale (140 ms)")
 

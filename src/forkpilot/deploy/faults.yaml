@@ -11,11 +11,13 @@ thresholds:
   stop_speed_mps: 0.02
   recover_fraction: 0.9
   # a slow-down or stop demand: a limit of the central unit's or motor control's command containing
-  # one of these, or a safety demand at one of these levels
+  # one of these, a safety demand at one of these levels, or a reason of path tracking's proposal
+  # containing one (it slows on a late path; the central unit obeys it)
   demand_markers:
     vehicle/actuator_command: [safety_, odometry_, no_proposal, proposal_stop, stale, missing, invalid, slow]
     vehicle/drive_command: [late, stale, no-command, refused]
     safety/demand: [slow, stop, estop]
+    guidance/proposal: [late, stale]
 scenarios:
   kill-central-unit:
     description: the central unit's process dies for 4 s and comes back; motor control sees stale commands
@@ -109,12 +111,15 @@ scenarios:
   # Stop bound: the stale input's longer timeout (<= 0.5 s) + a controlled stop from 1 m/s at
   # 1.5 m/s^2 (0.67 s) + the speed loop's lag to 2 % (0.6 s): 1.8 s, rounded to 2 s.
   truck-camera-unplugged:
-    description: the camera's frames stop for 3 s; vision's outputs go stale, the truck slows and stops
+    description: the camera's frames stop for 4 s; vision's proposal goes stale, the truck slows and stops
     graph: truck
-    duration_s: 12.0
+    duration_s: 13.0
     faults:
-      - {kind: drop, topics: [sensors/camera], start_s: 5.0, end_s: 8.0}
-    expect: {react_within_periods: 3.0, stop_within_s: 2.0, recover_within_s: 4.0}
+      - {kind: drop, topics: [sensors/camera], start_s: 5.0, end_s: 9.0}
+    # the vision node keeps running and reports "camera frame stale" (invalid, not late), so the stop
+    # is path generation's: it stands at the latest path.verge_blind_m (3 m) past the last usable
+    # verge, i.e. ~3 s at 1 m/s: bound 3.5 s
+    expect: {react_within_periods: 3.0, stop_within_s: 3.5, recover_within_s: 4.0}
   truck-sonar-unplugged:
     description: the sonar's waveforms stop for 3 s; the safety watchdog stops the truck
     graph: truck

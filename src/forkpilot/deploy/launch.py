@@ -115,6 +115,7 @@ class Supervisor:
         self.commands: list = []
         self.demands: list = []
         self.drive_commands: list = []
+        self.proposals: list = []  # path tracking's: it answers a vanished path generation
         self.clock_ns = 0
         self.wall_start = None
         # (RunOptions, Scorer, summarise) of forkpilot run when the truck graph is launched: the
@@ -249,8 +250,13 @@ class Supervisor:
         from forkpilot.deploy.events import EventLog
         from forkpilot.deploy.health import HealthMonitor
 
+        from forkpilot.deploy.scenarios import demand_key, demand_text, scenario_file
+
         self.prepare()
         log = EventLog("launch")
+        markers = scenario_file().thresholds.demand_markers
+        demand_prev: dict[str, str | None] = {}
+        from forkpilot.deploy.scenarios import _DEMAND_SOURCE as demand_source
         # heartbeats come once per heartbeat_s; a node is stale after stale_periods of the slower of
         # its own period and the heartbeat period (a vanished process is seen at once by its token)
         health = HealthMonitor({n: max(p, HEARTBEAT_S) for n, p in self.periods.items() if n != "forger"}, self.cfg.health.stale_periods, log)
@@ -268,20 +274,41 @@ class Supervisor:
                 except codec.DecodeError:
                     return
                 with self.lock:
+                    for producer in self.output_stamps.get(topic, ()):
+                        self.output_stamps[topic][producer].append(msg.t_ns)
                     if topic == "sim/clock":
                         self.clock_ns = max(self.clock_ns, msg.t_ns)
                     elif topic == "system/status":
                         health.heard(self.clock_ns, msg.node, msg)
                     elif store is not None:
                         store.append(msg)
+                    if topic in markers:
+                        # the reaction, logged as it happens: each change of the kind of slow-down
+                        # or stop demand a node shows, stamped with the message's simulated time
+                        text = demand_text(topic, msg, markers)
+                        key = demand_key(text)
+                        if key != demand_prev.get(topic):
+                            if text is not None:
+                                log.record(msg.t_ns, "reaction", f"{demand_source[topic]} {topic}: {text}")
+                            elif demand_prev.get(topic) is not None:
+                                log.record(msg.t_ns, "reaction_end", f"{demand_source[topic]} {topic}", level=20)
+                            demand_prev[topic] = key
                     if self.scoring is not None and topic not in ("sim/clock", "system/status", "vehicle/drive_command"):
                         self.scoring[1](topic, msg, msg.t_ns)
 
             return cb
 
-        watched = [("sim/truth", self.truth), ("vehicle/actuator_command", self.commands), ("safety/demand", self.demands), ("vehicle/drive_command", self.drive_commands), ("sim/clock", None), ("system/status", None)]
+        watched = [("sim/truth", self.truth), ("vehicle/actuator_command", self.commands), ("safety/demand", self.demands), ("vehicle/drive_command", self.drive_commands), ("guidance/proposal", self.proposals), ("sim/clock", None), ("system/status", None)]
         if self.scoring is not None:
             watched += [(t, None) for t in ("vision/verge", "sonar/grid", "guidance/path")]
+        # the outputs of every node to be killed: the simulated time of its last output tells when it
+        # really vanished (its first missed output), whatever the launcher's own clock lags
+        self.output_stamps: dict[str, dict[str, list[int]]] = {}
+        for node in {k[0] for k in self.kills}:
+            for topic in self.graph.node(node).outputs:
+                if not topic.startswith("sensors/"):  # raw frames are heavy; a driver is no kill target
+                    self.output_stamps.setdefault(topic, {})[node] = []
+        watched += [(tp, None) for tp in self.output_stamps if tp not in {w[0] for w in watched}]
         for topic, store in watched:
             subs.append(session.declare_subscriber(topic_key(self.vehicle, topic), on_sample(topic, store)))
         prefix = alive_key(self.vehicle, "")
@@ -395,8 +422,45 @@ class Supervisor:
                 c.exits.append(c.proc.returncode)
                 c.proc = None
 
+    def _kill_reaction(self, c: Child, t_kill: int, log, truth: list, streams: list) -> dict:
+        """How the truck answered the kill of ``c`` at simulated ``t_kill``: when the health monitor
+        saw the liveliness token go, the first slow-down or stop demand of the central unit, the
+        safety node or motor control (in ``c``'s periods from the kill and from the token loss),
+        and when the truck stood still."""
+        from forkpilot.deploy.scenarios import demand_text, scenario_file
+
+        markers = scenario_file().thresholds.demand_markers
+        down = next((e.t_ns for e in log.events if e.kind == "node_down" and e.detail.startswith(f"{c.name} ") and e.t_ns >= t_kill), None)
+        first = None
+        for topic, msgs in streams:
+            m = next((m for m in msgs if m.t_ns >= t_kill and demand_text(topic, m, markers) is not None), None)
+            if m is not None and (first is None or m.t_ns < first[0]):
+                first = (m.t_ns, f"{topic}: {demand_text(topic, m, markers)}")
+        stopped = next((m.t_ns for m in truth if m.t_ns >= t_kill and abs(m.speed_mps) <= scenario_file().thresholds.stop_speed_mps), None)
+        period_ns = c.period_s * 1e9
+        n = None if first is None else (first[0] - t_kill) / period_ns
+        # its last output of the life that ended (a restart comes back after the back-off at the
+        # earliest), and the first one that never came: the vanishing as the simulation defines it
+        horizon = t_kill + self.cfg.launch.restart_backoff_s * 1e9
+        stamps = [t for per in self.output_stamps.values() for t in per.get(c.name, ()) if t < horizon]
+        missed = None if not stamps else max(stamps) + period_ns
+        return {
+            "node": c.name,
+            "period_s": c.period_s,
+            "killed_at_s": t_kill / 1e9,
+            # the launcher's health monitor hears the token go (the process's link closes at once)
+            "token_lost_after_s": None if down is None else (down - t_kill) / 1e9,
+            "reaction": None if first is None else first[1],
+            "reaction_s": None if first is None else (first[0] - t_kill) / 1e9,
+            "reaction_periods": n,
+            "reaction_periods_from_token_loss": None if first is None or down is None else (first[0] - down) / period_ns,
+            "last_output_s": None if missed is None else (missed - period_ns) / 1e9,
+            "reaction_periods_from_missed_output": None if first is None or missed is None else (first[0] - missed) / period_ns,
+            "within_three_periods": n is not None and n <= 3.0,
+            "stopped_after_s": None if stopped is None else (stopped - t_kill) / 1e9,
+        }
+
     def _summary(self, log, health, interrupted: bool, end_ns: int) -> dict:
-        from forkpilot.deploy.health import reaction_periods
         from forkpilot.deploy.summary import summarise
 
         with self.lock:
@@ -411,21 +475,11 @@ class Supervisor:
             summary = summarise(truth, commands, clock_ns / 1e9)
         with self.lock:
             drive = sorted(self.drive_commands, key=lambda m: m.t_ns)
-        markers = ("safety_", "odometry_", "no_proposal", "proposal_stop", "stale", "no-command", "refused")
-        reactions = []
-        for c in self.children.values():
-            for t_kill in c.killed_at_sim_ns:
-                cands = [x for x in (reaction_periods(t_kill, c.period_s, commands, markers), reaction_periods(t_kill, c.period_s, drive, markers)) if x is not None]
-                n = min(cands) if cands else None
-                stopped = next((m.t_ns for m in truth if m.t_ns >= t_kill and abs(m.speed_mps) <= 0.02), None)
-                reactions.append({
-                    "node": c.name,
-                    "killed_at_s": t_kill / 1e9,
-                    "reaction_periods": n,
-                    "reaction_s": None if n is None else n * c.period_s,
-                    "within_three_periods": n is not None and n <= 3.0,
-                    "stopped_after_s": None if stopped is None else (stopped - t_kill) / 1e9,
-                })
+        with self.lock:
+            demands = sorted(self.demands, key=lambda m: m.t_ns)
+            proposals = sorted(self.proposals, key=lambda m: m.t_ns)
+        streams = [("vehicle/actuator_command", commands), ("vehicle/drive_command", drive), ("safety/demand", demands), ("guidance/proposal", proposals)]
+        reactions = [self._kill_reaction(c, t_kill, log, truth, streams) for c in self.children.values() for t_kill in c.killed_at_sim_ns]
         summary["launch"] = {
             "graph": str(self.graph_path),
             "bus": "zenoh",
@@ -567,4 +621,7 @@ def launch_command(
     for name, p in la["processes"].items():
         typer.echo(f"  process {name}: restarts {p['restarts']}, exits {p['exit_codes']}, steps {p.get('steps', '-')}, overruns {p.get('overruns', '-')}")
     for r in la["kill_reactions"]:
-        typer.echo(f"  killed {r['node']} at {r['killed_at_s']:.2f} s: reaction after {r['reaction_periods']} of its periods")
+        lost = "-" if r["token_lost_after_s"] is None else f"{r['token_lost_after_s'] * 1e3:.0f} ms"
+        n = "none" if r["reaction_periods"] is None else f"{r['reaction_periods']:.1f} of its {r['period_s'] * 1e3:g} ms periods ({r['reaction']})"
+        stopped = "-" if r["stopped_after_s"] is None else f"{r['stopped_after_s']:.2f} s"
+        typer.echo(f"  killed {r['node']} at {r['killed_at_s']:.2f} s: token lost after {lost}, reaction after {n}, stopped after {stopped}")

@@ -207,8 +207,9 @@ def _reaction_text(msg: s.Message) -> str:
 
 def demand_text(topic: str, msg: s.Message, markers: dict[str, tuple[str, ...]]) -> str | None:
     """What a slow-down or stop demand shows (None when ``msg`` is none): the limits of an actuator
-    or drive command that contain one of the topic's markers, or a safety demand's level (and
-    reason) when the level is one of them."""
+    or drive command that contain one of the topic's markers, a safety demand's level (and reason)
+    when the level is one of them, or a command proposal's reason when it contains one (path
+    tracking slowing on a late path: the central unit obeys it as the winning proposal)."""
     marks = markers.get(topic)
     if not marks:
         return None
@@ -217,9 +218,14 @@ def demand_text(topic: str, msg: s.Message, markers: dict[str, tuple[str, ...]])
         hit = [l for l in limits if any(m in l for m in marks)]
         return ",".join(hit) if hit else None
     level = getattr(msg, "level", None)
-    if level is not None and level in marks:
+    if level is not None:
+        if level not in marks:
+            return None
         reason = getattr(msg, "reason", "")
         return f"{level}: {reason}" if reason else str(level)
+    reason = getattr(msg, "reason", None)
+    if reason and getattr(msg, "valid", True) and any(m in reason for m in marks):
+        return reason
     return None
 
 
@@ -364,7 +370,7 @@ def _scenario_graph(sc: ScenarioSpec, seed: int):
 
 
 #: who shows a demand on each topic
-_DEMAND_SOURCE = {"vehicle/actuator_command": "central_unit", "vehicle/drive_command": "motor_control", "safety/demand": "safety"}
+_DEMAND_SOURCE = {"vehicle/actuator_command": "central_unit", "vehicle/drive_command": "motor_control", "safety/demand": "safety", "guidance/proposal": "path_tracking"}
 
 
 def reaction_events(log: list[tuple[int, str, s.Message]], markers: dict[str, tuple[str, ...]]) -> list[Event]:

@@ -134,3 +134,28 @@ def test_corridor_map_against_ground_truth():
     assert m["occupied_median_dist_cells"] <= 1.0
     for b in m["boxes"]:
         assert b["occupied_cells_on_box"] >= 10
+
+
+def test_published_grid_is_the_grid_at_publication(rng):
+    """Every published grid holds the HAM grid's cells at that instant, whether they changed since
+    the last publication (a reflector seen) or not (clear road, the cached copy), and a
+    publication is never changed by later sweeps."""
+    world = cw.default_corridor()
+    node = SonarNode()
+    published = []
+    for k in range(12):
+        t = (k + 1) * 300_000_000  # > grid_period_s / 2: a grid at most every other step
+        clear = k % 6 < 4  # four steps of empty air, then two of corridor
+        sw = _sweep(cw.World((), ()) if clear else world, (2.0 + 0.1 * k, 0.0, 0.2), rng, t, with_pose=True)
+        out = node.update(t, {"sensors/sonar": [sw], "vehicle/odometry": _odom((2.0 + 0.1 * k, 0.0, 0.2), t)})
+        if "sonar/grid" in out:
+            g = out["sonar/grid"]
+            assert g.cells.to_numpy().tobytes() == node.pipeline.grid.cv.tobytes()
+            assert (g.origin_x_m, g.origin_y_m) == node.pipeline.grid.origin
+            published.append((g, node.pipeline.grid.cv.copy()))
+    assert len(published) >= 6
+    # later sweeps wrote into the grid, never into what was already published
+    assert all(np.array_equal(g.cells.to_numpy(), snap) for g, snap in published)
+    assert not all(np.array_equal(published[0][1], snap) for _, snap in published[1:])
+    # a grid untouched since the previous publication goes out as the same (immutable) cells
+    assert any(a.cells is b.cells for (a, _), (b, _) in zip(published, published[1:]))

@@ -176,6 +176,22 @@ class EchoProcessor:
         z = band[channels] * self.conj_spec[codes]
         return sfft.ifft(z, None if self.n_bins == self.m else self.m, axis=-1, overwrite_x=True)[..., : self.n_out]
 
+    def _channel_filters(self, band: np.ndarray, chans: np.ndarray, rows: np.ndarray, yr: np.ndarray) -> np.ndarray:
+        """Every code's filter output on the channels ``chans``: complex64 (len(chans), codes,
+        n), the already computed rows ``yr`` (flat filter indices ``rows``) reused, the rest run."""
+        n_codes = len(self.codes)
+        pos = np.full(band.shape[0] * n_codes, -1)
+        pos[rows] = np.arange(rows.size)
+        want = (chans[:, None] * n_codes + np.arange(n_codes)[None, :]).reshape(-1)
+        have = pos[want]
+        y = np.empty((want.size, yr.shape[1]), dtype=yr.dtype)
+        known = have >= 0
+        y[known] = yr[have[known]]
+        if not known.all():
+            miss = want[~known]
+            y[~known] = self.filter_rows(band, miss // n_codes, miss % n_codes)
+        return y.reshape(chans.size, n_codes, yr.shape[1])
+
     @lru_cache(maxsize=8)
     def _wanted(self, n_ch: int, codes_per_channel: tuple[tuple[int, ...], ...] | None) -> np.ndarray:
         code_pos = {c: i for i, c in enumerate(self.codes)}
@@ -283,7 +299,7 @@ class EchoProcessor:
             span_off = np.arange(-span, span + 1)
             win = _clamp(m_idx[:, None] + span_off[None, :], 0, n - 1)
             chans, slot = np.unique(ch_c, return_inverse=True)
-            y = self.filter_rows(band, np.repeat(chans, n_codes), np.tile(np.arange(n_codes), chans.size)).reshape(chans.size, n_codes, n)
+            y = self._channel_filters(band, chans, rows, yr)
             # explained by a stronger echo nearby: an echo of code j δ lags away answers in our
             # filter with profile[j, ci, δ] of its amplitude (range sidelobes for j = ci, the other
             # emitters' leakage otherwise); a peak that this (× leakage_margin) plus a few noise

@@ -149,6 +149,7 @@ class SonarNode(NodeCore):
         self.memory: deque[np.ndarray] = deque(maxlen=SWEEP_MEMORY)  # world points per sweep
         self.last_sweep_ns: int | None = None
         self.last_grid_ns: int | None = None
+        self._grid_cells: tuple | None = None  # (grid state key, the published cells)
         self.seq = 0
         self.sectors: list[float] = []
 
@@ -204,7 +205,12 @@ class SonarNode(NodeCore):
         ncfg = self.cfg.node
         if self.last_grid_ns is None or t_ns - self.last_grid_ns >= ncfg.grid_period_s * 1e9:
             g = self.pipeline.grid
-            outputs["sonar/grid"] = s.OccupancyGrid(t_ns=t_ns, origin_x_m=g.origin[0], origin_y_m=g.origin[1], resolution_m=g.res, cells=s.Array.from_numpy(g.cv))
+            # the cells travel as an immutable copy (2.5 MB for 800 x 800); while no reading has
+            # touched the grid and it has not scrolled, the previous copy is the same bytes
+            key = (g.updates, g.origin, id(g.cv))
+            if self._grid_cells is None or self._grid_cells[0] != key:
+                self._grid_cells = (key, s.Array.from_numpy(g.cv))
+            outputs["sonar/grid"] = s.OccupancyGrid(t_ns=t_ns, origin_x_m=g.origin[0], origin_y_m=g.origin[1], resolution_m=g.res, cells=self._grid_cells[1])
             self.last_grid_ns = t_ns
         outputs["sonar/proposal"] = self._proposal(t_ns, odom, reason)
         return outputs

@@ -14,7 +14,7 @@ from forkpilot.bus import schema as s
 from forkpilot.errors import ConfigError
 from forkpilot.guidance.central import CentralUnitNode, pick_proposal
 from forkpilot.guidance.config import config_from_dict, default_config, with_overrides
-from forkpilot.guidance.geometry import arc_coordinates, point_polyline_distance, project_on_polyline
+from forkpilot.guidance.geometry import arc_coordinates, point_polyline_distance, project_on_polyline, swept_gap_m
 from forkpilot.guidance.safety import SafetyNode, speed_for_gap_mps, stopping_distance_m
 from forkpilot.guidance.tracking import PathTracker, PathTrackingNode, pure_pursuit_curvature, stanley_steer
 from forkpilot.vehicle.spec import default_spec
@@ -145,7 +145,10 @@ def test_tracker_node_refuses_stale_path():
     assert out.valid and out.speed_mps == pytest.approx(1.0) and out.preeminence == s.Preeminence.VISION
     late = int((CFG.tracking.path_timeout_s + 0.1) * 1e9)
     out = node.update(late, {"guidance/path": path, "vehicle/odometry": odom(late)})["guidance/proposal"]
-    assert not out.valid and "stale" in out.reason
+    # path generation gone: a stop request at the rank it drove at, which beats vision's own proposal
+    assert out.valid and out.stop and out.speed_mps == 0.0 and "stale" in out.reason
+    vision = proposal(late, s.Preeminence.VISION, v=1.0)
+    assert pick_proposal(late, [("guidance/proposal", out), ("vision/proposal", vision)], int(0.5e9))[0] == "guidance/proposal"
     empty = s.PathMsg(t_ns=late, xs=(), ys=())
     out = node.update(late, {"guidance/path": empty, "vehicle/odometry": odom(late)})["guidance/proposal"]
     assert out.valid and out.stop and out.speed_mps == 0.0
@@ -433,3 +436,41 @@ def test_stop_request_wins_a_tie_and_skirting_ranks_as_infrared():
     assert blocked.stop and blocked.preeminence == s.Preeminence.INFRARED
     ir_arc = proposal(t, s.Preeminence.INFRARED, k=0.5, v=0.3, src="infrared")
     assert pick_proposal(t, [("guidance/proposal", blocked), ("ir/proposal", ir_arc)], 500 * MS)[1].stop
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.05, 1.5), st.floats(1.0, 4.0), st.sampled_from([-1.0, 1.0]))
+def test_swept_gap_of_a_point_on_the_arc_closed_form(k, s0, sign):
+    """A point on P's own arc, s0 along it: the front edge (at ``front`` ahead of P, half-width w)
+    reaches it when the point's local x falls to ``front``: sin(κ(s0 − s))/κ = front, so
+    s = s0 − asin(κ·front)/κ (for κ·front < 1, and the point then within the half-width)."""
+    g = SPEC.geometry
+    k *= sign
+    front, rear, w = g.front_m, -g.rear_overhang_m, g.width_m / 2
+    if abs(k) * front >= 0.95 or abs(k) * s0 > 2.0:
+        return
+    th_c = math.asin(abs(k) * front)
+    if (1 - math.cos(th_c)) / abs(k) > w - 0.02 or s0 * abs(k) < th_c:
+        return  # it would enter through the side (or is beside already): not this closed form
+    pt = np.array([[math.sin(k * s0) / k, (1 - math.cos(k * s0)) / k]])
+    ref = s0 - th_c / abs(k)
+    assert swept_gap_m(pt, k, rear, front, w, 10.0, step_m=0.002) == pytest.approx(ref, abs=0.01)
+
+
+def test_swept_gap_on_a_straight_and_at_the_centre_of_a_tight_turn():
+    g = SPEC.geometry
+    front, rear, w = g.front_m, -g.rear_overhang_m, g.width_m / 2 + CFG.safety.corridor_margin_m
+    pts = np.array([[front + 1.3, 0.5], [front + 0.7, w + 0.05], [front + 2.0, -0.1]])
+    assert swept_gap_m(pts, 0.0, rear, front, w, 5.0, step_m=0.001) == pytest.approx(1.3, abs=0.002)
+    assert swept_gap_m(np.array([[front + 0.5, 0.0]]), 0.0, rear, front, w, 0.4) == math.inf  # beyond reach
+    assert swept_gap_m(np.array([[0.5, w - 0.05]]), 0.0, rear, front, w, 1.0) == 0.0  # beside: inside already
+    # turning right on R = 0.5 m with the bare footprint (w = 0.55 m): a point 0.1 m beyond the turn
+    # centre (0, -0.5) is in P's band (|d| <= w, s >= rear: "beside", gap < 0 by the band model); the
+    # footprint reaches it only after turning by π/3 (its side at y = -0.55 meets the circle of 0.1 m
+    # round the centre when 0.1·cos α = 0.05): s = R·π/3
+    k, w0 = -1.0 / 0.5, g.width_m / 2
+    pt = np.array([[0.0, -0.6]])
+    s_arc, d = arc_coordinates(pt, k)
+    assert abs(d[0]) <= w0 and s_arc[0] >= rear
+    assert swept_gap_m(pt, k, rear, front, w0, 2.0, step_m=0.001) == pytest.approx(0.5 * math.pi / 3, abs=0.003)
+    assert swept_gap_m(pt, k, rear, front, w0, 0.4) == math.inf

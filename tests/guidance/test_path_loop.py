@@ -215,23 +215,95 @@ def test_sonar_reflector_ahead_makes_the_path_skirt():
     refl = s.Reflectors(t_ns=0, reflectors=(s.Reflector(sensor=2, r_a_m=r, r_b_m=math.inf, theta_a_rad=th),))
     out = gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": None, "sonar/grid": None, "sonar/reflectors": [refl]})["guidance/path"]
     assert gen.last_status.startswith("skirting"), gen.last_status
-    cell = np.array(next(iter(gen._obstacles))) * 0.1 + 0.05
+    cell = np.array(next(iter(gen.obstacle_cells))) * 0.1 + 0.05
     assert cell == pytest.approx([a[0] + 4.5, -0.5], abs=0.08)
     assert max(out.ys) > -0.5 + 0.3
 
 
+def _ir_step(gen, t, x, polys):
+    """One frame with the truck at (x, 0, 0) on a straight road; ``polys`` world-frame IR outlines."""
+    pose = (x, 0.0, 0.0)
+    obs = tuple(s.Polygon(xs=tuple(float(v) - x for v in p[:, 0]), ys=tuple(float(v) for v in p[:, 1])) for p in polys)
+    return gen.update(t, {"vision/verge": verge_estimate(t, pose, straight_verge(-2.0)), "vehicle/odometry": [odo(t, *pose, dist=x)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=obs), "sonar/grid": None})
+
+
+def _cells(gen):
+    return np.array(sorted(gen.obstacle_cells), dtype=float).reshape(-1, 2) * 0.1 + 0.05
+
+
 def test_an_obstacle_under_the_laser_plane_is_not_forgotten():
+    """A low pallet is seen only where the laser plane runs near the ground (just short of where it
+    meets it). Once the truck has driven on so that the pallet is under the plane, the stripe cannot
+    see it: standing there for many times ir_forget_s with empty frames keeps it remembered."""
+    laser = SPEC.sensors.laser
+    x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
+    pallet = np.array([[x_ground - 0.3, -0.7], [x_ground - 0.1, -0.7], [x_ground - 0.1, -0.3], [x_ground - 0.3, -0.3]])
     gen = PathGenerationNode(SPEC, CFG)
-    verge = straight_verge(-2.0)
-    box = s.Polygon(xs=(2.6, 3.0, 3.0, 2.6), ys=(-0.7, -0.7, -0.3, -0.3))  # 1.1 m ahead of the front edge
-    far = s.Polygon(xs=(4.1, 4.3, 4.3, 4.1), ys=(0.9, 0.9, 1.1, 1.1))  # in the band (and the fan) the stripe sees
-    gen.update(0, {"vision/verge": verge_estimate(0, (0, 0, 0), verge), "vehicle/odometry": [odo(0)], "ir/obstacles": s.VirtualObstacles(t_ns=0, obstacles=(box, far)), "sonar/grid": None})
-    n0 = len(gen._obstacles)
-    late = int((CFG.path.obstacle_memory_s + 1.0) * 1e9)  # the truck has stood still for longer than the memory
-    gen.update(late, {"vision/verge": verge_estimate(late, (0, 0, 0), verge), "vehicle/odometry": [odo(late)], "ir/obstacles": s.VirtualObstacles(t_ns=late, obstacles=()), "sonar/grid": None})
-    kept = np.array(list(gen._obstacles)) * 0.1 + 0.05
-    assert 0 < len(kept) < n0
-    assert (kept[:, 0] < 3.1).all()  # the near box stays; the cells the stripe sees again (and misses) go
+    _ir_step(gen, 0, 0.0, [pallet])
+    n0 = len(gen.obstacle_cells)
+    assert n0 > 0
+    steps = int(3 * CFG.path.ir_forget_s / 0.1)
+    for k in range(1, steps):
+        _ir_step(gen, k * 100 * MS, min(1.5, 0.1 * k), [])  # drives 1.5 m closer, then stands
+    kept = _cells(gen)
+    assert len(kept) == n0 and kept[:, 0].min() >= x_ground - 0.35
+
+
+def test_a_person_who_walked_away_is_forgotten_where_the_stripe_sees_again():
+    """A tall obstacle met by the stripe 1.3 m closer than where the plane meets the ground walks
+    1.2 m to the left (the truck stands). The cells where it stood are in the fan, no nearer than
+    where it was met, so empty frames clear them one ir_forget_s after it was last met; its new
+    place is kept. A cell of the old place hidden behind the person's new place would stay: here
+    the bearings differ, so none is."""
+    laser = SPEC.sensors.laser
+    x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
+    xp = x_ground - 1.3
+    person = lambda y: np.array([[xp, y - 0.25], [xp + 0.5, y - 0.25], [xp + 0.5, y + 0.25], [xp, y + 0.25]])
+    gen = PathGenerationNode(SPEC, CFG)
+    for k in range(5):
+        _ir_step(gen, k * 100 * MS, 0.0, [person(-0.6)])
+    old = set(gen.obstacle_cells)
+    forget_steps = int(round(CFG.path.ir_forget_s / 0.1))
+    for k in range(5, 5 + forget_steps + 1):
+        _ir_step(gen, k * 100 * MS, 0.0, [person(0.6)])
+        t_since = (k - 4) * 0.1
+        if t_since < CFG.path.ir_forget_s - 1e-9:
+            assert old <= gen.obstacle_cells  # not yet forgotten
+    cells = _cells(gen)
+    assert len(cells) and (cells[:, 1] > 0.3).all()  # only the new place is left
+
+
+def test_sonar_cells_are_cleared_by_empty_sweeps_and_kept_in_the_shadow():
+    """A reflector placed 3 m ahead of the forward sensor; then sweeps whose first echo of that
+    sensor is at 4.5 m (nothing nearer): after sonar_clear_sweeps of them the cell is gone, not
+    before. With the first echo at 2.9 m instead (the cell in its shadow, within the margin) it stays."""
+    from forkpilot.sonar.signal import point_poses
+
+    a = point_poses(SPEC)[2, 0]
+    mount = SPEC.sensors.sonar.mounts[2]
+
+    def run(first_echo_m):
+        gen = PathGenerationNode(SPEC, CFG)
+        refl = s.Reflectors(t_ns=0, reflectors=(s.Reflector(sensor=2, r_a_m=3.0, r_b_m=math.inf, theta_a_rad=0.0),))
+        base = {"vision/verge": verge_estimate(0, (0, 0, 0), straight_verge(-2.0)), "vehicle/odometry": [odo(0)], "ir/obstacles": None, "sonar/grid": None}
+        gen.update(0, {**base, "sonar/reflectors": [refl]})
+        cell = _cells(gen)[0]
+        assert cell == pytest.approx([a[0] + 3.0, a[1]], abs=0.08)
+        counts = []
+        for k in range(1, CFG.path.sonar_clear_sweeps + 2):
+            t = k * 100 * MS
+            echoes = s.Echoes(t_ns=t, echoes=tuple(s.Echo(channel=8 + c, tof_s=0.0, range_m=first_echo_m, amplitude=1.0) for c in range(4)))
+            gen.update(t, {**base, "vehicle/odometry": [odo(t)], "sonar/echoes": [echoes]})
+            counts.append(len(gen.obstacle_cells))
+        return counts, cell
+
+    counts, cell = run(4.5)
+    r_cell = math.hypot(cell[0] - mount.x_m, cell[1] - mount.y_m)
+    assert r_cell < 4.5 - CFG.path.sonar_clear_margin_m
+    n = CFG.path.sonar_clear_sweeps
+    assert counts[: n - 1] == [1] * (n - 1) and counts[n - 1] == 0
+    counts, _ = run(2.9)
+    assert counts == [1] * len(counts)
 
 
 def test_stale_verge_slows_then_stops_and_resumes():
@@ -252,11 +324,11 @@ def test_stale_verge_slows_then_stops_and_resumes():
         caps.append((k, max(out.speeds_mps) if out.speeds_mps else 0.0, out.reason))
     for k, vmax, reason in caps:
         age_s = (k - 20) * 0.1 if 20 < k < 70 else 0.0
-        if age_s <= p.verge_stale_s:
+        if age_s <= gen.verge_stale_s:
             assert "stale" not in reason
             continue
         driven = min(0.1 * k, 3.0) - 2.0
-        ref = min(p.cruise_speed_mps * max(0.0, (p.verge_stop_s - age_s) / (p.verge_stop_s - p.verge_stale_s)), math.sqrt(2 * p.decel_mps2 * max(0.0, p.verge_blind_m - driven)))
+        ref = min(p.cruise_speed_mps * max(0.0, (p.verge_stop_s - age_s) / (p.verge_stop_s - gen.verge_stale_s)), math.sqrt(2 * p.decel_mps2 * max(0.0, p.verge_blind_m - driven)))
         assert vmax <= ref + 1e-9
         assert "verge stale" in reason
     assert caps[20 + int(p.verge_stop_s / 0.1) + 1][1] == 0.0  # standing once the verge is verge_stop_s old
@@ -341,19 +413,34 @@ def test_verge_is_not_used_while_skirting_and_the_skirt_is_distance_capped():
     assert gen.stale_speed_cap(seen_t + int(30e9), seen_d + p.skirt_blind_m)[0] == 0.0
 
 
-def test_obstacle_is_not_forgotten_by_time_while_skirting():
-    """An obstacle in the band where the stripe meets the ground is normally forgotten after
-    obstacle_memory_s unseen; while the truck is skirting it, it stays (beside the truck the
-    infrared node no longer reports it, and forgetting it turned the ramp back towards it)."""
-    laser = SPEC.sensors.laser
-    x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
-    pallet = np.array([[x_ground - 0.4, -0.9], [x_ground - 0.1, -0.9], [x_ground - 0.1, -0.1], [x_ground - 0.4, -0.1]])
+def test_obstacle_close_ahead_is_not_forgotten_while_skirting():
+    """A pallet 0.5 m ahead of the front edge, met by the stripe: the truck plans a skirt. Then the
+    infrared frames come empty for 3 × ir_forget_s. Not skirting, the stripe's empty frames would
+    clear it; skirting, no cell within skirt_keep_ahead_m of the front edge is forgotten (beside
+    the truck the sensors do not cover it, and the ramp back must keep clear of it)."""
+    g = SPEC.geometry
+    front = g.front_m
+    pallet = np.array([[front + 0.5, -0.9], [front + 1.2, -0.9], [front + 1.2, -0.1], [front + 0.5, -0.1]])
     gen = PathGenerationNode(SPEC, CFG)
     _standing_before(gen, pallet, steps=5)
     assert gen.last_status.startswith("skirting")
-    n_cells = len(gen._obstacles)
-    steps = int((CFG.path.obstacle_memory_s + 2.0) / 0.1)
+    near = {c for c in gen.obstacle_cells if (c[0] + 0.5) * 0.1 <= front + CFG.path.skirt_keep_ahead_m - 0.05}
+    assert len(near) > 10
+    steps = int(3 * CFG.path.ir_forget_s / 0.1)
     for k in range(5, 5 + steps):
         t = k * 100 * MS
         gen.update(t, {"vision/verge": verge_estimate(t, (0.0, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, 0.0, -0.5, 0.0)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=()), "sonar/grid": None})
-    assert gen.last_status.startswith("skirting") and len(gen._obstacles) == n_cells
+    assert gen.last_status.startswith("skirting") and near <= gen.obstacle_cells
+    # the same pallet, a truck that may not shift (so never skirting): the empty frames clear it
+    still = PathGenerationNode(SPEC, CFG, overrides={"path": {"max_shift_left_m": 0.0, "max_shift_right_m": 0.0}})
+    _standing_before(still, pallet, steps=5)
+    assert not still._skirting() and len(still.obstacle_cells) > 0
+    for k in range(5, 5 + steps):
+        t = k * 100 * MS
+        still.update(t, {"vision/verge": verge_estimate(t, (0.0, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, 0.0, -0.5, 0.0)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=()), "sonar/grid": None})
+    laser = SPEC.sensors.laser
+    n_before = len(near)
+    left = np.array(sorted(still.obstacle_cells), dtype=float).reshape(-1, 2) * 0.1 + 0.05 - np.array([0.0, -0.5])  # truck frame
+    assert len(left) < n_before / 4
+    # what is left lies outside the laser's fan, where the stripe never looked
+    assert (np.abs(left[:, 1] - laser.y_m) > (left[:, 0] - laser.x_m) * math.tan(laser.fan_half_angle_rad) - 0.1).all()

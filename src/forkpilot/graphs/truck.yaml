@@ -31,7 +31,7 @@ nodes:
   - name: path_generation
     class: forkpilot.guidance.path:PathGenerationNode
     params: {}
-    inputs: {vision/verge: latest, vehicle/odometry: queue, ir/obstacles: latest, sonar/grid: latest, sonar/reflectors: queue}
+    inputs: {vision/verge: latest, vehicle/odometry: queue, ir/obstacles: latest, sonar/grid: latest, sonar/reflectors: queue, sonar/echoes: queue}
     outputs: [guidance/path]
   - name: path_tracking
     class: forkpilot.guidance.tracking:PathTrackingNode

@@ -4,7 +4,11 @@ low-level command (steering angle, drive-wheel speed) through the truck's invers
 Each step:
 
 1. the safety demand and the odometry must be present, valid and fresh (``central.safety_timeout_s``,
-   ``central.odometry_timeout_s``); otherwise the truck stops (controlled) and ``limits`` says why;
+   ``central.odometry_timeout_s``); otherwise the truck stops (controlled) and ``limits`` says why.
+   Before that, any of them or of the proposals (once arrived) older than
+   ``central.slow_after_periods`` of its own period slows the truck: the speed cap ramps down at the
+   service deceleration from the speed of that moment (:mod:`forkpilot.guidance.health`), limit
+   ``stale_slow:<topic>``, lifted when the input is fresh again;
 2. a proposal is a candidate when it is valid, unexpired (``expiry_ns > t``) and not older than
    ``proposal_max_age_s``, and does not merely report that all is clear (``advisory_reasons``);
    the candidate with the highest pre-eminence wins (safety > infrared >
@@ -81,6 +85,10 @@ class CentralUnitNode(NodeCore):
         )
         # braking must not wait for the jerk limit to build up the deceleration: jerk shapes speeding up only
         self.stop_limiter = TractionLimiter(max_velocity=d.max_speed_mps, max_acceleration=d.max_accel_mps2, max_deceleration=self.cfg.stop_decel_mps2)
+        from forkpilot.guidance.health import LateInputs
+
+        watched = {t: n for t, n in self.cfg.slow_after_periods.items() if t in self.inputs}
+        self.late = LateInputs(watched, d.max_decel_mps2)
         self._v0 = 0.0
         self._v1 = 0.0
         self._steer = 0.0
@@ -140,6 +148,10 @@ class CentralUnitNode(NodeCore):
             self._v1 = self._v0 = 0.0
             return s.ActuatorCommand(t_ns=t_ns, steer_rad=self._steer, wheel_radps=0.0, source=source, limits=tuple(limits))
 
+        late_cap, late = self.late.check(t_ns, inputs, self._v0)
+        for topic, _age in late:
+            limits.append(f"stale_slow:{topic}")
+        cap = min(cap, late_cap)
         if stop:
             speed = 0.0
         if speed > cap:
@@ -159,7 +171,8 @@ class CentralUnitNode(NodeCore):
         if speed < -spec.drive.max_reverse_mps:
             speed = -spec.drive.max_reverse_mps
             limits.append("reverse_speed")
-        limiter = self.stop_limiter if (stop or abs(speed) < abs(self._v0)) else self.limiter
+        # to a standstill, or slower: the jerk limit would overshoot below zero and back (seen at a cap of 0)
+        limiter = self.stop_limiter if (stop or speed == 0.0 or abs(speed) < abs(self._v0)) else self.limiter
         v, fired = limiter.limit(speed, self._v0, self._v1, self.period_s)
         limits.extend(fired)
         if abs(v) > wheel_cap:

@@ -19,6 +19,18 @@ from forkpilot.errors import ConfigError
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
 
+def _check_periods(section: str, counts: dict[str, float], allowed: set[str] | None = None) -> None:
+    """``<section>.slow_after_periods``: every key a known topic (of ``allowed`` when given), every count in (0, 100]."""
+    from forkpilot.bus.registry import TOPICS
+
+    for topic, n in counts.items():
+        if topic not in TOPICS or (allowed is not None and topic not in allowed):
+            ok = sorted(allowed) if allowed is not None else "a topic of the registry"
+            raise ValueError(f"{section}.slow_after_periods: {topic!r} is not an input watched here (allowed: {ok})")
+        if not (0.0 < n <= 100.0):
+            raise ValueError(f"{section}.slow_after_periods.{topic}: {n} out of range (allowed: > 0 and <= 100 periods)")
+
+
 class CentralConfig(BaseModel):
     model_config = _STRICT
     period_s: float = Field(gt=0.0, le=1.0)
@@ -30,6 +42,12 @@ class CentralConfig(BaseModel):
     stop_decel_mps2: float = Field(gt=0.0, le=15.0)
     estop_decel_mps2: float = Field(gt=0.0, le=15.0)
     steer_align_rad: float = Field(gt=0.0, le=math.pi / 2)
+    slow_after_periods: dict[str, float]
+
+    @model_validator(mode="after")
+    def _periods(self) -> "CentralConfig":
+        _check_periods("central", self.slow_after_periods, {"vehicle/odometry", "safety/demand", *self.proposal_topics})
+        return self
 
 
 class SafetyConfig(BaseModel):
@@ -43,6 +61,7 @@ class SafetyConfig(BaseModel):
     clear_hold_s: float = Field(ge=0.0, le=30.0)
     min_field_m: float = Field(ge=0.0, le=5.0)
     sonar_arc_samples: int = Field(ge=1, le=101)
+    slow_after_periods: dict[str, float]
 
     @model_validator(mode="after")
     def _timeouts(self) -> "SafetyConfig":
@@ -55,6 +74,7 @@ class SafetyConfig(BaseModel):
         for topic, timeout in self.watchdog_timeout_s.items():
             if not (0.0 < timeout <= 5.0):
                 raise ValueError(f"safety.watchdog_timeout_s.{topic}: {timeout} out of range (allowed: > 0 and <= 5)")
+        _check_periods("safety", self.slow_after_periods, allowed)
         return self
 
 
@@ -77,7 +97,7 @@ class PathConfig(BaseModel):
     gate_curvature_1pm: float = Field(ge=0.0, le=2.0)
     reacquire_s: float = Field(gt=0.0, le=60.0)
     extrapolate_m: float = Field(ge=0.0, le=20.0)
-    verge_stale_s: float = Field(gt=0.0, le=30.0)
+    verge_stale_periods: float = Field(gt=0.0, le=300.0)
     verge_stop_s: float = Field(gt=0.0, le=60.0)
     verge_blind_m: float = Field(gt=0.0, le=50.0)
     skirt_blind_m: float = Field(gt=0.0, le=50.0)
@@ -92,7 +112,11 @@ class PathConfig(BaseModel):
     max_shift_right_m: float = Field(ge=0.0, le=10.0)
     shift_step_m: float = Field(gt=0.0, le=2.0)
     ramp_m: float = Field(gt=0.1, le=50.0)
-    obstacle_memory_s: float = Field(ge=0.0, le=120.0)
+    ir_forget_s: float = Field(ge=0.0, le=120.0)
+    sonar_clear_sweeps: int = Field(ge=1, le=100)
+    sonar_clear_margin_m: float = Field(ge=0.0, le=5.0)
+    sonar_clear_beam_frac: float = Field(ge=0.0, le=1.0)
+    skirt_keep_ahead_m: float = Field(ge=0.0, le=20.0)
     obstacle_forget_behind_m: float = Field(ge=0.0, le=20.0)
     sonar_reflectors: bool
     sonar_max_range_m: float = Field(gt=0.0, le=20.0)
@@ -105,8 +129,11 @@ class PathConfig(BaseModel):
     def _order(self) -> "PathConfig":
         if self.min_path_m >= self.horizon_m:
             raise ValueError(f"path.min_path_m = {self.min_path_m} must be < path.horizon_m = {self.horizon_m}")
-        if self.verge_stop_s <= self.verge_stale_s:
-            raise ValueError(f"path.verge_stop_s = {self.verge_stop_s} must be > path.verge_stale_s = {self.verge_stale_s}")
+        from forkpilot.guidance.health import period_s
+
+        stale_s = self.verge_stale_periods * period_s("vision/verge")
+        if self.verge_stop_s <= stale_s:
+            raise ValueError(f"path.verge_stop_s = {self.verge_stop_s} must be > path.verge_stale_periods x the verge period = {stale_s:g} s")
         return self
 
 
@@ -122,6 +149,7 @@ class TrackingConfig(BaseModel):
     proposal_lifetime_s: float = Field(gt=0.0, le=10.0)
     path_timeout_s: float = Field(gt=0.0, le=10.0)
     min_speed_mps: float = Field(ge=0.0, le=2.0)
+    path_slow_after_periods: float = Field(gt=0.0, le=100.0)
 
 
 class GuidanceConfig(BaseModel):

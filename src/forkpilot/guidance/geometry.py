@@ -124,3 +124,39 @@ def densify_polygon(xs: tuple[float, ...], ys: tuple[float, ...], step_m: float)
         t = np.arange(n)[:, None] / n
         out.append(a + (b - a) * t)
     return np.concatenate(out)
+
+
+def swept_gap_m(pts_truck: np.ndarray, curvature_1pm: float, rear_m: float, front_m: float, half_width_m: float, reach_m: float, step_m: float = 0.05) -> float:
+    """How far P may drive along the arc of constant curvature κ before the rectangle
+    [rear_m, front_m] × [−half_width_m, half_width_m] (truck frame, moving with the truck) first
+    touches one of the points; 0 when a point is inside it already, ``inf`` when none is touched
+    within ``reach_m``.
+
+    The rectangle is placed along the arc at steps of at most ``step_m`` of the fastest-moving
+    corner, so no point can slip between two placements. On a straight it is x − front for a point
+    within the half-width, the same as measuring along :func:`arc_coordinates`; on a tight arc it is
+    the footprint that sweeps, not a band round P's arc (a band of half-width w round an arc of
+    radius < w would hold the centre of the turn, where nothing moves)."""
+    p = np.asarray(pts_truck, dtype=float).reshape(-1, 2)
+    if len(p) == 0 or reach_m < 0.0:
+        return math.inf
+    k = float(curvature_1pm)
+    corner = math.hypot(max(abs(rear_m), abs(front_m)), half_width_m)
+    ds = step_m / max(1.0, abs(k) * corner)
+    n = int(math.ceil(reach_m / ds)) + 1
+    s = np.minimum(np.arange(n) * ds, reach_m)
+    th = k * s
+    if abs(k) < 1e-9:
+        x, y = s, np.zeros_like(s)
+    else:
+        x, y = np.sin(th) / k, (1.0 - np.cos(th)) / k
+    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+    dx = p[None, :, 0] - x[:, None]
+    dy = p[None, :, 1] - y[:, None]
+    lx = c * dx + sn * dy
+    ly = -sn * dx + c * dy
+    hit = ((lx >= rear_m) & (lx <= front_m) & (np.abs(ly) <= half_width_m)).any(axis=1)
+    i = np.argmax(hit)
+    if not hit[i]:
+        return math.inf
+    return float(s[i])

@@ -10,6 +10,16 @@ central:
   stop_decel_mps2: 1.5          # deceleration of a controlled stop (service braking)
   estop_decel_mps2: 2.5         # deceleration of an emergency stop
   steer_align_rad: 0.5236       # drive speed reduced while the wheel is this far from its command (π/6)
+  # An input older than n of its periods P (registry rate) slows the truck: the cap ramps down at the
+  # vehicle's service deceleration; the timeouts above stop it. Checked every period_s T, the slow-down
+  # starts at most n·P + T after the last message: n = 3 − T/P (or less) keeps that within 3 periods.
+  slow_after_periods:
+    vehicle/odometry: 1         # P 10 ms: slowing by 30 ms
+    safety/demand: 2            # P 20 ms: by 60 ms
+    guidance/proposal: 2.5      # P 50 ms (watched once arrived; the stop is expiry / proposal_max_age_s)
+    ir/proposal: 2.5            # P 100 ms; normal age up to 150 ms (laser frame time)
+    sonar/proposal: 2.5
+    vision/proposal: 2.5
 safety:
   period_s: 0.02
   required_inputs: [vehicle/odometry, sonar/echoes, ir/obstacles]
@@ -23,6 +33,10 @@ safety:
   clear_hold_s: 0.5             # a controlled stop resumes only after the field has been clear this long
   min_field_m: 0.2              # the stop field never shrinks below this, even at rest
   sonar_arc_samples: 7          # points along an echo's beam arc tested against the field
+  slow_after_periods:           # a required input older than n of its periods: "slow", ramping down at the
+    vehicle/odometry: 1         #   service deceleration (by n·P + period_s: within 3 periods, as central);
+    sonar/echoes: 2.5           #   watchdog_timeout_s above then stops
+    ir/obstacles: 2.5
 path:
   period_s: 0.1
   verge_side: right             # which verge the vision node tracks (right: road lies to its left)
@@ -41,7 +55,7 @@ path:
   gate_curvature_1pm: 0.1       # ... the gate widening ½·κ·d² beyond the remembered stretch (roads bend no sharper than R 10 m)
   reacquire_s: 1.5              # frames rejected for this long: the memory is cleared and the vision trusted again
   extrapolate_m: 1.0            # the path may run this far beyond the farthest remembered verge point
-  verge_stale_s: 1.0            # no usable verge for longer than this: slow down ...
+  verge_stale_periods: 2        # no usable verge for more than this many vision/verge periods (checked every period_s: slowing by 0.3 s) ...
   verge_stop_s: 3.0             # ... linearly to a stop at this age of the last usable verge
   verge_blind_m: 3.0            # ... and stand at the latest this far past it (sqrt(2 a d) cap)
   skirt_blind_m: 12.0           # skirting (verge not used, may be out of view): drive on the remembered road and odometry this far past the last verge used
@@ -56,7 +70,11 @@ path:
   max_shift_right_m: 0.8        #  ... and right (towards the verge for a right verge)
   shift_step_m: 0.1
   ramp_m: 3.0                   # length over which the path moves to a shifted line and back
-  obstacle_memory_s: 8.0        # world-frame obstacle points are kept this long
+  ir_forget_s: 1.0              # an infrared cell the stripe would see again but has not met for this long is forgotten
+  sonar_clear_sweeps: 3         # a sonar cell inside a beam, short of its first echo, in this many sweeps is forgotten
+  sonar_clear_margin_m: 0.3     # ... "short of" by at least this much (range spread of one reflector)
+  sonar_clear_beam_frac: 0.8    # ... "inside the beam" within this fraction of the beam half-angle
+  skirt_keep_ahead_m: 1.0       # while skirting, only cells this far past the front edge may be cleared
   obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
   sonar_reflectors: true        # sonar reflectors with a listening angle are obstacle points too (earlier than the stripe)
   sonar_max_range_m: 5.0
@@ -75,3 +93,4 @@ tracking:
   proposal_lifetime_s: 0.25     # expiry of guidance/proposal
   path_timeout_s: 0.5           # a path older than this is stale -> stop proposal
   min_speed_mps: 0.15           # below this a proposed speed is rounded to a stop
+  path_slow_after_periods: 2.5  # guidance/path (P 0.1 s) older than this many periods: slow, by 0.3 s (path_timeout_s: stop)

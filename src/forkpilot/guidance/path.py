@@ -24,9 +24,10 @@ is left out: a tracker that jumps to a wrong edge for a few frames then bends th
 than the gate allows, and one that drifts away for good leaves the truck to stop at the end of
 its memory (a vision-loss stop) rather than steer it off the road.
 
-Obstacles. Sonar reflectors with a measured angle (``sonar_reflectors``), outlines of the infrared virtual obstacles (truck frame at their time, moved to the
-world frame and remembered until they are behind the truck, or for ``obstacle_memory_s`` where the
-stripe would see them again) and the
+Obstacles. Sonar reflectors with a measured angle (``sonar_reflectors``), outlines of the infrared
+virtual obstacles (truck frame at their time, moved to the world frame and remembered as cells until
+they are behind the truck, or until the sensor that reported them shows their place empty:
+:meth:`PathGenerationNode._clear_ir`, :meth:`PathGenerationNode._clear_sonar`) and the
 occupied cells of the sonar grid (world frame, CV above ``grid_occupied_cv``). Candidate paths are
 the road path shifted sideways by d (``shift_step_m`` steps within the allowed shifts), joined to
 the current offset by a smoothstep ramp (``ramp_m``, or 0.6 of it when the long one is blocked);
@@ -123,7 +124,10 @@ class PathGenerationNode(NodeCore):
         self.period_s = self.cfg.period_s
         self.cruise_mps = cruise_speed_mps if cruise_speed_mps is not None else self.cfg.cruise_speed_mps
         self.verge_side = verge_side or self.cfg.verge_side
-        self.inputs = {"vision/verge": "latest", "vehicle/odometry": "queue", "ir/obstacles": "latest", "sonar/grid": "latest", "sonar/reflectors": "queue"}
+        from forkpilot.guidance.health import period_s
+
+        self.verge_stale_s = self.cfg.verge_stale_periods * period_s("vision/verge")
+        self.inputs = {"vision/verge": "latest", "vehicle/odometry": "queue", "ir/obstacles": "latest", "sonar/grid": "latest", "sonar/reflectors": "queue", "sonar/echoes": "queue"}
         self._sonar_points = None  # (sensors, 2, 3): poses of the end points A, B of each sonar sensor
         self.outputs = ("guidance/path",)
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
@@ -134,7 +138,15 @@ class PathGenerationNode(NodeCore):
         self.rejected_frames = 0
         self.reacquisitions = 0
         self._last_ir_ns: int | None = None
-        self._obstacles: dict[tuple[int, int], int] = {}  # world 0.1 m cell -> last seen [ns]
+        # world 0.1 m cells, one memory per sensor, each cleared only by the sensor that put it there:
+        # infrared cell -> [last seen ns, least height of the laser plane where it was seen, m]
+        self._obs_ir: dict[tuple[int, int], list] = {}
+        # sonar cell -> [last seen ns, sweeps since then that saw its place empty]
+        self._obs_sonar: dict[tuple[int, int], list] = {}
+        self._last_echoes_ns: int | None = None
+        laser = self.spec.sensors.laser
+        self._laser_tan = math.tan(laser.pitch_rad)
+        self._x_ground = laser.x_m + laser.z_m / self._laser_tan  # where the plane meets flat ground
         self._offset_now = 0.0  # lateral offset of the planned path from the road path, at P
         self._target = 0.0
         self._ramp = self.cfg.ramp_m
@@ -186,40 +198,121 @@ class PathGenerationNode(NodeCore):
             pose = self._pose_at(ir.t_ns)
             outl = [densify_polygon(p.xs, p.ys, 0.1) for p in ir.obstacles if len(p.xs) == len(p.ys) and len(p.xs)]
             outl = [p for p in outl if len(p) and np.isfinite(p).all()]
-            if pose is not None and outl:
-                w = world_from_truck(pose, np.concatenate(outl))
-                # remembered as 0.1 m cells: a box seen in 50 frames is still ~30 points, not 1,500
-                for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
-                    self._obstacles[key] = ir.t_ns
+            if pose is not None:
+                seen = np.concatenate(outl) if outl else np.zeros((0, 2))
+                if len(seen):
+                    # the laser plane's height where each point was met: the obstacle is at least that tall
+                    h = self._plane_height(seen[:, 0])
+                    keys = np.floor(world_from_truck(pose, seen) / _CELL_M).astype(np.int64).tolist()
+                    # remembered as 0.1 m cells: a box seen in 50 frames is still ~30 points, not 1,500
+                    for key, hk in zip(map(tuple, keys), h.tolist()):
+                        old = self._obs_ir.get(key)
+                        self._obs_ir[key] = [ir.t_ns, hk if old is None else max(old[1], hk)]
+                self._clear_ir(ir.t_ns, pose, seen)
         if self.cfg.sonar_reflectors:
             for refl in inputs.get("sonar/reflectors") or []:
                 self._ingest_reflectors(refl)
+        for echoes in inputs.get("sonar/echoes") or []:
+            self._clear_sonar(echoes)
         mem_ns = int(self.cfg.memory_s * 1e9)
         if not skirting:
             self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
-        self._forget_obstacles(t_ns)
 
-    def _forget_obstacles(self, t_ns: int) -> None:
-        """Forget a remembered obstacle cell after ``obstacle_memory_s`` only where the laser stripe
-        would see it again if it were there: the band where the laser plane runs within a few cm
-        of the ground (the last 0.5 m before it meets the ground). Closer, a low obstacle is under
-        the plane and out of sight; forgetting it there by time let a truck that had stopped short
-        of a pallet drive into it once the memory ran out."""
-        if not self._obstacles or not self._poses or self._skirting():
-            # skirting, the obstacle is beside the truck and the stripe no longer covers it: unseen
-            # there says nothing, and the ramp back to the road must still keep clear of it
+    @property
+    def obstacle_cells(self) -> set[tuple[int, int]]:
+        """Every remembered obstacle cell (world frame, ``_CELL_M`` squares), from either sensor."""
+        return set(self._obs_ir) | set(self._obs_sonar)
+
+    def _plane_height(self, x_truck: np.ndarray) -> np.ndarray:
+        """Height [m] of the laser plane above flat ground at truck-frame x (0 beyond where it meets it)."""
+        laser = self.spec.sensors.laser
+        return np.maximum(laser.z_m - (np.asarray(x_truck, dtype=float) - laser.x_m) * self._laser_tan, 0.0)
+
+    def _clearable(self, p: np.ndarray) -> np.ndarray:
+        """Cells (truck frame) a skirting truck may still clear: only well ahead of its front edge.
+        Beside the truck the sensors do not cover an obstacle, and a flat face seen obliquely
+        returns no sonar echo: unseen there says nothing, and the ramp back to the road must still
+        keep clear of it (forgetting it turned the ramp back towards a box in an early run)."""
+        if not self._skirting():
+            return np.ones(len(p), dtype=bool)
+        return p[:, 0] > self.spec.geometry.front_m + self.cfg.skirt_keep_ahead_m
+
+    def _clear_ir(self, t_ns: int, pose, seen: np.ndarray) -> None:
+        """Forget the infrared cells that this stripe frame shows empty.
+
+        Interpretation: the stripe sees an obstacle wherever the laser plane passes below the
+        obstacle's top. A cell was seen where the plane ran at height h (so the obstacle is at least
+        h tall); it is seen again, if still there, wherever the plane runs no higher than h: from
+        that distance out to where the plane meets the ground, within the fan, and not behind a
+        nearer point of this frame on the same bearing. There, a cell unseen for ``ir_forget_s`` is
+        forgotten. A low obstacle (a pallet, seen only in the last ~0.5 m before the plane meets the
+        ground) is therefore kept once it is closer, under the plane: forgetting it there by time let
+        a truck that had stopped short of a pallet drive into it. A person (seen at any distance)
+        who walks away is forgotten one ``ir_forget_s`` after the stripe last met them."""
+        if not self._obs_ir:
             return
-        obs_ns = int(self.cfg.obstacle_memory_s * 1e9)
-        old = [k for k, v in self._obstacles.items() if t_ns - v > obs_ns]
+        forget_ns = int(self.cfg.ir_forget_s * 1e9)
+        old = [k for k, v in self._obs_ir.items() if t_ns - v[0] >= forget_ns]
         if not old:
             return
         laser = self.spec.sensors.laser
-        x_ground = laser.x_m + laser.z_m / math.tan(laser.pitch_rad)
-        p = truck_from_world(self._poses[-1][1:4], (np.asarray(old, dtype=float) + 0.5) * _CELL_M)
-        seen = (p[:, 0] >= x_ground - 0.5) & (p[:, 0] <= x_ground) & (np.abs(p[:, 1] - laser.y_m) <= (p[:, 0] - laser.x_m) * math.tan(laser.fan_half_angle_rad))
-        for key, forget in zip(old, seen):
+        p = truck_from_world(pose, (np.asarray(old, dtype=float) + 0.5) * _CELL_M)
+        h_seen = np.array([self._obs_ir[k][1] for k in old])
+        dx, dy = p[:, 0] - laser.x_m, p[:, 1] - laser.y_m
+        vis = (dx > 0.0) & (p[:, 0] <= self._x_ground) & (np.abs(dy) <= dx * math.tan(laser.fan_half_angle_rad))
+        vis &= self._plane_height(p[:, 0]) <= h_seen + 0.02
+        if len(seen) and vis.any():
+            # occlusion: a point of this frame nearer on (about) the same bearing hides the cell
+            b_seen = np.arctan2(seen[:, 1] - laser.y_m, seen[:, 0] - laser.x_m)
+            r_seen = np.hypot(seen[:, 0] - laser.x_m, seen[:, 1] - laser.y_m)
+            b, r = np.arctan2(dy, dx), np.hypot(dx, dy)
+            hidden = ((np.abs(b[:, None] - b_seen[None, :]) < 0.03) & (r_seen[None, :] < r[:, None] - 0.15)).any(axis=1)
+            vis &= ~hidden
+        vis &= self._clearable(p)
+        for key, forget in zip(old, vis):
             if forget:
-                del self._obstacles[key]
+                del self._obs_ir[key]
+
+    def _clear_sonar(self, msg: s.Echoes) -> None:
+        """Forget the sonar cells that sweeps keep showing empty.
+
+        Interpretation: a sensor's first echo bounds the free space of its beam: nothing that
+        reflects stands nearer than that range within the beam's cone (mount yaw ± beam half-angle,
+        narrowed by ``sonar_clear_beam_frac`` where the beam is weak). A sonar cell inside that cone,
+        beyond the blind zone and more than ``sonar_clear_margin_m`` short of the first echo (no echo:
+        the maximum range), counts one empty sweep; after ``sonar_clear_sweeps`` of them, with no
+        reflector placing it again in between, it is forgotten. Cells behind the first echo (in its
+        shadow) or outside every cone are kept: a person who walked onto the road leaves no trail,
+        an obstacle out of view stays remembered."""
+        if not msg.valid or msg.t_ns == self._last_echoes_ns:
+            return
+        self._last_echoes_ns = msg.t_ns
+        if not self._obs_sonar:
+            return
+        pose = self._pose_at(msg.t_ns)
+        if pose is None:
+            return
+        son = self.spec.sensors.sonar
+        first = np.full(len(son.mounts), son.max_range_m)
+        for e in msg.echoes:
+            k = e.channel // 4
+            if 0 <= k < len(first) and math.isfinite(e.range_m) and e.range_m >= son.min_range_m:
+                first[k] = min(first[k], e.range_m)
+        keys = list(self._obs_sonar)
+        p = truck_from_world(pose, (np.asarray(keys, dtype=float) + 0.5) * _CELL_M)
+        empty = np.zeros(len(keys), dtype=bool)
+        half = son.beam_half_angle_rad * self.cfg.sonar_clear_beam_frac
+        for k, m in enumerate(son.mounts):
+            dx, dy = p[:, 0] - m.x_m, p[:, 1] - m.y_m
+            r = np.hypot(dx, dy)
+            off = np.abs(np.arctan2(np.sin(np.arctan2(dy, dx) - m.yaw_rad), np.cos(np.arctan2(dy, dx) - m.yaw_rad)))
+            empty |= (off <= half) & (r >= son.min_range_m) & (r <= first[k] - self.cfg.sonar_clear_margin_m)
+        empty &= self._clearable(p)
+        for key, e in zip(keys, empty):
+            if e and self._obs_sonar[key][0] < msg.t_ns:
+                self._obs_sonar[key][1] += 1
+                if self._obs_sonar[key][1] >= self.cfg.sonar_clear_sweeps:
+                    del self._obs_sonar[key]
 
     def _ingest_reflectors(self, msg: s.Reflectors) -> None:
         """Sonar reflectors with a measured angle become obstacle points (reaching ~5 m past the
@@ -247,7 +340,7 @@ class PathGenerationNode(NodeCore):
         if pts:
             w = world_from_truck(pose, np.asarray(pts))
             for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
-                self._obstacles[key] = msg.t_ns
+                self._obs_sonar[key] = [msg.t_ns, 0]
 
     def _consistent(self, t_ns: int, world: np.ndarray) -> bool:
         """Gate a new verge frame against the remembered road path.
@@ -285,11 +378,17 @@ class PathGenerationNode(NodeCore):
     def _obstacle_points_truck(self, pose, grid: s.OccupancyGrid | None) -> np.ndarray:
         parts = []
         behind = -self.spec.geometry.rear_overhang_m - self.cfg.obstacle_forget_behind_m
-        if self._obstacles:
-            keys = list(self._obstacles)
+        for mem in (self._obs_ir, self._obs_sonar):
+            if not mem:
+                continue
+            keys = list(mem) if mem is self._obs_ir else [k for k in mem if k not in self._obs_ir]
+            if not keys:
+                continue
             p = truck_from_world(pose, (np.asarray(keys, dtype=float) + 0.5) * _CELL_M)
             keep = p[:, 0] >= behind
-            self._obstacles = {k: self._obstacles[k] for k, ok in zip(keys, keep) if ok}
+            for k, ok in zip(keys, keep):
+                if not ok:
+                    del mem[k]
             parts.append(p[keep])
         if grid is not None and grid.valid:
             try:
@@ -492,7 +591,8 @@ class PathGenerationNode(NodeCore):
         Interpretation: the remembered path alone lets the truck drive on for several metres at
         cruise speed (the deploy test: ~1 m/s for 4 s with the vision node killed); the paper keeps
         the verge as the fundamental reference, so driving on memory is allowed only briefly. Once the
-        last usable verge is older than ``verge_stale_s``, the speed falls linearly to 0 at
+        last usable verge is older than ``verge_stale_periods`` of the verge's period (3 × 0.1 s: the
+        three periods of a stale input of issue 9), the speed falls linearly to 0 at
         ``verge_stop_s`` and is also held to √(2·a·(``verge_blind_m`` − driven since)), so that the
         truck stands at the latest ``verge_blind_m`` past the last verge whatever its speed. A new
         usable verge lifts the cap. While skirting an obstacle (the path shifted off the road path,
@@ -503,12 +603,12 @@ class PathGenerationNode(NodeCore):
         if self._verge_seen is None:
             return math.inf, False
         age_s = (t_ns - self._verge_seen[0]) * 1e-9
-        if age_s <= cfg.verge_stale_s:
+        if age_s <= self.verge_stale_s:
             return math.inf, False
         driven_m = dist_m - self._verge_seen[1]
         if self._skirting():
             return math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.skirt_blind_m - driven_m)), True
-        by_time = self.cruise_mps * max(0.0, (cfg.verge_stop_s - age_s) / (cfg.verge_stop_s - cfg.verge_stale_s))
+        by_time = self.cruise_mps * max(0.0, (cfg.verge_stop_s - age_s) / (cfg.verge_stop_s - self.verge_stale_s))
         by_dist = math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.verge_blind_m - driven_m))
         return min(by_time, by_dist), True
 

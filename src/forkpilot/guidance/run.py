@@ -381,8 +381,9 @@ def _hazard_probe(world, spec, cfg):
         if not pts:
             return math.inf, 0.0
         k = yaw_rate / speed if abs(speed) > 0.05 else 0.0
-        gap = probe.nearest_gap_m(0, speed, k, [(np.concatenate(pts), 0)])
-        return gap, probe.fields(abs(speed))[1]
+        d_stop = probe.fields(abs(speed))[1]
+        gap = probe.nearest_gap_m(0, speed, k, [(np.concatenate(pts), 0)], reach_m=d_stop + 0.5)
+        return gap, d_stop
 
     return hazard
 

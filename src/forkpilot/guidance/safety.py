@@ -1,14 +1,14 @@
 """The safety node (paper §2 b): protective fields sized from the speed, fed by near-range sonar and
 the infrared virtual obstacles, with a watchdog over its inputs and a latched emergency stop.
 
-Fields (all measured from the front edge of the footprint, along the arc the truck is driving):
+Fields (the distance P may still drive along the arc it is driving before the footprint, widened by
+``corridor_margin_m`` each side, would touch the obstacle: on a straight, the gap ahead of the front edge):
 
 - stopping distance  d_stop(v)  = v²/(2·a_service) + v·t_response + margin, never below ``min_field_m``;
 - emergency field    d_estop(v) = v²/(2·a_emergency) + v·t_response + ``estop_margin_m``;
 - slow-down field    d_slow(v)  = ``slow_zone_factor`` · d_stop(v).
 
-An obstacle point inside the corridor (footprint width + ``corridor_margin_m`` each side) with a gap
-g ahead of the front edge gives: g < d_estop -> ``estop`` (latched: no automatic restart, only
+An obstacle point whose gap is g gives: g < d_estop -> ``estop`` (latched: no automatic restart, only
 :meth:`SafetyNode.reset`); g < d_stop -> ``stop`` (a controlled stop that resumes after the field
 has been clear for ``clear_hold_s``); g < d_slow -> ``slow`` with the speed cap v_max(g) that still
 stops within the gap (the inverse of d_stop, closed form below), never below ``slow_speed_mps``.
@@ -27,7 +27,9 @@ speed × age, since the truck has driven towards them since they were measured.
 
 The watchdog: every required input must have arrived, be valid and be younger than its timeout;
 otherwise the demand is ``stop`` with the reason (not latched: the truck resumes when the input
-returns). The safety node never reads ground truth.
+returns). Sooner, an input older than ``slow_after_periods`` of its own period gives ``slow`` with a
+cap that ramps down at the service deceleration (:mod:`forkpilot.guidance.health`: within three
+periods of a node that vanished), lifted when the input is fresh again. The safety node never reads ground truth.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import numpy as np
 from forkpilot.bus import schema as s
 from forkpilot.bus.node import NodeCore
 from forkpilot.guidance.config import resolve, resolve_spec, GuidanceConfig, SafetyConfig, default_config
-from forkpilot.guidance.geometry import arc_coordinates, densify_polygon
+from forkpilot.guidance.geometry import densify_polygon, swept_gap_m
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
 
@@ -93,6 +95,9 @@ class SafetyNode(NodeCore):
             (m.x_m, m.y_m, np.cos(m.yaw_rad + offs), np.sin(m.yaw_rad + offs)) for m in son.mounts
         ]
         self.last_fields: dict[str, float] = {}
+        from forkpilot.guidance.health import LateInputs
+
+        self.late = LateInputs({t: n for t, n in self.cfg.slow_after_periods.items() if t in self.required}, self.spec.drive.max_decel_mps2)
 
     # ------------------------------------------------------------------ fields
     def fields(self, speed_mps: float) -> tuple[float, float, float]:
@@ -125,18 +130,25 @@ class SafetyNode(NodeCore):
                 out.append((np.concatenate(pts), obstacles.t_ns))
         return out
 
-    def nearest_gap_m(self, t_ns: int, speed_mps: float, curvature_1pm: float, sources: list[tuple[np.ndarray, int]]) -> float:
-        """Smallest gap [m] between the footprint's front edge and an obstacle point inside the
-        corridor, along the current arc; ``inf`` when the corridor is clear. A point already beside
-        the footprint (between its rear and front edges) has gap <= 0."""
+    def nearest_gap_m(self, t_ns: int, speed_mps: float, curvature_1pm: float, sources: list[tuple[np.ndarray, int]], reach_m: float | None = None) -> float:
+        """Smallest gap [m]: how far P may drive on along the current arc before the footprint,
+        widened by ``corridor_margin_m`` each side, touches an obstacle point
+        (:func:`~forkpilot.guidance.geometry.swept_gap_m`); ``inf`` when nothing is touched within
+        ``reach_m`` (default: the slow field plus what the oldest input may have aged). A point
+        already inside the widened footprint has gap 0; ageing (speed × age) may make it negative.
+
+        Interpretation: the field is the area the footprint sweeps, not a band round P's arc. On a
+        straight or a gentle bend the two agree (the gap is the distance from the front edge); on
+        the tight ramps of a skirt at a crawl (R ≈ 0.6 m) a band of the footprint's half-width round
+        P's arc holds the centre of the turn, where nothing moves, and counted a box beside the
+        truck as "ahead" (the one unanswered hazard of `obstacles`, docs/guidance.md)."""
+        if reach_m is None:
+            reach_m = self.fields(speed_mps)[2] + abs(speed_mps) * 1.0 + 0.5
         best = math.inf
         for pts, t_meas in sources:
-            s_arc, d = arc_coordinates(pts, curvature_1pm)
-            inside = (np.abs(d) <= self._half_width) & (s_arc >= self._rear)
-            if not inside.any():
-                continue
             age_s = max(0.0, (t_ns - t_meas) * 1e-9)
-            gap = float(np.min(s_arc[inside])) - self._front - abs(speed_mps) * age_s
+            aged = abs(speed_mps) * age_s
+            gap = swept_gap_m(pts, curvature_1pm, self._rear, self._front, self._half_width, reach_m + aged) - aged
             best = min(best, gap)
         return best
 
@@ -184,15 +196,20 @@ class SafetyNode(NodeCore):
         why = self._watchdog(t_ns, inputs)
         if why is not None:
             return s.SafetyDemand(t_ns=t_ns, level="stop", speed_limit_mps=0.0, reason=why)
+        late_cap, late = self.late.check(t_ns, inputs, speed)
         if gap < d_stop:
             self._last_blocked_ns = t_ns
             return s.SafetyDemand(t_ns=t_ns, level="stop", speed_limit_mps=0.0, reason=f"obstacle {gap:.2f} m ahead inside the stop field {d_stop:.2f} m")
         hold_ns = int(self.cfg.clear_hold_s * 1e9)
         if self._last_blocked_ns is not None and t_ns - self._last_blocked_ns < hold_ns:
             return s.SafetyDemand(t_ns=t_ns, level="stop", speed_limit_mps=0.0, reason="stop field clearing (hold)")
+        late_why = "; ".join(f"watchdog: {tp} late ({age * 1e3:.0f} ms): slowing" for tp, age in late)
         if gap < d_slow:
             sp = self.spec.safety
             cap = speed_for_gap_mps(gap, self.spec.drive.max_decel_mps2, sp.response_time_s, sp.margin_m)
-            cap = min(vmax, max(self.cfg.slow_speed_mps, cap))
-            return s.SafetyDemand(t_ns=t_ns, level="slow", speed_limit_mps=cap, reason=f"obstacle {gap:.2f} m ahead inside the slow field {d_slow:.2f} m")
+            cap = min(vmax, max(self.cfg.slow_speed_mps, cap), late_cap)
+            why = f"obstacle {gap:.2f} m ahead inside the slow field {d_slow:.2f} m"
+            return s.SafetyDemand(t_ns=t_ns, level="slow", speed_limit_mps=cap, reason=f"{why}; {late_why}" if late else why)
+        if late:
+            return s.SafetyDemand(t_ns=t_ns, level="slow", speed_limit_mps=min(vmax, late_cap), reason=late_why)
         return s.SafetyDemand(t_ns=t_ns, level="clear", speed_limit_mps=vmax)

@@ -130,6 +130,10 @@ class PathTrackingNode(NodeCore):
         self.outputs = ("guidance/proposal",)
         self.preeminence = int(s.Preeminence.VISION if self.cfg.preeminence == "vision" else s.Preeminence.MISSION)
         self.skirting_preeminence = int(s.Preeminence.INFRARED)
+        from forkpilot.guidance.health import LateInputs
+
+        self.late = LateInputs({"guidance/path": self.cfg.path_slow_after_periods}, self.spec.drive.max_decel_mps2)
+        self._last_pre = self.preeminence
 
     def update(self, t_ns, inputs):
         return {"guidance/proposal": self._proposal(t_ns, inputs)}
@@ -147,9 +151,16 @@ class PathTrackingNode(NodeCore):
             return self._invalid(t_ns, "no valid odometry")
         if path is None:
             return self._invalid(t_ns, "no path yet")
-        if t_ns - path.t_ns > self.cfg.path_timeout_s * 1e9:
-            return self._invalid(t_ns, f"path stale ({(t_ns - path.t_ns) * 1e-6:.0f} ms)")
         expiry = t_ns + int(self.cfg.proposal_lifetime_s * 1e9)
+        late_cap, late = self.late.check(t_ns, {"guidance/path": path}, odom.speed_mps)
+        if t_ns - path.t_ns > self.cfg.path_timeout_s * 1e9:
+            # path generation has gone (its last path aged out): a stop request at the rank it last
+            # drove at, which wins the tie against the vision node's own proposal; an invalid
+            # proposal here handed the truck to that proposal at full speed
+            return s.CommandProposal(
+                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self._last_pre,
+                curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason=f"path stale ({(t_ns - path.t_ns) * 1e-6:.0f} ms): stopped",
+            )
         if not path.valid:
             return self._invalid(t_ns, "path generation has no path")
         if len(path.xs) < 2:
@@ -164,8 +175,17 @@ class PathTrackingNode(NodeCore):
         pose = (odom.pose.x_m, odom.pose.y_m, odom.pose.theta_rad)
         cmd = self.tracker.command(pose, odom.speed_mps, xy, speeds)
         skirting = path.reason.startswith(("skirting", "blocked"))
+        pre = self.skirting_preeminence if skirting else self.preeminence
+        self._last_pre = pre
+        speed, reason = cmd.speed_mps, "" if cmd.speed_mps > 0 else "end of path"
+        if late:
+            # path generation late by path_slow_after_periods: slow down on the last path
+            speed = min(speed, late_cap)
+            if speed < self.cfg.min_speed_mps:
+                speed = 0.0
+            reason = f"path late ({late[0][1] * 1e3:.0f} ms): slowing"
         return s.CommandProposal(
-            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.skirting_preeminence if skirting else self.preeminence,
-            curvature_1pm=cmd.curvature_1pm, speed_mps=cmd.speed_mps, expiry_ns=expiry,
-            stop=cmd.speed_mps <= 0.0, reason="" if cmd.speed_mps > 0 else "end of path",
+            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=pre,
+            curvature_1pm=cmd.curvature_1pm, speed_mps=speed, expiry_ns=expiry,
+            stop=speed <= 0.0, reason=reason,
         )

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
-from forkpilot.sim.world import CYLINDER, SPHERE, Solid, World, hit_distance, hit_normals, intersect, remap_flat
+from forkpilot.sim.world import BOX, CYLINDER, SPHERE, Solid, World, remap_flat
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -85,6 +85,10 @@ class ImagingGeometry:
         self.rays = pixel_rays(mount)
         self.rays_planes = tuple(np.ascontiguousarray(self.rays[:, i].reshape(mount.height, mount.width).astype(np.float32)) for i in range(3))
         self.origin = np.array([mount.x_m, mount.y_m, mount.z_m])
+        #: rows: ray x, y, z and x² + y² (float32) of every pixel (row-major), for ``take``
+        rt = self.rays.astype(np.float32)
+        self.ray_planes_flat = np.ascontiguousarray(np.concatenate([rt, (rt[:, :2] ** 2).sum(axis=1, keepdims=True)], axis=1).T)
+
         self._r_c2t = rotation_camera2truck(mount)
         dz = self.rays[:, 2]
         with np.errstate(divide="ignore"):
@@ -101,6 +105,10 @@ class ImagingGeometry:
         far = np.where(self.ground_mask, tg.reshape(self.shape), 0.0).max(axis=1) > FAR_GROUND_M
         self.split_row = int(max(self.first_ground_row, np.flatnonzero(far)[-1] + 1 if far.any() else 0))
         self.sky_idx = np.flatnonzero(~np.isfinite(tg))
+        #: per row, the farthest ground distance (along the ray) of that row and every row below
+        #: (inf for rows with sky): a solid nearer than nothing in a row cannot win a pixel there
+        row_far = np.where(self.ground_mask, tg.reshape(self.shape), np.inf).max(axis=1)
+        self.row_far_m = np.maximum.accumulate(row_far[::-1])[::-1].copy()
         #: when every pixel sees the ground, the farthest ground point seen (horizontally, from the
         #: camera): nothing beyond it can be in front of the ground, so solids there are not drawn
         self.max_ground_xy_m = np.inf
@@ -254,36 +262,39 @@ class _ShadowWindow:
         return self.buf if self.dirty else None
 
 
-def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool):
-    """Baked ground albedo (uint8, x ``World.ALBEDO_SCALE``; (H, W, 3) or (H, W) for infrared)
-    and sun-lit fraction (H, W) float32 of one view. Only rows below the horizon are warped: rows
-    that see ground farther than ``FAR_GROUND_M`` read the 1/8-resolution maps (each of their
-    pixels covers decimetres to metres of ground), the nearer rows the full-resolution ones."""
-    rgb, ir, res, far_rgb, far_ir = world.albedo_maps
-    c_rgb, c_ir, c_res, c_lit, c_lit_res = world.albedo_maps_coarse
+def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool) -> np.ndarray:
+    """Baked ground albedo and light of one view: uint8 (H, W, 4) RGB + lit, or (H, W, 2) IR +
+    lit for infrared; albedo x ``World.ALBEDO_SCALE``, the sun-lit fraction x 255 (static
+    shadows, times the moving ones and the truck's). Rows above the first ground row are 0.
+    One warp per band of rows: rows that see ground farther than ``FAR_GROUND_M`` read the
+    1/8-resolution maps (each of their pixels covers decimetres to metres of ground), the nearer
+    rows the full-resolution ones. The array is the geometry's buffer, valid until its next call."""
+    rgbl, irl, res, far_rgb, far_ir = world.albedo_maps
+    c_rgbl, c_irl, c_res = world.albedo_maps_coarse
     h, w = geom.shape
     h_world = pose_matrix(pose) @ geom.h_img2truck
     ox, oy = world.raster_origin
-    src, far = (ir, far_ir) if infrared else (rgb, far_rgb)
-    csrc = c_ir if infrared else c_rgb
-    alb = np.zeros((h, w) if infrared else (h, w, 3), np.uint8)
-    lit = np.ones((h, w), np.float32)
+    src, far, csrc = (irl, far_ir, c_irl) if infrared else (rgbl, far_rgb, c_rgbl)
+    bufs = geom.__dict__.setdefault("_albedo_buffers", {})
+    alb = bufs.get(infrared)
+    if alb is None:
+        alb = bufs[infrared] = np.zeros((h, w, src.shape[2]), np.uint8)
     dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
     if dyn is not None and world.renderer(("shadow-window",), _ShadowWindow).max_x_m < geom.nearest_ground_x_m:
         dyn = None  # the moving shadows all fall short of what this camera sees
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    bands = ((geom.first_ground_row, geom.split_row, csrc, c_res, c_lit, c_lit_res), (geom.split_row, h, src, res, world.lit_field, world.fine_res))
-    for r0, r1, a_src, a_res, l_src, l_res in bands:
+    for r0, r1, a_src, a_res in ((geom.first_ground_row, geom.split_row, csrc, c_res), (geom.split_row, h, src, res)):
         if r1 <= r0:
             continue
         shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(r0)], [0.0, 0.0, 1.0]])
         m = h_world @ shift
         size = (w, r1 - r0)
-        alb[r0:r1] = cv2.warpPerspective(a_src, raster_matrix(ox, oy, a_res) @ m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=far).reshape(alb[r0:r1].shape)
-        lit[r0:r1] = cv2.warpPerspective(l_src, raster_matrix(ox, oy, l_res) @ m, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+        cv2.warpPerspective(a_src, raster_matrix(ox, oy, a_res) @ m, size, dst=alb[r0:r1], flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=far)
         if dyn is not None:
-            lit[r0:r1] *= cv2.warpPerspective(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck @ shift, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
-    return alb, lit
+            d = cv2.warpPerspective(dyn, raster_matrix(_DYN_X0, _DYN_Y0, _DYN_RES) @ geom.h_img2truck @ shift, size, flags=flags, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)
+            lit = cv2.extractChannel(alb[r0:r1], alb.shape[2] - 1)
+            alb[r0:r1, :, -1] = cv2.multiply(lit, d, dtype=cv2.CV_8U)
+    return alb
 
 
 def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None) -> np.ndarray | None:
@@ -318,16 +329,23 @@ class ColourCamera:
         lut = np.zeros((3, 1, 256), np.float32)
         lut[:, 0, : len(world.material_rgb)] = world.material_rgb.T
         self._albedo_lut = lut
-        sky_l = world.sky_rgb.astype(np.float32) / np.float32(world.ALBEDO_SCALE)
-        self._sky_light_ground = np.ascontiguousarray(self._ground_f[..., None] * sky_l[None, None, :]).astype(np.float32)
-        self._sky_image_masked = np.ascontiguousarray(self.sky_image * (1.0 - self._ground_f)[..., None]).astype(np.float32)
+        # sky pixels in the rows that also see ground (near the horizon, where the ground beyond
+        # 3 km is cut): the fast path fills them from the sky image after shading the ground rows
+        fg = g.first_ground_row
+        sky_px = np.flatnonzero(~g.ground_mask[fg:].ravel())
+        self._mixed_sky = (sky_px + fg * w, np.ascontiguousarray(self.sky_image[fg:].reshape(-1, 3)[sky_px]))
+        # std of read and photon noise, sqrt(read^2 + shot^2 DN), at each output code
+        codes = np.arange(256, dtype=np.float64)
+        self._sigma_lut = np.sqrt(cfg.noise_std**2 + cfg.shot_noise**2 * codes).astype(np.float32).reshape(1, 256)
 
     def radiance(self, pose: Pose2D, t_s: float, layers: bool = True) -> tuple[np.ndarray, dict]:
         """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
         sky), ``lit`` (sun-lit fraction of the ground, 1 elsewhere), ``material`` (ground material id,
         -1 off the ground), ``solid`` (index into ``solids`` or -1); and ``solids``. Without
-        ``layers`` the ground comes from the baked albedo map in one lookup (the running
+        ``layers`` the ground comes from the baked albedo + lit map in one lookup (the running
         simulator's path) and only ``depth_m`` and ``solid`` are filled."""
+        if not layers:
+            return self._signal(pose, t_s, 1.0)
         world, g = self.world, self.geom
         solids = world.solids_at(t_s)
         moving = solids[len(world.static_solids) :]
@@ -335,31 +353,23 @@ class ColourCamera:
         sun_ground = sun * np.float32(world.sun_dir[2])
         sky = world.sky_rgb.astype(np.float32)
         gm = g.ground_mask
-        if layers:
-            mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec, t_s)
-            # planar arithmetic (one channel at a time) is several times faster than (H, W, 3) broadcasts
-            mat8 = mat.astype(np.uint8)
-            planes = []
-            for c in range(3):
-                albedo = cv2.LUT(mat8, self._albedo_lut[c])
-                planes.append((albedo * tex * (lit * sun_ground[c] + sky[c])) * self._ground_f + self._sky_planes[c])
-            mat = np.where(gm, mat, -1).astype(np.int16)
-            lit = np.where(gm, lit, 1.0).astype(np.float32)
-        else:
-            alb, lit = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)
-            k = 1.0 / world.ALBEDO_SCALE
-            # 3-channel OpenCV arithmetic with per-channel scalars: light = lit x sun + sky on the
-            # ground, then albedo x light, then the sky pixels
-            lit3 = cv2.merge([lit, lit, lit])
-            light = cv2.add(cv2.multiply(lit3, tuple(float(v) * k for v in sun_ground) + (0.0,)), self._sky_light_ground)
-            out = cv2.add(cv2.multiply(alb, light, dtype=cv2.CV_32F), self._sky_image_masked)
-            mat = np.full(g.shape, -1, np.int16)
-        if layers:
-            out = cv2.merge(planes)
+        mat, lit, tex = ground_layers_image(world, g, pose, moving, self.spec, t_s)
+        # planar arithmetic (one channel at a time) is several times faster than (H, W, 3) broadcasts
+        mat8 = mat.astype(np.uint8)
+        planes = []
+        for c in range(3):
+            albedo = cv2.LUT(mat8, self._albedo_lut[c])
+            planes.append((albedo * tex * (lit * sun_ground[c] + sky[c])) * self._ground_f + self._sky_planes[c])
+        mat = np.where(gm, mat, -1).astype(np.int16)
+        lit = np.where(gm, lit, 1.0).astype(np.float32)
+        out = cv2.merge(planes)
         depth = self.ground_depth.copy()
         solid_idx = np.full(g.shape, -1, np.int32)
         draw_solids(world, g, pose, solids, sun, sky, out, depth, solid_idx, mat, infrared=False)
-        layers = {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids}
+        return self._distort(out, {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids})
+
+    def _distort(self, out: np.ndarray, layers: dict) -> tuple[np.ndarray, dict]:
+        g = self.geom
         if g.distorted:
             mx, my = g.distort_map
             out = cv2.remap(out, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -369,28 +379,69 @@ class ColourCamera:
                 layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         return out, layers
 
+    def _signal(self, pose: Pose2D, t_s: float, gain: float) -> tuple[np.ndarray, dict]:
+        """Radiance x ``gain`` (H, W, 3) float32 — the exposed signal before noise, or the radiance
+        itself with gain 1 — from the baked albedo + lit maps, and the layers (``depth_m``,
+        ``solid``; ``lit`` 1 and ``material`` -1 everywhere). The light of a ground pixel is a
+        function of its 8-bit lit code only, so it comes from a 256-entry table (sun x lit + sky,
+        times the gain) and the ground costs one warp, one table lookup and one product; the
+        gain is folded into the table, the sky and the solids' light instead of a pass of its own."""
+        world, g = self.world, self.geom
+        h, w = g.shape
+        solids = world.solids_at(t_s)
+        moving = solids[len(world.static_solids) :]
+        sun = world.sun_rgb_at(t_s) * gain
+        sky = world.sky_rgb * gain
+        out = np.empty((h, w, 3), np.float32)
+        fg = g.first_ground_row
+        if fg:
+            cv2.multiply(self.sky_image[:fg], (float(gain),) * 3, dst=out[:fg])
+        if fg < h:
+            alb = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)[fg:]
+            k = 1.0 / world.ALBEDO_SCALE
+            lut = ((np.arange(256) / 255.0)[:, None] * (sun * world.sun_dir[2])[None, :] + sky[None, :]) * k
+            light = cv2.LUT(cv2.cvtColor(cv2.extractChannel(alb, 3), cv2.COLOR_GRAY2RGB), lut.astype(np.float32).reshape(1, 256, 3))
+            cv2.multiply(cv2.cvtColor(alb, cv2.COLOR_RGBA2RGB), light, dst=out[fg:], dtype=cv2.CV_32F)
+            idx, val = self._mixed_sky
+            if len(idx):
+                out.reshape(-1, 3)[idx] = val * np.float32(gain)
+        depth = self.ground_depth.copy()
+        solid_idx = np.full(g.shape, -1, np.int32)
+        mat = np.full(g.shape, -1, np.int16)
+        draw_solids(world, g, pose, solids, sun.astype(np.float32), sky.astype(np.float32), out, depth, solid_idx, mat, infrared=False)
+        lit = np.ones(g.shape, np.float32)
+        return self._distort(out, {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids})
+
     def prime_noise(self, rng: np.random.Generator) -> None:
-        """Draw the noise bank now (otherwise on the first frame)."""
+        """Draw the noise bank now (otherwise on the first frame): 4 frames of Gaussian samples;
+        each frame reads one contiguous frame-sized window at a random offset."""
         if self._bank is None and (self.cfg.noise_std > 0 or self.cfg.shot_noise > 0):
             h, w = self.geom.shape
-            self._bank = rng.standard_normal((h + 16, w + 16, 3), dtype=np.float32)
+            self._bank = rng.standard_normal(4 * h * w * 3, dtype=np.float32)
 
     def expose(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
+        return self._expose_signal(cv2.multiply(radiance, (float(self.gain),) * 3), rng)
+
+    def _expose_signal(self, dn: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Exposed signal (DN, float32 (H, W, 3), >= 0) -> uint8 with read and photon noise,
+        rounding to the nearest code and saturation; updates the auto exposure. Interpretation:
+        the noise std sqrt(read² + shot²·DN) is that of the nearest code (a table of 256), at most
+        half a code from DN: the std changes by < 0.1 % over half a code."""
         cfg = self.cfg
         h, w = self.geom.shape
-        dn = cv2.multiply(radiance, (float(self.gain),) * 3)
         if cfg.noise_std > 0 or cfg.shot_noise > 0:
             self.prime_noise(rng)
-            oy, ox = rng.integers(0, 17, size=2)
-            noise = self._bank[oy : oy + h, ox : ox + w]
-            # std of read and photon noise, sqrt(read^2 + shot^2 DN), from the signal itself
-            # (DN >= 0: radiance is never negative)
-            sigma = cv2.sqrt(cv2.add(cv2.multiply(dn, (float(cfg.shot_noise) ** 2,) * 3), (float(cfg.noise_std) ** 2,) * 3))
-            dn = cv2.max(cv2.add(dn, cv2.multiply(sigma, noise)), (0.0, 0.0, 0.0, 0.0))
-        img = cv2.convertScaleAbs(dn)  # nearest code, saturated at 255 (dn >= 0, abs is a no-op)
+            n = h * w * 3
+            off = int(rng.integers(0, len(self._bank) - n + 1))
+            noise = self._bank[off : off + n].reshape(h, w, 3)
+            sigma = cv2.LUT(cv2.convertScaleAbs(dn), self._sigma_lut)
+            # the sum rounded to the nearest code and saturated to [0, 255] in one operation
+            img = cv2.add(dn, cv2.multiply(sigma, noise), dtype=cv2.CV_8U)
+        else:
+            img = cv2.convertScaleAbs(dn)  # nearest code, saturated at 255 (dn >= 0)
         if cfg.exposure == "auto":
-            m = float(np.mean(cv2.mean(radiance[h // 2 :])[:3])) * self.gain
+            m = float(np.mean(cv2.mean(dn[h // 2 :])[:3]))
             if m > 1e-6:
                 err = math.log(cfg.target_mean / m)
                 self.gain = float(np.clip(self.gain * math.exp(cfg.auto_rate * err), cfg.min_gain, cfg.max_gain))
@@ -407,9 +458,11 @@ class ColourCamera:
             self.gain = float(np.clip(self.cfg.target_mean / m, self.cfg.min_gain, self.cfg.max_gain))
 
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, layers: bool = False):
-        rad, lay = self.radiance(pose, t_s, layers=layers)
-        img = self.expose(rad, rng)
-        return (img, lay) if layers else img
+        if layers:
+            rad, lay = self.radiance(pose, t_s, layers=True)
+            return self.expose(rad, rng), lay
+        dn, _ = self._signal(pose, t_s, self.gain)
+        return self._expose_signal(dn, rng)
 
 
 class SolidTable:
@@ -426,11 +479,16 @@ class SolidTable:
         self.bound = np.array([s.bound_radius_m for s in solids], float).reshape(n)
         self.sphere = np.array([s.shape == SPHERE for s in solids], bool).reshape(n)
         self.corners = np.array([s.corners_cached() for s in solids], float).reshape(n, 8, 3)
+        # a sphere round each solid (centre height, radius): the nearest any of its points can be
+        bot = np.array([s.bottom_m for s in solids], float).reshape(n)
+        top = np.array([s.top_m for s in solids], float).reshape(n)
+        self.zc = (bot + top) / 2
+        self.r3 = np.hypot(self.bound, (top - bot) / 2)
 
     @staticmethod
     def concat(a: "SolidTable", b: "SolidTable") -> "SolidTable":
         out = SolidTable.__new__(SolidTable)
-        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners"):
+        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners", "zc", "r3"):
             setattr(out, k, np.concatenate([getattr(a, k), getattr(b, k)]))
         return out
 
@@ -534,7 +592,13 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
             st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
         status[use_corners] = st
         rect[:, use_corners] = rr
-    ok = np.flatnonzero(status == 1)
+    # exact cull: the rows at the bottom whose every ground point is nearer than the nearest
+    # point of the solid's bounding sphere (or of its footprint's circle) are dropped
+    dz = tab.zc[cand] - cam_w[2]
+    near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
+    rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")
+    rect[1] = np.minimum(rect[1], rows_kept)
+    ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))
     return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
 
 
@@ -547,108 +611,182 @@ def _dot3(v: np.ndarray, d) -> np.ndarray:
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
     in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
-    updated in place through views of each rectangle."""
+    updated in place."""
     cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
-    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     max_view = min(world.config.world.max_view_m, g.max_ground_xy_m)
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
-    rx, ry, rz = g.rays_planes
-    sun_dir = world.sun_dir.astype(np.float32)
-    batch: list = []  # spheres and cylinders seen from below their top: one vectorised cast
-    for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov):
-        sol = solids[k]
-        if sol.shape == SPHERE or (sol.shape == CYLINDER and cam_w[2] <= sol.z0_m + sol.height_m):
-            batch.append((k, sol, r0, r1, c0, c1))
-            continue
-        brx, bry, brz = rx[r0:r1, c0:c1], ry[r0:r1, c0:c1], rz[r0:r1, c0:c1]
-        dw = np.empty((brx.size, 3), np.float32)
-        dw[:, 0] = (c * brx - s_ * bry).ravel()
-        dw[:, 1] = (s_ * brx + c * bry).ravel()
-        dw[:, 2] = brz.ravel()
-        t = hit_distance(sol, cam_w, dw)
-        dview = depth[r0:r1, c0:c1]
-        t = t.reshape(dview.shape)
-        hit = t < dview
-        if not hit.any():
-            continue
-        nh = hit_normals(sol, cam_w, dw[hit.ravel()], t[hit]).astype(np.float32)
-        cos_sun = np.maximum(_dot3(nh, sun_dir), 0.0)
-        sky_f = 0.5 + 0.5 * nh[:, 2]
-        albedo = np.array([sol.ir], np.float32) if infrared else sol.rgb.astype(np.float32)
-        out[r0:r1, c0:c1][hit] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
-        dview[hit] = t[hit]
-        solid_idx[r0:r1, c0:c1][hit] = k
-        mat_full[r0:r1, c0:c1][hit] = -1
+    batch = [(k, solids[k], r0, r1, c0, c1) for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov)]
     if batch:
         _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared)
 
 
+def _rect_pixels(w: int, r0: np.ndarray, r1: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> np.ndarray:
+    """Flat pixel indices (row-major, width ``w``) of every pixel of the rectangles
+    [r0, r1) x [c0, c1), rectangle after rectangle, row after row: built from the runs of
+    whole rows with a few array operations instead of one slice per rectangle."""
+    nr, nc = r1 - r0, c1 - c0
+    run_rect = np.repeat(np.arange(len(r0)), nr)
+    first_run = np.cumsum(nr) - nr
+    run_row = r0[run_rect] + (np.arange(len(run_rect)) - first_run[run_rect])
+    run_len = nc[run_rect]
+    run_start = run_row * w + c0[run_rect]
+    first_pix = np.cumsum(run_len) - run_len
+    return np.repeat(run_start - first_pix, run_len) + np.arange(int(run_len.sum()))
+
+
+_PIX12 = np.dtype((np.void, 12))
+_KIND_ORDER = {SPHERE: 0, CYLINDER: 1, BOX: 2}
+
+
 def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared) -> None:
-    """Spheres and side-only cylinders in one vectorised ray cast: every (pixel, solid) pair of
-    their rectangles, the nearest hit per pixel wins against the depth buffer."""
-    h, w = g.shape
+    """Every solid of a frame in one vectorised ray cast: every (pixel, solid) pair of their
+    rectangles, the nearest hit per pixel wins against the depth buffer. Pairs are grouped by
+    kind (spheres, cylinders, boxes), each kind one contiguous run.
+
+    Worked in the truck frame (the camera's rays are constant there, so only each solid's centre
+    and axes are turned by the pose) in float32. Spheres and cylinder sides: the discriminant
+    b² − a·c from Lagrange's identity as a·r² − |q × d|² and the near root as
+    t = c / (b + √disc), both free of the cancellation that makes (b − √(b² − a·c)) / a wrong by
+    millimetres at 100 m and, at the silhouette, even in float64 (it drew pixels whose exact rays
+    miss). Cylinder caps when the camera is above the top; boxes by the slab test in the box's
+    frame. Per-solid terms are repeated over the runs of their pairs (``np.repeat``), per-pixel
+    terms gathered and scattered with ``take`` / ``put`` (numpy's fancy indexing costs several
+    times more on these arrays)."""
     c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-    idx_parts, owner_parts = [], []
-    for j, (k, sol, r0, r1, c0, c1) in enumerate(batch):
-        pix = (np.arange(r0, r1)[:, None] * w + np.arange(c0, c1)[None, :]).ravel()
-        idx_parts.append(pix)
-        owner_parts.append(np.full(len(pix), j, np.int32))
-    idx = np.concatenate(idx_parts)
-    own = np.concatenate(owner_parts)
-    # per solid, in float64 (float32 loses millimetres to cancellation in b - sqrt(disc) at
-    # 100 m): centre relative to the camera, the constant term |q|^2 - r^2 of the quadratic, the
-    # weight of the vertical axis (spheres 1, cylinders 0) and the z range of a cylinder's side
-    # (unbounded for spheres)
-    fdt = np.float64
+    batch = sorted(batch, key=lambda b: _KIND_ORDER[b[1].shape])
+    sols = [b[1] for b in batch]
+    r0, r1, c0, c1 = (np.array([b[j] for b in batch], np.int64) for j in (2, 3, 4, 5))
+    counts = (r1 - r0) * (c1 - c0)
+    idx = _rect_pixels(g.shape[1], r0, r1, c0, c1)
+    n = len(idx)
+    shape = np.array([q.shape for q in sols])
+    bounds = np.cumsum([0] + [int(counts[shape == k].sum()) for k in (SPHERE, CYLINDER, BOX)])
+    seg_s, seg_c, seg_b = (slice(int(bounds[i]), int(bounds[i + 1])) for i in range(3))
+    # per solid, in float64: centre relative to the camera in the truck frame (z of a sphere's
+    # centre), c = |q|^2 - r^2 (horizontal for cylinders), z ranges relative to the camera
     cam_z = float(cam_w[2])
-    is_sph = np.array([b[1].shape == SPHERE for b in batch])
-    cx = (np.array([b[1].x_m for b in batch]) - float(cam_w[0])).astype(fdt)
-    cy = (np.array([b[1].y_m for b in batch]) - float(cam_w[1])).astype(fdt)
-    cz = (np.array([b[1].z0_m for b in batch]) - cam_z).astype(fdt)
-    rad = np.array([b[1].radius_m for b in batch], fdt)
-    wz = is_sph.astype(fdt)
-    cc_s = cx * cx + cy * cy + wz * cz * cz - rad * rad
-    z_lo = np.array([-np.inf if b[1].shape == SPHERE else b[1].z0_m for b in batch], fdt)
-    z_hi = np.array([np.inf if b[1].shape == SPHERE else b[1].z0_m + b[1].height_m for b in batch], fdt)
-    rx0, ry0, rz = g.rays_planes[0].ravel()[idx], g.rays_planes[1].ravel()[idx], g.rays_planes[2].ravel()[idx]
-    dx = c * rx0 - s_ * ry0
-    dy = s_ * rx0 + c * ry0
-    wzp = wz[own]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # sphere: |t d - q|^2 = r^2; cylinder: the same in the horizontal plane
-        a = dx * dx + dy * dy + wzp * rz * rz
-        b = dx * cx[own] + dy * cy[own] + rz * (wzp * cz[own])
-        disc = b * b - a * cc_s[own]
-        t = (b - np.sqrt(disc)) / a
-        zhit = cam_z + t * rz
-        ok = (t > 1e-6) & (zhit >= z_lo[own]) & (zhit <= z_hi[own])
+    is_sph = shape == SPHERE
+    ex = np.array([q.x_m for q in sols]) - float(cam_w[0])
+    ey = np.array([q.y_m for q in sols]) - float(cam_w[1])
+    qx, qy = c * ex + s_ * ey, -s_ * ex + c * ey
+    z0 = np.array([q.z0_m for q in sols]) - cam_z
+    z1 = z0 + np.array([q.height_m for q in sols])
+    qz = np.where(is_sph, z0, 0.0)
+    rad = np.array([q.radius_m for q in sols])
+    cc = qx * qx + qy * qy + qz * qz - rad * rad
+
+    def rep(a, seg=slice(None)):
+        return np.repeat(np.asarray(a, np.float32), counts)[seg]
+
+    ray = g.ray_planes_flat
+    rx, ry, rz = ray[0].take(idx), ray[1].take(idx), ray[2].take(idx)
+    fx, fy, fz = rep(qx), rep(qy), rep(qz)
+    t = np.full(n, np.nan, np.float32)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        if seg_s.stop > seg_s.start or seg_c.stop > seg_c.start:
+            sc = slice(seg_s.start, seg_c.stop)
+            ax, ay, az, bx, by, bz = fx[sc], fy[sc], fz[sc], rx[sc], ry[sc], rz[sc]
+            cz = ax * by - ay * bx
+            r2 = rep(rad * rad, sc)
+            disc = np.empty_like(cz)
+            ns = seg_s.stop
+            cxs = ay[:ns] * bz[:ns] - az[:ns] * by[:ns]
+            cys = az[:ns] * bx[:ns] - ax[:ns] * bz[:ns]
+            disc[:ns] = r2[:ns] - (cxs * cxs + cys * cys + cz[:ns] * cz[:ns])
+            disc[ns:] = r2[ns:] * ray[3].take(idx[seg_c]) - cz[ns:] * cz[ns:]
+            tq = rep(cc, sc) / (bx * ax + by * ay + bz * az + np.sqrt(disc))  # NaN where missed
+            t[sc] = np.where(tq > 1e-6, tq, np.nan)
+        if seg_c.stop > seg_c.start:
+            tc, dzc = t[seg_c], rz[seg_c]
+            zhit = tc * dzc
+            side_ok = (zhit >= rep(z0, seg_c)) & (zhit <= rep(z1, seg_c))
+            tc = np.where(side_ok, tc, np.nan)
+            capped = np.array([q.shape == CYLINDER and cam_z > q.z0_m + q.height_m for q in sols])
+            if capped.any():
+                # the top disc, seen from above: z1 < 0 relative to the camera, rays going down
+                top = rep(z1, seg_c)
+                tt = top / dzc
+                hx, hy = tt * rx[seg_c] - fx[seg_c], tt * ry[seg_c] - fy[seg_c]
+                cap = (rep(capped, seg_c) > 0) & (dzc < 0) & (tt > 1e-6) & (hx * hx + hy * hy <= rep(rad * rad, seg_c))
+                tc = np.where(cap & ~(tc <= tt), tt, tc)
+            t[seg_c] = tc
+        if seg_b.stop > seg_b.start:
+            # slab test in each box's frame: axes turned by yaw - theta, the camera as origin
+            yaw = np.array([q.yaw_rad for q in sols]) - pose.theta_rad
+            cb, sb = np.cos(yaw), np.sin(yaw)
+            lx, ly = -(cb * qx + sb * qy), -(-sb * qx + cb * qy)
+            hl = np.array([q.half_length_m for q in sols])
+            hw = np.array([q.half_width_m for q in sols])
+            bx, by, bz = rx[seg_b], ry[seg_b], rz[seg_b]
+            cbr, sbr = rep(cb, seg_b), rep(sb, seg_b)
+            tn = tf = None
+            for dd, lo, hi in ((cbr * bx + sbr * by, -hl - lx, hl - lx), (cbr * by - sbr * bx, -hw - ly, hw - ly), (bz, z0, z1)):
+                inv = 1.0 / dd
+                t1, t2 = rep(lo, seg_b) * inv, rep(hi, seg_b) * inv
+                a_, b_ = np.fmin(t1, t2), np.fmax(t1, t2)
+                tn, tf = (a_, b_) if tn is None else (np.fmax(tn, a_), np.fmin(tf, b_))
+            t[seg_b] = np.where((tn <= tf) & (tn > 1e-6), tn, np.nan)
     dflat = depth.reshape(-1)
-    ok &= t < dflat[idx]
-    if not ok.any():
+    sel = np.flatnonzero(t < dflat.take(idx))  # NaN (missed) compares False
+    if not len(sel):
         return
-    idx, own, t, dx, dy, rz = idx[ok], own[ok], t[ok], dx[ok], dy[ok], rz[ok]
+    pix = idx.take(sel)
+    t = t.take(sel).astype(dflat.dtype)  # ufunc.at of mixed types takes a path ~30x slower
     # nearest hit per pixel: an unbuffered minimum into the depth buffer (cheaper than sorting
     # the pairs); the pairs that equal it win (an exact tie keeps the later solid)
-    np.minimum.at(dflat, idx, t)
-    win = np.flatnonzero(t == dflat[idx])
-    idx, own, t = idx[win], own[win], t[win]
-    px = t * dx[win] - cx[own]
-    py = t * dy[win] - cy[own]
-    pz = t * rz[win] - cz[own]
-    sphw = is_sph[own]
-    inv = 1.0 / rad[own]
-    nrm = np.stack([px * inv, py * inv, np.where(sphw, pz * inv, 0.0)], axis=1).astype(np.float32)
-    cos_sun = np.maximum(_dot3(nrm, world.sun_dir.astype(np.float32)), 0.0)
-    sky_f = 0.5 + 0.5 * nrm[:, 2]
-    if infrared:
-        albedo = np.array([[b[1].ir] for b in batch], np.float32)[own]
+    np.minimum.at(dflat, pix, t)
+    win = np.flatnonzero(t == dflat.take(pix))
+    pair = sel.take(win)
+    pix, t = pix.take(win), t.take(win).astype(np.float32)
+    own = np.repeat(np.arange(len(batch), dtype=np.int64), counts).take(pair)
+    kind = shape.take(own)
+    # outward normal in the truck frame: sphere (p - q) / r; cylinder side its horizontal part,
+    # its cap +z; box the face of the entering slab
+    wx, wy, wz = rx.take(pair), ry.take(pair), rz.take(pair)
+    inv_r = np.where(rad > 0, 1.0 / np.where(rad > 0, rad, 1.0), 0.0).astype(np.float32).take(own)
+    nx = (t * wx - fx.take(pair)) * inv_r
+    ny = (t * wy - fy.take(pair)) * inv_r
+    nz = np.where(kind == SPHERE, (t * wz - fz.take(pair)) * inv_r, np.float32(0.0))
+    on_cap = (kind == CYLINDER) & (t * wz >= z1.astype(np.float32).take(own) - 1e-4)
+    if on_cap.any():
+        nx, ny, nz = np.where(on_cap, 0.0, nx), np.where(on_cap, 0.0, ny), np.where(on_cap, 1.0, nz)
+    boxes = np.flatnonzero(kind == BOX)
+    if len(boxes):
+        ob = own.take(boxes)
+        cbo, sbo = cb.take(ob), sb.take(ob)
+        tb, bx, by, bz = t.take(boxes), wx.take(boxes), wy.take(boxes), wz.take(boxes)
+        # the hit point in the box frame: the face it lies on (the largest normalised coordinate)
+        px = (lx.take(ob) + tb * (cbo * bx + sbo * by)) / hl.take(ob)
+        py = (ly.take(ob) + tb * (cbo * by - sbo * bx)) / hw.take(ob)
+        h_half = (z1 - z0).take(ob) / 2
+        pz = (tb * bz - (z0.take(ob) + h_half)) / h_half
+        ax_, ay_, az_ = np.abs(px), np.abs(py), np.abs(pz)
+        on_x = (ax_ >= ay_) & (ax_ >= az_)
+        on_y = ~on_x & (ay_ >= az_)
+        lnx = np.where(on_x, np.sign(px), 0.0)
+        lny = np.where(on_y, np.sign(py), 0.0)
+        np.put(nx, boxes, cbo * lnx - sbo * lny)
+        np.put(ny, boxes, sbo * lnx + cbo * lny)
+        np.put(nz, boxes, np.where(on_x | on_y, 0.0, np.sign(pz)))
+    sd = world.sun_dir
+    cos_sun = np.maximum(nx * np.float32(c * sd[0] + s_ * sd[1]) + ny * np.float32(-s_ * sd[0] + c * sd[1]) + nz * np.float32(sd[2]), np.float32(0.0)).astype(np.float32)
+    sky_f = (0.5 + 0.5 * nz).astype(np.float32)
+    # radiance albedo x (cos_sun x sun + sky_f x sky) channel by channel (1-D arrays: numpy's
+    # broadcasts over an inner axis of 3 are several times slower)
+    albedo = np.array([[q.ir] if infrared else q.rgb for q in sols], np.float64)
+    sun_a = (albedo * np.asarray(sun, np.float64)).astype(np.float32)
+    sky_a = (albedo * np.asarray(sky, np.float64)).astype(np.float32)
+    nch = out.shape[-1]
+    val = np.empty((len(pix), nch), np.float32)
+    for k in range(nch):
+        val[:, k] = cos_sun * sun_a[:, k].take(own) + sky_f * sky_a[:, k].take(own)
+    if nch == 3 and out.dtype == np.float32 and out.flags.c_contiguous:
+        np.put(out.reshape(-1).view(_PIX12), pix, val.reshape(-1).view(_PIX12))
     else:
-        albedo = np.array([b[1].rgb for b in batch], np.float32)[own]
-    oflat = out.reshape(-1, out.shape[-1])
-    oflat[idx] = albedo * (cos_sun[:, None] * sun + sky_f[:, None] * sky)
-    dflat[idx] = t
-    solid_idx.reshape(-1)[idx] = np.array([b[0] for b in batch], np.int32)[own]
-    mat_full.reshape(-1)[idx] = -1
+        out.reshape(-1, nch)[pix] = val
+    np.put(dflat, pix, t)
+    np.put(solid_idx.reshape(-1), pix, np.array([b[0] for b in batch], np.int32).take(own))
+    np.put(mat_full.reshape(-1), pix, -1)
 
 
 def render_camera(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, layers: bool = False, settle: bool = True):

@@ -124,7 +124,7 @@ class IrCamera:
             ox, oy = world.raster_origin
             mx = ((pts[gi, 0] - ox) / res).astype(np.float32)
             my = ((pts[gi, 1] - oy) / res).astype(np.float32)
-            albedo[gi] = remap_flat(ir_map, mx, my, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, far_ir).astype(float) / world.ALBEDO_SCALE
+            albedo[gi] = remap_flat(ir_map, mx, my, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, far_ir)[:, 0].astype(float) / world.ALBEDO_SCALE
         for k in np.unique(idx[(idx >= 0) & ok]):
             albedo[idx == k] = near[k].ir
         cos_inc = np.abs(np.einsum("ij,ij->i", nrm, d_w))
@@ -178,11 +178,13 @@ class IrCamera:
     def background(self, pose: Pose2D, t_s: float, solids) -> np.ndarray:
         world, g = self.world, self.bg_geom
         moving = solids[len(world.static_solids) :]
-        alb, lit = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=True)
+        alb = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=True)
         sun = np.float32(self.cfg.sun_gain * world.cloud_factor(t_s) * world.scenario.sun.irradiance)
         sky = np.float32(self.cfg.sun_gain * 0.1 * world.scenario.sky.irradiance)
-        k = np.float32(1.0 / world.ALBEDO_SCALE)
-        bg = cv2.multiply(alb, (lit * (sun * np.float32(world.sun_dir[2]) * k) + sky * k) * self._ground_f, dtype=cv2.CV_32F)
+        # the light of a ground pixel from its 8-bit lit code: a 256-entry table
+        lut = ((np.arange(256) / 255.0) * float(sun * world.sun_dir[2]) + float(sky)) / world.ALBEDO_SCALE
+        light = cv2.LUT(cv2.extractChannel(alb, 1), lut.astype(np.float32).reshape(1, 256))
+        bg = cv2.multiply(cv2.extractChannel(alb, 0), cv2.multiply(light, self._ground_f), dtype=cv2.CV_32F)
         depth = np.where(g.ground_mask, g.ground_t.reshape(g.shape), np.inf)
         draw_solids(world, g, pose, solids, np.array([sun]), np.array([sky]), bg[..., None], depth, np.full(g.shape, -1, np.int32), np.zeros(g.shape, np.int16), infrared=True)
         return bg

@@ -323,8 +323,9 @@ class World:
 
     @property
     def albedo_maps(self) -> tuple:
-        """(albedo_rgb uint8 (H, W, 3), albedo_ir uint8 (H, W), resolution [m], far RGB, far IR);
-        built on first use."""
+        """(albedo RGB + lit uint8 (H, W, 4), albedo IR + lit uint8 (H, W, 2), resolution [m],
+        far RGB + lit, far IR + lit): albedo x ``ALBEDO_SCALE``, the static shadows' sun-lit
+        fraction x 255 as the last channel; built on first use."""
         if self._albedo is None:
             self._build_albedo(*self._albedo_bounds)
         return self._albedo
@@ -333,9 +334,10 @@ class World:
     ALBEDO_SCALE = 400.0
 
     def _build_albedo(self, x0: float, y0: float, x1: float, y1: float) -> None:
-        """Bake material albedo x texture into uint8 maps (RGB and near infrared) so a camera reads
-        the ground's reflectance with one perspective warp. Same rules as :meth:`ground_layers`;
-        the fine grain is drawn at the map's own resolution."""
+        """Bake material albedo x texture into uint8 maps (RGB and near infrared, each with the
+        static sun-lit fraction as a last channel) so a camera reads the ground's reflectance and
+        light with one perspective warp. Same rules as :meth:`ground_layers`; the fine grain is
+        drawn at the map's own resolution."""
         wc = self.config.world
         res = wc.albedo_raster_m
         while math.ceil((x1 - x0) / res + 1) * math.ceil((y1 - y0) / res + 1) > wc.albedo_max_cells:
@@ -366,32 +368,37 @@ class World:
             lut = np.zeros((1, 256), np.float32)
             lut[0, : len(MATERIALS)] = self.material_rgb[:, c]
             planes.append(np.clip(cv2.LUT(mat8, lut) * tex * s + 0.5, 0, 255).astype(np.uint8))
-        rgb = cv2.merge(planes)
-        del planes
         lut = np.zeros((1, 256), np.float32)
         lut[0, : len(MATERIALS)] = self.material_ir
         ir = np.clip(cv2.LUT(mat8, lut) * tex * s + 0.5, 0, 255).astype(np.uint8)
-        # beyond the maps (far away): the right verge's material without texture
+        del mat8, tex
+        # the sun-lit fraction of the static shadows as a last 8-bit channel (steps of 1/255, far
+        # finer than the 6 cm penumbra's gradient), so a camera reads albedo and light in one warp
+        kl = res / self.fine_res
+        lit8 = cv2.warpAffine(self.lit_field, np.array([[kl, 0, 0], [0, kl, 0]], np.float64), (nx, ny), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+        lit8 = cv2.convertScaleAbs(lit8, alpha=255.0)
+        rgbl = cv2.merge(planes + [lit8])
+        del planes
+        irl = cv2.merge([ir, lit8])
+        del ir, lit8
+        # beyond the maps (far away): the right verge's material without texture, in the sun
         far = MATERIAL_ID[self.scenario.road.verge_right]
-        far_rgb = tuple(float(np.clip(v * s, 0, 255)) for v in self.material_rgb[far])
-        far_ir = float(np.clip(self.material_ir[far] * s, 0, 255))
-        self._albedo = (rgb, ir, res, far_rgb, far_ir)
+        far_rgb = tuple(float(np.clip(v * s, 0, 255)) for v in self.material_rgb[far]) + (255.0,)
+        far_ir = (float(np.clip(self.material_ir[far] * s, 0, 255)), 255.0)
+        self._albedo = (rgbl, irl, res, far_rgb, far_ir)
         # a coarse level for the far ground: fewer, nearer texels (cache) and less aliasing
         f = 8
-        cw, ch = max(1, rgb.shape[1] // f), max(1, rgb.shape[0] // f)
-        lit_c = cv2.resize(self.lit_field, (max(1, self.lit_field.shape[1] // f), max(1, self.lit_field.shape[0] // f)), interpolation=cv2.INTER_AREA)
+        cw, ch = max(1, rgbl.shape[1] // f), max(1, rgbl.shape[0] // f)
         self._albedo_coarse = (
-            cv2.resize(rgb, (cw, ch), interpolation=cv2.INTER_AREA),
-            cv2.resize(ir, (cw, ch), interpolation=cv2.INTER_AREA),
-            res * rgb.shape[1] / cw,
-            lit_c,
-            self.fine_res * self.lit_field.shape[1] / lit_c.shape[1],
+            cv2.resize(rgbl, (cw, ch), interpolation=cv2.INTER_AREA),
+            cv2.resize(irl, (cw, ch), interpolation=cv2.INTER_AREA),
+            res * rgbl.shape[1] / cw,
         )
 
     @property
     def albedo_maps_coarse(self) -> tuple:
-        """(albedo_rgb, albedo_ir, their cell [m], lit fraction, its cell [m]) at 1/8 resolution,
-        area-averaged; for ground seen from afar."""
+        """(albedo RGB + lit, albedo IR + lit, their cell [m]) at 1/8 resolution, area-averaged;
+        for ground seen from afar."""
         self.albedo_maps
         return self._albedo_coarse
 
@@ -502,6 +509,8 @@ def remap_flat(field: np.ndarray, mx: np.ndarray, my: np.ndarray, interp: int, b
         mx = np.concatenate([mx.ravel(), np.zeros(pad, np.float32)])
         my = np.concatenate([my.ravel(), np.zeros(pad, np.float32)])
     out = cv2.remap(field, mx.reshape(rows, w), my.reshape(rows, w), interp, borderMode=border_mode, borderValue=border)
+    if field.ndim == 3:  # several channels: (n, C)
+        return out.reshape(rows * w, -1)[:n]
     return out.reshape(-1)[:n]
 
 

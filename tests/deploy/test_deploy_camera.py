@@ -116,3 +116,86 @@ def test_bad_arguments_are_user_errors(tmp_path):
     bogus.write_bytes(b"this is not a video")
     with pytest.raises(InputError, match="cannot open"):
         open_capture(video=bogus)
+
+
+def _marked_video(path, fps: float, n: int) -> None:
+    """A video whose frame i is uniformly grey level 10·i (the frame index survives the codec)."""
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), fps, (64, 48))
+    if not writer.isOpened():
+        pytest.skip("this OpenCV build cannot write FFV1 video")
+    for i in range(n):
+        writer.write(np.full((48, 64, 3), 10 * i, np.uint8))
+    writer.release()
+
+
+def _play(node: CameraDriverNode, start_ns: int, periods: int) -> list[tuple[int, int, int]]:
+    """(step time, stamp, frame index) of every valid frame published."""
+    out = []
+    for k in range(periods):
+        t = start_ns + k * node.period_ns
+        msg = node.update(t, {}).get("sensors/camera")
+        if msg is not None and msg.valid:
+            out.append((t, msg.t_ns, int(round(msg.image.to_numpy()[0, 0, 0] / 10))))
+    return out
+
+
+@pytest.mark.parametrize("fps, frames_used", [(10.0, [0, 1, 2, 3, 4, 5]), (20.0, [0, 2, 4, 6, 8, 10]), (5.0, [0, 1, 2])])
+def test_a_video_plays_in_real_time_stamped_with_its_media_time(tmp_path, fps, frames_used):
+    """Frame i of a file at `fps` was captured at i/fps s of media time; started on the bus at 7 s,
+    it must be stamped 7 s + i/fps, whatever the file's rate against the node's 10 Hz: a faster
+    file skips the frames whose time has passed, a slower one leaves periods without a frame."""
+    path = tmp_path / f"clip{fps:g}.avi"
+    _marked_video(path, fps, 12 if fps == 20.0 else 6 if fps == 10.0 else 3)
+    node = CameraDriverNode(open_capture(video=path), MOUNT)
+    start = 7_000_000_000
+    got = _play(node, start, 6)
+    node.close()
+    assert [i for _, _, i in got] == frames_used
+    for t_step, stamp, i in got:
+        assert stamp == start + round(i / fps * 1e9)  # media time + the offset fixed by the first frame
+        assert 0 <= t_step - stamp < node.period_ns  # never stamped in the future, never a period old
+    (ev,) = [e for e in node.log.events if e.kind == "camera_clock"]
+    assert "media time + 7000.000 ms" in ev.detail
+    assert node.clock_offset_ns == start
+
+
+class FakeDevice:
+    """cv2.VideoCapture's grab/retrieve/get for a device, on a clock the test drives."""
+
+    def __init__(self, clock):
+        self.clock = clock
+
+    def grab(self):
+        self.clock["t"] += self.clock.pop("delay", 0) + 3_000_000  # each grab: 3 ms for the frame to arrive
+        return True
+
+    def retrieve(self):
+        return True, np.full((480, 640, 3), 50, np.uint8)
+
+    def get(self, prop):
+        return 0.0
+
+    def release(self):
+        pass
+
+
+def test_device_frames_carry_the_monotonic_capture_time_and_a_jump_resyncs():
+    from forkpilot.deploy.camera import Capture
+
+    clock = {"t": 123_000_000_000}  # the monotonic clock has nothing to do with the bus clock
+    node = CameraDriverNode(Capture(FakeDevice(clock), "device", "camera device 0", monotonic_ns=lambda: clock["t"]), MOUNT)
+    period = node.period_ns
+    stamps = []
+    for k in range(4):
+        clock["t"] += period - 3_000_000 if k else 0  # the node steps every period (the wall clock)
+        stamps.append(node.update(k * period, {})["sensors/camera"].t_ns)
+    # offset fixed by the first frame (captured at monotonic 123.003 s, bus 0): stamps follow the capture clock
+    assert node.clock_offset_ns == -123_003_000_000
+    assert stamps == [0, period, 2 * period, 3 * period]
+    clock["delay"] = 400_000_000  # a frame that arrives 0.4 s late (a USB stall): capture 0.4 s after its step
+    clock["t"] += period - 3_000_000
+    msg = node.update(4 * period, {})["sensors/camera"]
+    # a stamp in the bus's future is impossible: the offset is re-fixed and logged
+    assert msg.t_ns == 4 * period
+    assert [e.kind for e in node.log.events] == ["camera_clock", "camera_clock_resync"]
+    assert "in the future" in node.log.events[1].detail

@@ -13,12 +13,27 @@ then describe the resized image, which is the user's calibration to make (docs/d
 End of a video or a read failure never raises mid-sequence: the node publishes a frame with
 ``valid=False`` (an empty image) and logs the event once per outage; it reports ``fault`` in
 :attr:`state` after ``camera.max_consecutive_failures`` failures in a row.
+
+Timestamps (``camera.timestamps: capture``): a frame is stamped with the time it was captured,
+mapped into the bus clock, not with the time the node happened to step. The capture clock is a
+video file's media time (``CAP_PROP_POS_MSEC`` of the frame just grabbed) or, for a device, the
+monotonic clock read when ``grab()`` returned. The first frame fixes the offset bus − capture
+(logged as ``camera_clock``); every later frame is stamped capture + offset. A stamp later than the
+bus time, or older than ``camera.max_clock_lag_s``, re-fixes the offset (``camera_clock_resync``,
+logged with the lag): a device whose clock jumped, a file paused. A file plays in real time: frames
+whose media time has passed are skipped (a 30 fps file gives the frame due at each 10 Hz step) and
+a period whose next frame is not due yet publishes nothing (a 5 fps file).
+
+Interpretation: a device's own V4L2 buffer timestamps are not portable across OpenCV backends, so
+the driver uses the moment the frame reached it; a backend that buffers frames makes them look
+younger than they are (Known limits in docs/deploy.md).
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -38,7 +53,56 @@ class FrameSource(Protocol):
     def release(self) -> None: ...
 
 
-def open_capture(device: int | None = None, video: str | Path | None = None) -> FrameSource:
+class Capture:
+    """A ``cv2.VideoCapture`` (or anything with ``grab``/``retrieve``/``get``) with the capture's
+    own clock: :meth:`read_stamped` returns (ok, image, capture time [ns]); ``ok`` is None when a
+    file's next frame is not due yet."""
+
+    def __init__(self, cap, kind: str, what: str, monotonic_ns: Callable[[], int] = time.monotonic_ns):
+        import cv2
+
+        if kind not in ("file", "device"):
+            raise ValueError(f"capture kind must be file or device, got {kind!r}")
+        self.cap, self.kind, self.what = cap, kind, what
+        self._pos = cv2.CAP_PROP_POS_MSEC
+        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) if kind == "file" else 0.0
+        self.frame_interval_ms = 1000.0 / fps if fps > 0 and fps < 1e4 else None
+        self._clock = monotonic_ns
+        self._last_ms: float | None = None
+        self.skipped = 0
+
+    def read(self):
+        return self.cap.read()
+
+    def release(self) -> None:
+        self.cap.release()
+
+    def read_stamped(self, due_ms: float | None) -> tuple[bool | None, np.ndarray | None, int | None]:
+        """The frame due at capture time ``due_ms`` (None: the next one)."""
+        if self.kind == "device":
+            if not self.cap.grab():
+                return False, None, None
+            t_ns = int(self._clock())
+            ok, img = self.cap.retrieve()
+            return bool(ok), img, t_ns
+        # a file in real time: never a frame before its media time; a frame up to half an interval
+        # short of it is the one due (the next would be nearer the step after)
+        tol = 0.5 * self.frame_interval_ms if self.frame_interval_ms else 0.0
+        if due_ms is not None and self._last_ms is not None and self.frame_interval_ms and self._last_ms + self.frame_interval_ms > due_ms + 1e-3:
+            return None, None, None
+        while True:
+            if not self.cap.grab():
+                return False, None, None
+            pos = float(self.cap.get(self._pos))
+            self._last_ms = pos
+            if due_ms is None or pos >= due_ms - tol:
+                break
+            self.skipped += 1
+        ok, img = self.cap.retrieve()
+        return bool(ok), img, int(round(pos * 1e6))
+
+
+def open_capture(device: int | None = None, video: str | Path | None = None) -> Capture:
     """Open a camera device or a video file; a user's mistake raises :class:`InputError`."""
     import cv2
 
@@ -58,7 +122,7 @@ def open_capture(device: int | None = None, video: str | Path | None = None) -> 
     if not cap.isOpened():
         cap.release()
         raise InputError(f"cannot open {what} with OpenCV (unsupported format, missing codec or device busy)")
-    return cap
+    return Capture(cap, "file" if video is not None else "device", what)
 
 
 def to_camera_frame(t_ns: int, bgr: np.ndarray, mount: CameraMount, seq: int) -> s.CameraFrame:
@@ -107,6 +171,30 @@ class CameraDriverNode(NodeCore):
         self.failures = 0
         self.consecutive_failures = 0
         self.state = "ok"
+        #: bus time - capture time [ns], fixed by the first frame (None until then, or with bus stamps)
+        self.clock_offset_ns: int | None = None
+        self.max_lag_ns = int(round(self.cfg.max_clock_lag_s * 1e9))
+        self.max_lag_seen_ns = 0
+
+    def _stamp(self, t_ns: int, capture_ns: int | None) -> int:
+        """The bus time of a frame captured at ``capture_ns`` of the capture's clock."""
+        if capture_ns is None or self.cfg.timestamps == "bus":
+            return t_ns
+        what = getattr(self.source, "what", "capture")
+        clock = "media time" if getattr(self.source, "kind", "") == "file" else "monotonic capture time"
+        if self.clock_offset_ns is None:
+            self.clock_offset_ns = t_ns - capture_ns
+            self.log.record(t_ns, "camera_clock", f"{what}: {clock} + {self.clock_offset_ns / 1e6:.3f} ms = bus time", level=20)
+            return t_ns
+        stamp = capture_ns + self.clock_offset_ns
+        lag = t_ns - stamp
+        if lag < 0 or lag > self.max_lag_ns:
+            old = self.clock_offset_ns
+            self.clock_offset_ns = t_ns - capture_ns
+            self.log.record(t_ns, "camera_clock_resync", f"{what}: frame {lag / 1e6:.1f} ms {'old' if lag > 0 else 'in the future'}; offset {old / 1e6:.3f} -> {self.clock_offset_ns / 1e6:.3f} ms")
+            return t_ns
+        self.max_lag_seen_ns = max(self.max_lag_seen_ns, lag)
+        return stamp
 
     def _fail(self, t_ns: int, why: str) -> s.CameraFrame:
         self.failures += 1
@@ -119,8 +207,15 @@ class CameraDriverNode(NodeCore):
         return s.CameraFrame(t_ns=t_ns, valid=False, image=_EMPTY, encoding="rgb8", camera="camera", seq=self.seq)
 
     def update(self, t_ns, inputs):
+        capture_ns = None
         try:
-            ok, bgr = self.source.read()
+            if hasattr(self.source, "read_stamped"):
+                due_ms = None if self.clock_offset_ns is None else (t_ns - self.clock_offset_ns) / 1e6
+                ok, bgr, capture_ns = self.source.read_stamped(due_ms)
+                if ok is None:
+                    return {}  # a file slower than the node: its next frame is not due yet
+            else:
+                ok, bgr = self.source.read()
         except Exception as exc:  # a driver must keep publishing whatever the backend does
             ok, bgr, why = False, None, f"capture raised {type(exc).__name__}: {exc}"
         else:
@@ -129,7 +224,7 @@ class CameraDriverNode(NodeCore):
         if ok and bgr is not None:
             try:
                 self.seq += 1
-                frame = to_camera_frame(t_ns, bgr, self.mount, self.seq)
+                frame = to_camera_frame(self._stamp(t_ns, capture_ns), bgr, self.mount, self.seq)
             except ValueError as exc:
                 why = str(exc)
         if frame is None:

@@ -161,15 +161,22 @@ def drivers_camera(
     shape = None
     try:
         while frames <= 0 or k < frames:
-            msg = node.update(k * period, {})["sensors/camera"]
+            msg = node.update(k * period, {}).get("sensors/camera")
             k += 1
+            if msg is None:
+                continue  # a file slower than the node: no frame due this period
             if msg.valid:
                 shape = list(msg.image.shape)
             elif frames <= 0:
                 break  # end of the video
     finally:
         node.close()
-    out = {"periods": k, "frames_ok": node.frames_ok, "failures": node.failures, "shape": shape, "encoding": "rgb8", "state": node.state, "events": [e.__dict__ for e in node.log.events]}
+    out = {
+        "periods": k, "frames_ok": node.frames_ok, "failures": node.failures, "shape": shape, "encoding": "rgb8", "state": node.state,
+        "timestamps": node.cfg.timestamps, "clock_offset_ms": None if node.clock_offset_ns is None else node.clock_offset_ns / 1e6,
+        "max_stamp_lag_ms": node.max_lag_seen_ns / 1e6, "frames_skipped": getattr(node.source, "skipped", 0),
+        "events": [e.__dict__ for e in node.log.events],
+    }
     if as_json:
         _echo_json(out)
     else:

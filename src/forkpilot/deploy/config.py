@@ -21,6 +21,8 @@ class CameraConfig(BaseModel):
     model_config = _STRICT
     period_s: float = Field(gt=0.0, le=10.0)
     max_consecutive_failures: int = Field(ge=1, le=1000)
+    timestamps: Literal["capture", "bus"]
+    max_clock_lag_s: float = Field(gt=0.0, le=60.0)
 
 
 class CanopenConfig(BaseModel):

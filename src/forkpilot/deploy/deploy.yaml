@@ -3,6 +3,9 @@
 camera:
   period_s: 0.1                 # 10 Hz, the rate of sensors/camera in the registry
   max_consecutive_failures: 5   # read failures in a row before the driver reports "fault"
+  timestamps: capture           # capture: a frame's capture time (file media time, device monotonic time) mapped
+                                #   to the bus clock; bus: the time the driver stepped
+  max_clock_lag_s: 0.25         # a frame stamped older than this (or in the future) re-fixes the clock offset
 canopen:
   master_node_id: 1             # the CANopen master (this node) produces heartbeats with this id
   traction_node_id: 2           # CiA 402 drive of the front drive wheel (profile velocity mode)

@@ -151,3 +151,41 @@ def test_wide_stripe_of_an_unknown_camera_is_found_at_a_wider_scale(rng):
     assert name.startswith("wide") and len(s) > 0.95 * W
     e = s.across - true[s.along]
     assert abs(e.mean()) < 0.05 and e.std() < 0.15
+
+
+def _midpoint_by_walking(row: np.ndarray, c: int, floor: float) -> float:
+    """Reference for the flat-top centre: walk out from the peak sample by sample to the first
+    sample at or below half height on each side, interpolate the crossing linearly."""
+    n = len(row)
+    half = floor + 0.5 * (row[c] - floor)
+    hi = c
+    while hi + 1 < n and row[hi + 1] > half:
+        hi += 1
+    lo = c
+    while lo - 1 >= 0 and row[lo - 1] > half:
+        lo -= 1
+    lo_out, hi_out = max(lo - 1, 0), min(hi + 1, n - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fl = (half - row[lo_out]) / (row[lo] - row[lo_out])
+        fr = (row[hi] - half) / (row[hi] - row[hi_out])
+    fl = 1.0 if np.isnan(fl) else min(max(fl, 0.0), 1.0)
+    fr = 0.0 if np.isnan(fr) else min(max(fr, 0.0), 1.0)
+    return 0.5 * ((lo_out + fl) + (hi + fr))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40))
+def test_half_height_midpoint_matches_a_walk_along_each_window(seed, n_rows):
+    """The vectorised flat-top centre equals walking each window from its peak (flat tops, runs
+    reaching the window's ends, plateaus at the half level, a peak at either end)."""
+    from forkpilot.infrared.stripe import _half_height_midpoint
+
+    rng = np.random.default_rng(seed)
+    n = 29
+    win = np.round(rng.uniform(0, 255, size=(n_rows, n)) * (rng.random((n_rows, n)) < 0.6)).astype(np.float32)
+    win[:, 10:17] = np.maximum(win[:, 10:17], 255.0 * (rng.random((n_rows, 1)) < 0.5))  # saturated runs
+    centre = rng.integers(0, n, size=n_rows)
+    floor = win.min(axis=1)
+    got = _half_height_midpoint(win, centre, floor)
+    want = np.array([_midpoint_by_walking(win[i].astype(np.float64), int(centre[i]), float(floor[i])) for i in range(n_rows)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)

@@ -32,7 +32,8 @@ from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
 
 def _polygon(vertices: np.ndarray) -> Polygon:
-    return Polygon(xs=tuple(float(v) for v in vertices[:, 0]), ys=tuple(float(v) for v in vertices[:, 1]))
+    v = np.asarray(vertices, dtype=np.float64)
+    return Polygon(xs=tuple(v[:, 0].tolist()), ys=tuple(v[:, 1].tolist()))
 
 
 def _sectors(sectors) -> Array | None:

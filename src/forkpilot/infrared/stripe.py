@@ -220,11 +220,14 @@ def extract_stripe(
             sub, retry_cols, retry_r = sub[~ok2], retry_cols[~ok2], r2[~ok2]
             if not retry_cols.size:
                 break
-    cols, ridx, win, centre, contrast, floor = (np.concatenate(a) for a in zip(*parts))
+    if len(parts) == 1:
+        cols, ridx, win, centre, contrast, floor = parts[0]  # already in column order
+    else:
+        cols, ridx, win, centre, contrast, floor = (np.concatenate(a) for a in zip(*parts))
+        order = np.argsort(cols, kind="stable")
+        cols, ridx, win, centre, contrast, floor = cols[order], ridx[order], win[order], centre[order], contrast[order], floor[order]
     if cols.size == 0:
         return _empty(orientation, shape, "no narrow bright beam (everything bright is too wide or too faint)")
-    order = np.argsort(cols, kind="stable")
-    cols, ridx, win, centre, contrast, floor = cols[order], ridx[order], win[order], centre[order], contrast[order], floor[order]
     idx = np.arange(len(cols))
     p = ridx + centre - w  # integer row of the peak
 
@@ -306,8 +309,10 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     back = above[:, w::-1]
     n_fwd = np.argmin(fwd, axis=1)
     n_back = np.argmin(back, axis=1)
-    touches = fwd.all(axis=1) | back.all(axis=1)
-    width = np.where(above[:, w], n_fwd + n_back - 1, 1)
+    # a side with no sample below half: argmin finds no False (0) while its first sample is above
+    mid = above[:, w]
+    touches = mid & ((n_fwd == 0) | (n_back == 0))
+    width = np.where(mid, n_fwd + n_back - 1, 1)
     ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
     ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
     return ok, win, centre, contrast, floor
@@ -318,30 +323,31 @@ def _half_height_midpoint(win: np.ndarray, centre: np.ndarray, floor: np.ndarray
     peak (linear interpolation between the samples that straddle the level)."""
     idx = np.arange(len(win))
     n = win.shape[1]
-    w = (n - 1) // 2
     half = floor + 0.5 * (win[idx, centre] - floor)
     above = win > half[:, None]
-    right = np.cumprod(_shift_take(above, centre, +1, w), axis=1).sum(axis=1)
-    left = np.cumprod(_shift_take(above, centre, -1, w), axis=1).sum(axis=1)
-    lo = centre - left
-    hi = centre + right
-    lo_out = np.clip(lo - 1, 0, n - 1)
-    hi_out = np.clip(hi + 1, 0, n - 1)
+    # the run above half height through the centre: the first sample below it on each side (a
+    # sentinel column stands for the window's ends)
+    pos = np.arange(n)[None, :]
+    c = centre[:, None]
+    stop_r = np.ones((len(win), n + 1), dtype=bool)
+    stop_r[:, :n] = ~above & (pos > c)
+    stop_l = np.ones((len(win), n + 1), dtype=bool)
+    stop_l[:, :n] = (~above & (pos < c))[:, ::-1]  # column j holds sample n - 1 - j
+    hi = np.argmax(stop_r, axis=1) - 1  # last sample of the run on the right
+    lo = n - np.argmax(stop_l, axis=1)  # ... and on the left
+    lo_out = _clamp(lo - 1, 0, n - 1)
+    hi_out = _clamp(hi + 1, 0, n - 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         fl = (half - win[idx, lo_out]) / (win[idx, lo] - win[idx, lo_out])
         fr = (win[idx, hi] - half) / (win[idx, hi] - win[idx, hi_out])
-    left_x = lo_out + np.clip(np.nan_to_num(fl, nan=1.0), 0.0, 1.0)
-    right_x = hi + np.clip(np.nan_to_num(fr, nan=0.0), 0.0, 1.0)
+    left_x = lo_out + _clamp(np.where(np.isnan(fl), 1.0, fl), 0.0, 1.0)
+    right_x = hi + _clamp(np.where(np.isnan(fr), 0.0, fr), 0.0, 1.0)
     return 0.5 * (left_x + right_x)
 
 
-def _shift_take(above: np.ndarray, centre: np.ndarray, step: int, w: int) -> np.ndarray:
-    """Samples of ``above`` at centre + step·1 .. centre + step·2W per row (False past the ends)."""
-    k = np.arange(1, 2 * w + 1)
-    pos = centre[:, None] + step * k[None, :]
-    inside = (pos >= 0) & (pos <= 2 * w)
-    vals = np.take_along_axis(above, np.clip(pos, 0, 2 * w), axis=1)
-    return vals & inside
+def _clamp(a, lo, hi):
+    # np.clip's Python wrapper costs more than the work on these small arrays; same values
+    return np.minimum(np.maximum(a, lo), hi)
 
 
 def _long_segments(along: np.ndarray, across: np.ndarray, min_len: int) -> np.ndarray:

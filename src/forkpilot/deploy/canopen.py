@@ -13,7 +13,8 @@ This module is the master side:
   a rising edge of bit 7);
 - SYNC every ``sync_period_s``: RPDOs go out before SYNC, the drives answer with TPDOs after it.
 
-PDO mapping (fixed, documented in docs/deploy.md; a real drive is configured to it once by SDO):
+PDO mapping (written to each drive by SDO while it is pre-operational, :mod:`forkpilot.deploy.sdo`,
+with ``canopen.configure_drives``; then the drive is started):
 
 ======== ============== ===========================================================================
 PDO      COB-ID         content (little endian)
@@ -178,6 +179,10 @@ class DriveLink:
     last_nmt_start_ns: int | None = None
     lost: bool = True
     new_tpdo1: bool = False
+    sdo: object | None = None  # the SdoClient configuring it (None: not begun)
+    configured: bool = False
+    config_error: str | None = None
+    identity: dict = field(default_factory=dict)
     _raw_position: int | None = field(default=None, repr=False)
 
     @property
@@ -203,10 +208,43 @@ class Cia402Master:
         self._hb_timeout_ns = int(self.cfg.heartbeat_timeout_s * 1e9)
         self._tpdo_timeout_ns = int(self.cfg.tpdo_timeout_s * 1e9)
         self.frames_ignored = 0
+        self._pending: list[Frame] = []  # frames an answer calls for (an SDO abort), sent next cycle
+
+    def _configuration(self, d: DriveLink):
+        from forkpilot.deploy.sdo import SdoClient, drive_configuration
+
+        target = 0x60FF if d.mode == Mode.PROFILE_VELOCITY else 0x607A
+        plan = drive_configuration(d.node_id, target, int(d.mode), self.cfg.master_node_id, int(round(self.cfg.drive_heartbeat_period_s * 1e3)), int(round(self.cfg.drive_master_timeout_s * 1e3)))
+        return SdoClient(d.node_id, plan, self.cfg.sdo_timeout_s)
+
+    def _configure(self, t_ns: int, d: DriveLink) -> list[Frame]:
+        """One step of a pre-operational drive's SDO configuration."""
+        if d.sdo is None:
+            d.sdo = self._configuration(d)
+            self.log.record(t_ns, "drive_configuring", f"{d.role} (node {d.node_id}): {len(d.sdo.transfers)} SDO transfers", level=20)
+        frames = d.sdo.poll(t_ns)
+        if d.sdo.ok and not d.configured:
+            d.configured = True
+            d.identity = d.sdo.results()
+            ident = ", ".join(f"{k} 0x{v:08X}" for k, v in d.identity.items() if k in ("device_type", "vendor_id", "product_code", "revision", "serial"))
+            self.log.record(t_ns, "drive_configured", f"{d.role} (node {d.node_id}): PDO mapping and heartbeats written; {ident}", level=20)
+        elif d.sdo.error is not None and d.config_error is None:
+            d.config_error = d.sdo.error
+            self.log.record(t_ns, "drive_config_failed", f"{d.role} (node {d.node_id}) not started: {d.sdo.error}")
+        return frames
 
     def on_frame(self, t_ns: int, can_id: int, data: bytes) -> None:
+        from forkpilot.deploy.sdo import SDO_TX_BASE
+
         base, node_id = can_id & 0x780, can_id & 0x7F
         drive = self._by_id.get(node_id)
+        if drive is not None and base == SDO_TX_BASE and drive.sdo is not None:
+            self._pending += drive.sdo.on_frame(t_ns, can_id, data)
+            dt = drive.sdo.results().get("device_type")
+            if dt is not None and dt & 0xFFFF != 402 and drive.sdo.error is None:
+                # writing a servo drive's mapping into another kind of device would be nonsense
+                drive.sdo.error = f"0x1000 device type 0x{dt:08X}: not a CiA 402 drive (low word {dt & 0xFFFF}, expected 402)"
+            return
         if drive is None or base not in (HEARTBEAT_BASE, TPDO1_BASE, TPDO2_BASE):
             return
         if base == HEARTBEAT_BASE and len(data) == 1:
@@ -217,6 +255,9 @@ class Cia402Master:
                 return
             if state == NmtState.BOOTUP and drive.nmt not in (None, NmtState.BOOTUP):
                 self.log.record(t_ns, "drive_rebooted", f"{drive.role} (node {node_id}) sent boot-up")
+            if state == NmtState.BOOTUP:
+                # a rebooted drive has its manufacturer's mapping again: configure it anew
+                drive.sdo, drive.configured, drive.config_error = None, False, None
             drive.nmt = state
             drive.last_heartbeat_ns = t_ns
             if drive.lost:
@@ -253,6 +294,8 @@ class Cia402Master:
         d = self.drives[role]
         if d.lost:
             return False, f"{role}: no heartbeat"
+        if d.config_error is not None:
+            return False, f"{role}: configuration failed ({d.config_error})"
         if d.nmt != NmtState.OPERATIONAL:
             return False, f"{role}: NMT {d.nmt.name if d.nmt is not None else 'unknown'}"
         if d.last_tpdo1_ns is None or t_ns - d.last_tpdo1_ns > self._tpdo_timeout_ns:
@@ -264,10 +307,16 @@ class Cia402Master:
     def cycle(self, t_ns: int, steer_target_count: int, velocity_target_count_s: int) -> list[Frame]:
         """Frames of one SYNC period, in bus order: NMT starts, heartbeat, RPDOs, SYNC."""
         self._check_heartbeats(t_ns)
-        frames: list[Frame] = []
+        frames: list[Frame] = self._pending
+        self._pending = []
         retry_ns = int(self.cfg.nmt_retry_s * 1e9)
         for d in self.drives.values():
             if d.nmt in (NmtState.PRE_OPERATIONAL, NmtState.BOOTUP, NmtState.STOPPED):
+                if self.cfg.configure_drives and not d.configured:
+                    if d.config_error is None:
+                        frames += self._configure(t_ns, d)
+                    if not d.configured:
+                        continue  # never started with a mapping it may not have
                 if d.last_nmt_start_ns is None or t_ns - d.last_nmt_start_ns >= retry_ns:
                     frames.append(nmt_frame(NmtCommand.START, d.node_id))
                     d.last_nmt_start_ns = t_ns

@@ -221,14 +221,16 @@ def drivers_canopen(
             k += 1
     finally:
         bus.shutdown()
-    drives = {r: {"node_id": d.node_id, "nmt": d.nmt.name if d.nmt is not None else None, "state": d.state.value, "lost": d.lost, "position_count": d.position_count, "velocity_count_s": d.velocity_count_s} for r, d in node.master.drives.items()}
+    drives = {r: {"node_id": d.node_id, "nmt": d.nmt.name if d.nmt is not None else None, "state": d.state.value, "lost": d.lost, "position_count": d.position_count, "velocity_count_s": d.velocity_count_s, "configured": d.configured, "config_error": d.config_error, "identity": d.identity} for r, d in node.master.drives.items()}
     ok = bool(out.get("vehicle/wheel_state") and out["vehicle/wheel_state"].valid)
     res = {"ready": ok, "cycles": k, "drives": drives, "events": [e.__dict__ for e in node.log.events]}
     if as_json:
         _echo_json(res)
     else:
         for r, d in drives.items():
-            typer.echo(f"{r}: node {d['node_id']} NMT {d['nmt']} {d['state']}{' (no heartbeat)' if d['lost'] else ''}")
+            ident = ", ".join(f"{k} 0x{v:08X}" for k, v in d["identity"].items() if k in ("vendor_id", "product_code", "serial"))
+            extra = " (no heartbeat)" if d["lost"] else f" configuration failed: {d['config_error']}" if d["config_error"] else f" [{ident}]" if ident else ""
+            typer.echo(f"{r}: node {d['node_id']} NMT {d['nmt']} {d['state']}{extra}")
     if not ok:
         raise typer.Exit(1)
 

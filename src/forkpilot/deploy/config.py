@@ -37,6 +37,10 @@ class CanopenConfig(BaseModel):
     command_timeout_s: float = Field(gt=0.0, le=5.0)
     nmt_retry_s: float = Field(gt=0.0, le=60.0)
     steer_rate_tolerance: float = Field(ge=0.0, le=1.0)
+    configure_drives: bool
+    sdo_timeout_s: float = Field(gt=0.0, le=10.0)
+    drive_heartbeat_period_s: float = Field(ge=0.001, le=65.535)
+    drive_master_timeout_s: float = Field(ge=0.001, le=65.535)
 
     @model_validator(mode="after")
     def _distinct(self) -> "CanopenConfig":
@@ -45,6 +49,10 @@ class CanopenConfig(BaseModel):
             raise ValueError(f"canopen: master_node_id, traction_node_id and steering_node_id must differ, got {ids}")
         if self.tpdo_timeout_s < self.sync_period_s:
             raise ValueError("canopen.tpdo_timeout_s must be >= canopen.sync_period_s (a TPDO arrives once per SYNC)")
+        if self.drive_master_timeout_s <= self.heartbeat_period_s:
+            raise ValueError("canopen.drive_master_timeout_s must be > canopen.heartbeat_period_s (the drive would quick-stop between two master heartbeats)")
+        if self.heartbeat_timeout_s <= self.drive_heartbeat_period_s:
+            raise ValueError("canopen.heartbeat_timeout_s must be > canopen.drive_heartbeat_period_s (the master would lose a drive between two of its heartbeats)")
         return self
 
 

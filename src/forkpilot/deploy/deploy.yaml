@@ -17,6 +17,10 @@ canopen:
   command_timeout_s: 0.05       # a drive_command older than this brakes the truck (5 of its 10 ms periods)
   nmt_retry_s: 0.5              # resend NMT start to a drive not yet operational
   steer_rate_tolerance: 0.1     # relative slack on steering.max_rate_radps before a step is refused
+  configure_drives: true        # write the PDO mapping and heartbeats by SDO (and read the identity) before NMT start
+  sdo_timeout_s: 0.1            # an SDO answer later than this aborts the transfer (0x05040000): the drive is not started
+  drive_heartbeat_period_s: 0.1 # written to the drive's 0x1017 (producer heartbeat time)
+  drive_master_timeout_s: 0.35  # written to the drive's 0x1016:1: it quick-stops when the master is silent this long
 health:
   stale_periods: 3              # a node silent for this many of its periods is stale (issue 9)
   liveliness_prefix: "forkpilot/alive"

@@ -181,23 +181,34 @@ def test_consensus_interpolants_equal_the_vandermonde_solve(xs, order):
 
 @pytest.mark.parametrize("size", [(480, 360), (640, 480), (1280, 720), (400, 300), (321, 241), (200, 150), (355, 262)])
 def test_zone_only_scaling_equals_scaling_the_whole_frame(size, rng):
-    """Area averaging of the lower half alone is exactly the lower half of the scaled frame."""
+    """Area averaging of the lower half alone is exactly the lower half of the scaled frame; when
+    shrinking, the zone keeps the unrounded means (within half a level of the 8-bit frame)."""
+    import cv2
+
     w, h = size
     img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
-    assert np.array_equal(to_working_zone(img), to_working(img)[120:])
+    zone = to_working_zone(img)
+    if zone.dtype == np.float32:
+        whole = cv2.resize(img.astype(np.float32), (320, 240), interpolation=cv2.INTER_AREA)
+        assert np.array_equal(zone, whole[120:])
+        assert np.abs(zone - to_working(img)[120:]).max() <= 0.5 + 1e-3
+    else:
+        assert np.array_equal(zone, to_working(img)[120:])
 
 
-def test_process_scaled_equals_process_of_the_scaled_frame(rng):
+def test_process_scaled_matches_process_of_the_scaled_frame(rng):
     import cv2
 
     frames = [cv2.resize(render(RoadScene(offset_m=0.1 * k), rng)[0], (480, 360), interpolation=cv2.INTER_CUBIC) for k in range(4)]
-    a, b = VergeTracker("right", "paper"), VergeTracker("right", "paper")
-    found = 0
-    for f in frames:
-        ra, rb = a.process(to_working(f)), b.process_scaled(f)
-        assert np.array_equal(ra.windows, rb.windows) and ra.reason == rb.reason
-        assert (ra.verge is None) == (rb.verge is None)
-        if ra.verge is not None:
-            found += 1
-            assert ra.verge.coeffs == rb.verge.coeffs
-    assert found >= 3
+    for method in ("paper", "enhanced"):
+        a, b = VergeTracker("right", method), VergeTracker("right", method)
+        found = 0
+        for f in frames:
+            ra, rb = a.process(to_working(f)), b.process_scaled(f)
+            assert np.array_equal(ra.windows, rb.windows) and ra.reason == rb.reason
+            assert (ra.verge is None) == (rb.verge is None)
+            if ra.verge is not None:
+                found += 1
+                # the only difference is the 8-bit rounding of the scaled levels
+                assert np.abs(ra.verge.x_at(np.arange(120, 240)) - rb.verge.x_at(np.arange(120, 240))).max() < 0.5
+        assert found >= 3

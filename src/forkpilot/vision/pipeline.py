@@ -92,19 +92,22 @@ def to_working(rgb: np.ndarray) -> np.ndarray:
 
 
 def to_working_zone(rgb: np.ndarray) -> np.ndarray:
-    """The active zone (rows 120..239) of :func:`to_working` of an (H, W, 3) uint8 RGB image,
-    scaling only the lower half of the frame, which is all the tracker reads.
+    """The active zone (rows 120..239) of the 320x240 working image of an (H, W, 3) uint8 RGB
+    frame, scaling only the lower half of the frame, which is all the tracker reads.
 
     When shrinking a frame of even height, area averaging of the lower half alone gives exactly
     the lower half of the scaled frame (the boundary between output rows 119 and 120 falls on
-    source row H/2), at half the cost; otherwise the whole frame is scaled and cropped."""
+    source row H/2), at half the cost. The zone is then float32 levels in [0, 255]: the exact area
+    means, without rounding them to 8 bits (OpenCV's float area resampling is also faster than
+    its 8-bit one at non-integer ratios such as 480x360). Otherwise (a 320x240 frame, or
+    enlarging) it is the uint8 zone of :func:`to_working`."""
     import cv2
 
     h, w = rgb.shape[:2]
     if (w, h) == (WIDTH, HEIGHT):
         return rgb[ZONE_TOP:]
     if w >= WIDTH and h >= HEIGHT and h % 2 == 0:
-        return cv2.resize(rgb[h // 2 :], (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
+        return cv2.resize(rgb[h // 2 :].astype(np.float32), (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
     return to_working(rgb)[ZONE_TOP:]
 
 
@@ -123,7 +126,7 @@ def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarr
     their names."""
     import cv2
 
-    f = zone.astype(np.float32)
+    f = zone if zone.dtype == np.float32 else zone.astype(np.float32)
     names = [n for k, n in (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad")) if k in features]
     if not names:
         return f, np.zeros(zone.shape[:2] + (1,), np.float32), names
@@ -497,11 +500,13 @@ class VergeTracker:
 
     def process_scaled(self, rgb: np.ndarray) -> FrameResult:
         """Track the verge in an RGB uint8 frame of any size, scaling only its active zone
-        (:func:`to_working_zone`): the same result as ``process(to_working(rgb))``."""
+        (:func:`to_working_zone`). This is ``process(to_working(rgb))`` without rounding the
+        scaled levels to 8 bits."""
         return self.process_zone(to_working_zone(rgb))
 
     def process_zone(self, zone: np.ndarray) -> FrameResult:
-        """Track the verge in the active zone (120, 320, 3) uint8 of a 320x240 RGB frame."""
+        """Track the verge in the active zone (120, 320, 3) of a 320x240 RGB frame, uint8 or
+        float32 levels in [0, 255]."""
         empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
         problem = frame_problem(zone, zone_only=True)
         if problem is None and zone.shape[:2] != (HEIGHT - ZONE_TOP, WIDTH):

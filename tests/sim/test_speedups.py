@@ -168,3 +168,65 @@ def test_float16_conversion_equals_numpy_bit_for_bit(seed, rows, cols):
     got = to_float16(a)
     assert got.dtype == np.float16 and got.shape == a.shape
     assert np.array_equal(got.view(np.uint16), want.view(np.uint16))
+
+
+def test_flat_ground_stripe_table_equals_the_traced_stripe():
+    # the laser, the IR camera and the ground are rigid with the truck: away from solids the
+    # stripe comes from a table made once; it must be what tracing every fan ray gives, and
+    # near solids (the obstacles' pallets, boxes, the walking person) the traced path is used
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.ir import IrCamera
+
+    world = World(load_scenario("obstacles"))
+    ir = IrCamera(world)
+    used = {True: 0, False: 0}
+    for i, pose in enumerate(_poses(world, 80)):
+        solids = world.solids_at(0.5 * i)
+        got = ir.stripe(pose, 0.5 * i, solids)
+        used[ir.last_stripe_flat] += 1
+        want = ir._traced_stripe(pose, solids)
+        assert np.array_equal(got["cols"], want["cols"]) and np.array_equal(got["ok"], want["ok"])
+        np.testing.assert_allclose(got["rows"], want["rows"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got["col_points"], want["col_points"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got["col_peak"], want["col_peak"], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got["col_sigma"], want["col_sigma"], rtol=1e-9)
+    assert used[True] > 40 and used[False] > 3  # both paths exercised
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_vectorised_solid_cast_equals_per_pixel_general_intersection(seed):
+    # trees (canopy spheres, trunks), boxes at random yaw, people and posts shorter than the
+    # camera (their tops seen from above) against the general per-solid intersection of every
+    # pixel's float64 ray: the same nearest solid and depth everywhere but on the few pixels
+    # whose ray grazes a silhouette
+    from forkpilot.sim.camera import ColourCamera, truck_to_world
+    from forkpilot.sim.world import intersect
+
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for _ in range(4):
+        obstacles.append({"kind": "box", "at": {"x_m": float(rng.uniform(6, 30)), "y_m": float(rng.uniform(-6, 6))}, "length_m": float(rng.uniform(0.5, 3)), "width_m": float(rng.uniform(0.5, 2)), "height_m": float(rng.uniform(0.3, 3)), "yaw_deg": float(rng.uniform(-90, 90))})
+    for kind in ("person", "post", "person"):
+        obstacles.append({"kind": kind, "at": {"x_m": float(rng.uniform(5, 25)), "y_m": float(rng.uniform(-5, 5))}, "radius_m": float(rng.uniform(0.1, 0.4)), "height_m": float(rng.uniform(0.8, 1.7))})
+    trees = [{"at": {"x_m": float(rng.uniform(8, 60)), "y_m": float(rng.choice([-1, 1]) * rng.uniform(4, 9))}} for _ in range(5)]
+    world = World(straight_scenario(obstacles=obstacles, trees=trees), quiet_config())
+    pose = Pose2D(0.0, float(rng.uniform(-1, 1)), float(rng.uniform(-0.2, 0.2)))
+    cam = ColourCamera(world)
+    _, lay = cam.radiance(pose, 0.0, layers=False)
+    g = cam.geom
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    d = np.stack([c * g.rays[:, 0] - s_ * g.rays[:, 1], s_ * g.rays[:, 0] + c * g.rays[:, 1], g.rays[:, 2]], axis=1)
+    o = np.array([*truck_to_world(pose, g.origin[:2]), g.origin[2]])
+    best = cam.ground_depth.ravel().copy()
+    who = np.full(len(d), -1)
+    for k, sol in enumerate(lay["solids"]):
+        t, _ = intersect(sol, o, d)
+        win = t < best
+        best[win], who[win] = t[win], k
+    got_who, got_t = lay["solid"].ravel(), lay["depth_m"].ravel()
+    assert (who >= 0).sum() > 500  # the solids are in view
+    differ = got_who != who
+    assert differ.sum() <= 0.0005 * (who >= 0).sum() + 2
+    same = ~differ & (who >= 0)
+    np.testing.assert_allclose(got_t[same], best[same], rtol=1e-5)

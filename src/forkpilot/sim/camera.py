@@ -482,13 +482,14 @@ class SolidTable:
         # a sphere round each solid (centre height, radius): the nearest any of its points can be
         bot = np.array([s.bottom_m for s in solids], float).reshape(n)
         top = np.array([s.top_m for s in solids], float).reshape(n)
+        self.bottom = bot
         self.zc = (bot + top) / 2
         self.r3 = np.hypot(self.bound, (top - bot) / 2)
 
     @staticmethod
     def concat(a: "SolidTable", b: "SolidTable") -> "SolidTable":
         out = SolidTable.__new__(SolidTable)
-        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners", "zc", "r3"):
+        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners", "bottom", "zc", "r3"):
             setattr(out, k, np.concatenate([getattr(a, k), getattr(b, k)]))
         return out
 

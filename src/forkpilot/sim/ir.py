@@ -72,8 +72,18 @@ class IrCamera:
         f = np.array([math.cos(p), 0.0, -math.sin(p)])
         self.fan_truck = np.cos(beta)[:, None] * f + np.sin(beta)[:, None] * np.array([0.0, 1.0, 0.0])
         self.cam_origin = np.array([self.mount.x_m, self.mount.y_m, self.mount.z_m])
-        self._bank: np.ndarray | None = None
+        self._bank: tuple | None = None
         self._ground_f = self.bg_geom.ground_mask.astype(np.float32)
+        # horizontal reach of the fan (to the ground or max_range_m): no solid farther than this
+        # from the emitter (plus its bound) can meet a laser ray
+        f = self.fan_truck
+        with np.errstate(divide="ignore"):
+            tg = np.where(f[:, 2] < -1e-9, -self.laser_origin[2] / f[:, 2], np.inf)
+        self.reach_m = float((np.minimum(tg, cfg.max_range_m) * np.hypot(f[:, 0], f[:, 1])).max())
+        self.fan_top_m = float(self.laser_origin[2] if np.all(f[:, 2] < 0) else self.laser_origin[2] + cfg.max_range_m)
+        self._flat = None
+        self._flat = self._flat_table()
+        self.last_stripe_flat = False  # whether the last stripe came from the flat-ground table
 
     # ------------------------------------------------------------------ stripe
 
@@ -84,6 +94,15 @@ class IrCamera:
         ``col_sigma``, ``col_points``) — the ground truth of the stripe."""
         world, cfg = self.world, self.cfg
         solids = world.solids_at(t_s) if solids is None else solids
+        flat = self._flat_stripe(pose, solids)
+        self.last_stripe_flat = flat is not None
+        if flat is not None:
+            return flat
+        return self._traced_stripe(pose, solids)
+
+    def _traced_stripe(self, pose: Pose2D, solids, unit_albedo: bool = False) -> dict:
+        """:meth:`stripe` by tracing every fan ray against the ground and ``solids``."""
+        world, cfg = self.world, self.cfg
         c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         o_w = np.concatenate([truck_to_world(pose, self.laser_origin[:2]), [self.laser_origin[2]]])
@@ -95,7 +114,7 @@ class IrCamera:
         # a fan that only descends never reaches above the emitter: solids wholly higher (tree
         # crowns) cannot be lit
         top = o_w[2] if np.all(d_w[:, 2] < 0) else o_w[2] + cfg.max_range_m
-        near = [q for q in solids if q.bottom_m < top and math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < cfg.max_range_m + q.bound_radius_m]
+        near = [q for q in solids if q.bottom_m < top and math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < self.reach_m + q.bound_radius_m]
         t_hit, idx, nrm = world.raycast(o_w, d_w, near, t_max)
         lit_pt = np.isfinite(t_hit) & ((idx >= 0) | (t_ground <= cfg.max_range_m))
         on_ground = idx < 0
@@ -118,7 +137,9 @@ class IrCamera:
         ok = visible & (zc > 0.05) & (uv[:, 0] > -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < h - 0.5)
         # brightness: albedo (ground material or solid), incidence, 1/range of a fan
         albedo = np.zeros(len(pts))
-        if np.any(on_ground & ok):
+        if unit_albedo:
+            albedo[on_ground & ok] = 1.0
+        elif np.any(on_ground & ok):
             gi = np.flatnonzero(on_ground & ok)
             _, ir_map, res, _, far_ir = world.albedo_maps
             ox, oy = world.raster_origin
@@ -171,7 +192,59 @@ class IrCamera:
         lerp = lambda x: x[ia] + f * (x[ib] - x[ia])  # noqa: E731
         rows = lerp(v)
         pts = pts_t[ia] + f[:, None] * (pts_t[ib] - pts_t[ia])
+        self._lerp = (ia, ib, f)
         return {"cols": cols, "rows": rows, "col_peak": lerp(peak), "col_sigma": lerp(sigma), "col_points": pts}
+
+    def _flat_table(self) -> dict:
+        """The stripe on bare flat ground in the truck frame (the laser, the camera and the ground
+        are rigid with the truck, so without solids nearby only the albedo under the stripe
+        changes from frame to frame): the traced stripe at the origin pose with unit albedo,
+        with its column interpolation (the peak is linear in the albedo)."""
+        st = self._traced_stripe(Pose2D(0.0, 0.0, 0.0), [], unit_albedo=True)
+        ia, ib, f = self._lerp
+        for v in st.values():
+            v.setflags(write=False)  # shared by every frame's stripe dictionary
+        gi = np.flatnonzero(st["ok"] & (st["peak"] > 0))
+        return {"stripe": st, "k": st["peak"], "ground": gi, "lerp": (ia, ib, f), "pts_xy": st["points_truck"][:, :2].copy()}
+
+    def _flat_stripe(self, pose: Pose2D, solids) -> dict | None:
+        """The stripe from the flat-ground table when no solid can meet a laser ray or hide a
+        lit point from the camera (the tests of the traced path: within the fan's reach of the
+        emitter, inside the box of the lit points and the camera), else None."""
+        fl = self._flat
+        if fl is None:
+            return None
+        world = self.world
+        pts_w = truck_to_world(pose, fl["pts_xy"])
+        if solids:
+            from forkpilot.sim.camera import solid_table
+
+            tab = solid_table(world, solids)
+            o = truck_to_world(pose, self.laser_origin[:2])
+            cam = truck_to_world(pose, self.cam_origin[:2])
+            low = tab.bottom < self.fan_top_m
+            if np.any(low & (np.hypot(tab.x - o[0], tab.y - o[1]) < self.reach_m + tab.bound)):
+                return None
+            st0 = fl["stripe"]
+            z = st0["points_truck"][:, 2]
+            lo = np.minimum(np.append(pts_w.min(axis=0), z.min()), np.append(cam, self.cam_origin[2]))
+            hi = np.maximum(np.append(pts_w.max(axis=0), z.max()), np.append(cam, self.cam_origin[2]))
+            if np.any((tab.bottom < hi[2]) & (lo[0] - tab.bound < tab.x) & (tab.x < hi[0] + tab.bound) & (lo[1] - tab.bound < tab.y) & (tab.y < hi[1] + tab.bound)):
+                return None
+        _, ir_map, res, _, far_ir = world.albedo_maps
+        ox, oy = world.raster_origin
+        gi = fl["ground"]
+        albedo = np.zeros(len(fl["k"]))
+        if len(gi):
+            mx = ((pts_w[gi, 0] - ox) / res).astype(np.float32)
+            my = ((pts_w[gi, 1] - oy) / res).astype(np.float32)
+            albedo[gi] = remap_flat(ir_map, mx, my, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, far_ir)[:, 0].astype(float) / world.ALBEDO_SCALE
+        peak = fl["k"] * albedo
+        ia, ib, f = fl["lerp"]
+        out = dict(fl["stripe"])
+        out["peak"] = peak
+        out["col_peak"] = peak[ia] + f * (peak[ib] - peak[ia])
+        return out
 
     # ------------------------------------------------------------------ frame
 
@@ -194,8 +267,9 @@ class IrCamera:
         if self._bank is None and self.cfg.noise_std > 0:
             h, w = self.mount.height, self.mount.width
             # read noise in whole codes, split into its positive and negative parts so it is
-            # applied with two saturating 8-bit operations
-            n = np.rint(rng.standard_normal((h + 16, w + 16), dtype=np.float32) * np.float32(self.cfg.noise_std))
+            # applied with two saturating 8-bit operations; 4 frames of samples, each frame reads
+            # one contiguous window at a random offset
+            n = np.rint(rng.standard_normal(4 * h * w, dtype=np.float32) * np.float32(self.cfg.noise_std))
             self._bank = (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
 
     def render(self, pose: Pose2D, t_s: float, rng: np.random.Generator, truth: bool = False):
@@ -207,28 +281,46 @@ class IrCamera:
         bg = self.background(pose, t_s, solids)
         frame = cv2.resize(cv2.convertScaleAbs(bg), (w, h), interpolation=cv2.INTER_LINEAR)
         st = self.stripe(pose, t_s, solids)
-        cols, rows = st["cols"], st["rows"]
+        cols = st["cols"]
         if len(cols):
             speck = rng.gamma(cfg.speckle_looks, 1.0 / cfg.speckle_looks, size=len(cols)) if cfg.speckle_looks < 1e4 else 1.0
             amp = st["col_peak"] * speck
-            sig = st["col_sigma"]
-            k = int(min(12, math.ceil(4 * float(sig.max()))))
-            r = np.floor(rows).astype(np.int64)[:, None] + np.arange(-k, k + 2)[None, :]
-            val = amp[:, None] * np.exp(-0.5 * ((r - rows[:, None]) / sig[:, None]) ** 2)
-            inside = (r >= 0) & (r < h)
-            if np.any(inside):
+            prof = self._profile_flat if self.last_stripe_flat else None
+            if prof is None:
+                prof = self._profile(st["rows"], cols, st["col_sigma"])
+                if self.last_stripe_flat:
+                    self._profile_flat = prof
+            r_lo, r_hi, flat, gauss = prof
+            if r_hi > r_lo:
                 # accumulate in the band of rows the stripe spans, not the whole frame
-                r_lo, r_hi = int(r[inside].min()), int(r[inside].max()) + 1
-                flat = ((r - r_lo) * w + cols[:, None])[inside]
-                band = np.bincount(flat, weights=val[inside], minlength=(r_hi - r_lo) * w).reshape(r_hi - r_lo, w)
+                band = np.bincount(flat, weights=(amp[:, None] * gauss).ravel(), minlength=(r_hi - r_lo) * w).reshape(r_hi - r_lo, w)
                 # the band adds to the upsampled background codes (not a second float upsampling)
                 frame[r_lo:r_hi] = cv2.convertScaleAbs(cv2.add(frame[r_lo:r_hi], band.astype(np.float32), dtype=cv2.CV_32F))
         if cfg.noise_std > 0:
             self.prime_noise(rng)
-            oy, ox = rng.integers(0, 17, size=2)
             pos, neg = self._bank
-            frame = cv2.subtract(cv2.add(frame, pos[oy : oy + h, ox : ox + w]), neg[oy : oy + h, ox : ox + w])
+            n = h * w
+            off = int(rng.integers(0, len(pos) - n + 1))
+            frame = cv2.subtract(cv2.add(frame, pos[off : off + n].reshape(h, w)), neg[off : off + n].reshape(h, w))
         return (frame, st) if truth else frame
+
+    _profile_flat = None
+
+    def _profile(self, rows: np.ndarray, cols: np.ndarray, sig: np.ndarray):
+        """The stripe's Gaussian profile across the rows of each column: (first row, end row,
+        flat index into that band of rows, profile value) with the rows outside the image given
+        zero weight. On bare flat ground the stripe's rows and widths are those of the table, so
+        this is computed once and only the amplitudes change."""
+        h, w = self.mount.height, self.mount.width
+        k = int(min(12, math.ceil(4 * float(sig.max()))))
+        r = np.floor(rows).astype(np.int64)[:, None] + np.arange(-k, k + 2)[None, :]
+        gauss = np.exp(-0.5 * ((r - rows[:, None]) / sig[:, None]) ** 2)
+        inside = (r >= 0) & (r < h)
+        if not inside.any():
+            return 0, 0, None, None
+        r_lo, r_hi = int(r[inside].min()), int(r[inside].max()) + 1
+        flat = np.where(inside, (np.clip(r, r_lo, r_hi - 1) - r_lo) * w + cols[:, None], 0).ravel()
+        return r_lo, r_hi, flat, np.where(inside, gauss, 0.0)
 
 
 def render_ir(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, truth: bool = False):

@@ -251,8 +251,14 @@ def extract_stripe(
     else:
         k = min(w, int(np.ceil(3.0 * cfg.line_sigma_px)))
         d1, d2 = _steger_kernels(cfg.line_sigma_px, k)
-        pos = np.minimum(np.maximum(centre[:, None] + np.arange(-k, k + 1)[None, :], 0), 2 * w)
-        vals = np.take_along_axis(win, pos, axis=1).astype(np.float64)
+        if k <= w - 1:
+            # the peak is within one sample of the window's middle, so the 2k + 1 samples around
+            # it never leave the window: one gather from the three possible sub-windows
+            subs = np.lib.stride_tricks.sliding_window_view(win[:, w - 1 - k : w + 2 + k], 2 * k + 1, axis=1)
+            vals = subs[idx, centre - (w - 1)].astype(np.float64)
+        else:
+            pos = np.minimum(np.maximum(centre[:, None] + np.arange(-k, k + 1)[None, :], 0), 2 * w)
+            vals = np.take_along_axis(win, pos, axis=1).astype(np.float64)
         r1 = vals @ d1
         r2 = vals @ d2
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -293,24 +299,26 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
     candidate, its window of 2W + 1 samples across the line, the peak's index in it, its contrast
     and the window floor."""
     n_along, n_across = lines.shape
+    # windows gathered sample-major, (2W + 1, candidates): every reduction below then runs along
+    # the long axis, several times faster than along rows of 2W + 1 samples; ``win`` is its
+    # (candidates, 2W + 1) view, the same values
     offs = np.arange(-w, w + 1)
-    rows = np.minimum(np.maximum(ridx[:, None] + offs[None, :], 0), n_across - 1)
-    win = lines.ravel()[cols[:, None] * n_across + rows].astype(np.float32)
+    rows = np.minimum(np.maximum(ridx[None, :] + offs[:, None], 0), n_across - 1)
+    wt = lines.ravel()[cols[None, :] * n_across + rows].astype(np.float32)
+    win = wt.T
     # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
-    centre = w + np.argmax(win[:, w - 1 : w + 2], axis=1) - 1
+    centre = w + np.argmax(wt[w - 1 : w + 2], axis=0) - 1
     idx = np.arange(len(cols))
-    floor = win.min(axis=1)
-    contrast = win[idx, centre] - floor
-    above = win > (floor + 0.5 * contrast)[:, None]
+    floor = wt.min(axis=0)
+    contrast = wt[centre, idx] - floor
+    above = wt > (floor + 0.5 * contrast)[None, :]
     # run above half height through the window's middle (the ridge peak, next to the intensity
     # peak): samples up to the first one below half on each side; a run reaching the window's end
     # is wider than the window
-    fwd = above[:, w:]
-    back = above[:, w::-1]
-    n_fwd = np.argmin(fwd, axis=1)
-    n_back = np.argmin(back, axis=1)
+    n_fwd = np.argmin(above[w:], axis=0)
+    n_back = np.argmin(above[w::-1], axis=0)
     # a side with no sample below half: argmin finds no False (0) while its first sample is above
-    mid = above[:, w]
+    mid = above[w]
     touches = mid & ((n_fwd == 0) | (n_back == 0))
     width = np.where(mid, n_fwd + n_back - 1, 1)
     ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches

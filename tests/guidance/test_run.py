@@ -81,6 +81,13 @@ def test_short_closed_loop_and_replay(tmp_path):
     from forkpilot.bus.graph import graph_from_text
     from forkpilot.bus.logread import metadata
 
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+    assert "sensors/sonar" not in counts and counts["vehicle/odometry"] >= 1000
+    assert 5 <= counts["sonar/grid"] <= 7  # 0.5 Hz over 12 s, not 2 Hz (24)
     graph = graph_from_text(metadata(log)["forkpilot.graph"]["graph"])
     assert not any("sim/truth" in n.inputs for n in graph.nodes)
     # replay of the log through each guidance node reproduces its outputs exactly
@@ -94,11 +101,38 @@ def test_cli_refuses_bad_input_with_one_line():
         (["run", "--scenario", "nowhere"], "unknown scenario"),
         (["run", "--speed", "5"], "--speed"),
         (["run", "--sensors", "radar"], "--sensors"),
+        (["run", "--log-topics", "radar/*"], "--log-topics"),
+        (["run", "--log-topics", "vehicle/*@fast"], "--log-topics"),
         (["campaign", "--scenarios", "campus,nowhere"], "unknown scenario"),
     ):
         p = subprocess.run(FORKPILOT + args, capture_output=True, text=True, timeout=120)
         assert p.returncode == 2, (args, p.stdout, p.stderr)
         assert p.stderr.strip().startswith("error:") and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_log_selection_globs_drops_and_rates():
+    from forkpilot.bus.registry import TOPICS
+    from forkpilot.errors import ConfigError
+    from forkpilot.guidance.run import DEFAULT_LOG_TOPICS, ThinnedRecorder, log_selection
+    from forkpilot.bus import schema as s
+
+    logged = {n for n, t in TOPICS.items() if t.logged}
+    assert set(log_selection("*")) == logged and set(log_selection("*").values()) == {0.0}
+    sel = log_selection(DEFAULT_LOG_TOPICS)
+    assert set(sel) == logged - {"sensors/sonar"} and sel["sonar/grid"] == pytest.approx(2.0)
+    assert set(log_selection("vehicle/*,!vehicle/odometry")) == {n for n in logged if n.startswith("vehicle/")} - {"vehicle/odometry"}
+    with pytest.raises(ConfigError, match="matches no logged topic"):
+        log_selection("guidance/*,nothing/here")
+    # thinning: a message is forwarded when its own time is >= the interval after the last forwarded
+    got = []
+    rec = ThinnedRecorder(type("R", (), {"write": lambda self, tp, m, lt=None, d=None: got.append((tp, m.t_ns))})(), {"safety/demand": 0.5, "guidance/path": 0.0})
+    for k in range(12):
+        t = k * 200_000_000
+        rec.write("safety/demand", s.SafetyDemand(t_ns=t, level="clear", speed_limit_mps=1.0), t)
+        rec.write("guidance/path", s.PathMsg(t_ns=t, xs=(), ys=()), t)
+        rec.write("vehicle/odometry", s.Odometry(t_ns=t, pose=s.Pose2D(0, 0, 0), speed_mps=0, yaw_rate_radps=0, steer_rad=0, distance_m=0), t)
+    assert [t for tp, t in got if tp == "safety/demand"] == [0, 600_000_000, 1_200_000_000, 1_800_000_000]
+    assert len([1 for tp, _ in got if tp == "guidance/path"]) == 12 and not any(tp == "vehicle/odometry" for tp, _ in got)
 
 
 def test_campaign_worst_runs_reproduce_commands():

@@ -84,7 +84,8 @@ def register(root: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", min=0, help="Seed of the simulator's noise."),
         speed: float = typer.Option(None, "--speed", help="Cruise speed in m/s (default: the guidance config's, 1.0)."),
         duration: float = typer.Option(None, "--duration", help="Simulated seconds (default: the route at the cruise speed + 60 s)."),
-        log: str = typer.Option(None, "--log", help="Write an MCAP log of every logged topic (opens in Foxglove)."),
+        log: str = typer.Option(None, "--log", help="Write an MCAP log (opens in Foxglove); what it keeps: --log-topics."),
+        log_topics: str = typer.Option(None, "--log-topics", help="Comma list of globs applied in order: PATTERN logs, !PATTERN drops, PATTERN@HZ thins (default: '*,!sensors/sonar,sonar/grid@0.5'; '*' logs everything)."),
         report: str = typer.Option(None, "--report", help="Folder for the report PNGs."),
         tracker: str = typer.Option(None, "--tracker", help="Path tracker: pure_pursuit or stanley (default: the config's)."),
         sensors: str = typer.Option("camera,sonar,ir", "--sensors", help="Sensors whose nodes run (camera is required)."),
@@ -97,7 +98,7 @@ def register(root: typer.Typer) -> None:
 
         opts = RunOptions(
             scenario=scenario, seed=seed, speed_mps=speed, duration_s=duration, log=log, report=report,
-            sensors=_sensors(sensors), tracker=_tracker(tracker), spec=spec, config=config,
+            sensors=_sensors(sensors), tracker=_tracker(tracker), spec=spec, config=config, log_topics=log_topics,
         )
         if as_json:
             out = public(run(opts))

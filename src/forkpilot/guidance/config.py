@@ -122,6 +122,7 @@ class PathConfig(BaseModel):
     sonar_max_range_m: float = Field(gt=0.0, le=20.0)
     grid_occupied_cv: float = Field(gt=-1.0, lt=1.0)
     grid_radius_m: float = Field(gt=0.0, le=50.0)
+    grid_period_s: float = Field(ge=0.0, le=60.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)
     slow_factor_min: float = Field(ge=0.0, le=1.0)
 

@@ -80,6 +80,7 @@ path:
   sonar_max_range_m: 5.0
   grid_occupied_cv: 0.8         # sonar grid cells above this certainty are obstacles (range-only cells smear sideways: see docs)
   grid_radius_m: 7.0            # only cells this close to P are considered
+  grid_period_s: 2.0            # a new grid is taken this long after the last one (its time): the default log's sonar/grid@0.5
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:

@@ -144,6 +144,7 @@ class PathGenerationNode(NodeCore):
         # sonar cell -> [last seen ns, sweeps since then that saw its place empty]
         self._obs_sonar: dict[tuple[int, int], list] = {}
         self._last_echoes_ns: int | None = None
+        self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
         laser = self.spec.sensors.laser
         self._laser_tan = math.tan(laser.pitch_rad)
         self._x_ground = laser.x_m + laser.z_m / self._laser_tan  # where the plane meets flat ground
@@ -467,7 +468,13 @@ class PathGenerationNode(NodeCore):
 
     def update(self, t_ns, inputs):
         self._ingest(t_ns, inputs)
-        return {"guidance/path": self._plan(t_ns, inputs.get("sonar/grid"))}
+        grid = inputs.get("sonar/grid")
+        # Interpretation: the grid is a slow map (HAM evidence builds up over many sweeps, and only
+        # near-certain cells count), so it is taken every grid_period_s by its own time: the rule of
+        # the default log (sonar/grid@0.5), which keeps replay of this node exact on that log
+        if grid is not None and (self._grid is None or grid.t_ns - self._grid.t_ns >= int(round(self.cfg.grid_period_s * 1e9))):
+            self._grid = grid
+        return {"guidance/path": self._plan(t_ns, self._grid)}
 
     def _no_path(self, t_ns: int, why: str, valid: bool) -> s.PathMsg:
         self.last_status = why

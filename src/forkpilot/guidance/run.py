@@ -60,6 +60,73 @@ class RunOptions:
     tracker: str | None = None
     spec: str | None = None
     config: str | None = None
+    log_topics: str | None = None  # --log-topics: see log_selection(); None: DEFAULT_LOG_TOPICS
+
+
+#: What ``forkpilot run --log`` keeps unless told otherwise: every logged topic but the raw sonar
+#: waveforms (64 % of the raw bytes, nothing Foxglove can show), and the 800 x 800 float32 sonar grid
+#: (raw + its Foxglove copy: the other half) at 0.5 Hz, the rate at which path generation takes it
+#: (``path.grid_period_s``), so that replaying path generation on such a log stays exact.
+DEFAULT_LOG_TOPICS = "*,!sensors/sonar,sonar/grid@0.5"
+
+
+def log_selection(spec: str) -> dict[str, float]:
+    """``--log-topics``: comma-separated globs over the registry's logged topics, applied in order:
+    ``PATTERN`` logs the matching topics, ``!PATTERN`` drops them, ``PATTERN@HZ`` logs them at most
+    HZ times a second (a message is kept when at least 1/HZ after the last kept one, by its own
+    time). Returns {topic: minimum interval [s]} (0: every message). A pattern that matches no
+    topic, or a bad rate, is an error naming it."""
+    from fnmatch import fnmatchcase
+
+    from forkpilot.bus.registry import TOPICS
+
+    names = [n for n, t in TOPICS.items() if t.logged]
+    keep: dict[str, float] = {}
+    tokens = [t.strip() for t in spec.split(",") if t.strip()]
+    if not tokens:
+        raise ConfigError("--log-topics: empty (give globs such as 'vehicle/*,guidance/*', or '*' for every logged topic)")
+    for tok in tokens:
+        drop = tok.startswith("!")
+        pat, _, rate = (tok[1:] if drop else tok).partition("@")
+        interval = 0.0
+        if rate:
+            try:
+                hz = float(rate)
+            except ValueError:
+                hz = -1.0
+            if drop or not (0.0 < hz <= 1000.0) or not math.isfinite(hz):
+                raise ConfigError(f"--log-topics: {tok!r}: a rate is '@HZ' with 0 < HZ <= 1000 on a pattern that logs")
+            interval = 1.0 / hz
+        hit = [n for n in names if fnmatchcase(n, pat)]
+        if not hit:
+            raise ConfigError(f"--log-topics: {pat!r} matches no logged topic (known: {', '.join(sorted(names))})")
+        for n in hit:
+            if drop:
+                keep.pop(n, None)
+            else:
+                keep[n] = interval
+    return keep
+
+
+class ThinnedRecorder:
+    """The recorder behind a topic selection: forwards a message of a kept topic when its own time
+    is at least the topic's interval after the last one forwarded (every message at interval 0)."""
+
+    def __init__(self, recorder, keep: dict[str, float]):
+        self.recorder = recorder
+        self.interval_ns = {t: int(round(v * 1e9)) for t, v in keep.items()}
+        self._last: dict[str, int] = {}
+
+    def write(self, topic, msg, log_time_ns=None, data=None):
+        iv = self.interval_ns.get(topic)
+        if iv is None:
+            return
+        if iv > 0:
+            last = self._last.get(topic)
+            if last is not None and msg.t_ns - last < iv:
+                return
+            self._last[topic] = msg.t_ns
+        self.recorder.write(topic, msg, log_time_ns, data)
 
 
 def template_text() -> str:
@@ -320,13 +387,14 @@ def run(opts: RunOptions, progress=None) -> dict:
         scorer.hazard = _hazard_probe(sim_node.world, spec, resolve(opts.config))
     until_ns = int(round(duration * 1e9))
     rec = None
+    keep = log_selection(opts.log_topics if opts.log_topics is not None else DEFAULT_LOG_TOPICS)
     if opts.log:
         from forkpilot.bus.recorder import Recorder
 
         Path(opts.log).parent.mkdir(parents=True, exist_ok=True)
-        rec = Recorder(opts.log, graph_text=text, node_order=[node_name(n) for n in nodes], start_ns=0)
+        rec = Recorder(opts.log, topics=set(keep), graph_text=text, node_order=[node_name(n) for n in nodes], start_ns=0)
         rec.__enter__()
-    bus = LocalBus(nodes, recorder=rec, observers=[scorer])
+    bus = LocalBus(nodes, recorder=ThinnedRecorder(rec, keep) if rec is not None else None, observers=[scorer])
     wall0 = time.perf_counter()
     chunk_ns = 1_000_000_000
     t_ns = 0

@@ -97,6 +97,7 @@ def test_bad_files_inside_a_sequence(tmp_path, rng):
         (("detect", "/nonexistent/frame.png"), "no such file"),
         (("detect", "x.png", "--verge", "middle"), "--verge must be"),
         (("eval", "/nonexistent"), "not a folder"),
+        (("eval", ".", "--oracle", "crystal-ball"), "--oracle must be"),
         (("detect", "x.png", "--init-polygon", "1,2;3"), "--init-polygon"),
     ],
 )
@@ -158,3 +159,27 @@ def test_synth_sequence_is_scored_by_eval(tmp_path):
     o = d["methods"]["paper"]["overall"]
     # a road that swings through a full period in 20 frames: the RLS lags a few pixels behind it
     assert o["frames"] == 20 and o["lost_frames"] == 0 and o["verge_mean_px"] < 8.0 and o["window_f1"] > 0.9
+
+
+def test_oracles_are_ceilings_against_the_ground_truth(tmp_path, rng):
+    """best-of-two keeps, frame by frame, the better of the tracked and the fresh estimate by the
+    ground truth, so it scores no worse than either alone; truth-trained fits each frame's
+    classifier on that frame's truth windows, so its window F1 is near perfect on clean roads."""
+    from forkpilot.vision.evaluate import evaluate
+
+    (tmp_path / "s1" / "images").mkdir(parents=True)
+    (tmp_path / "s1" / "masks").mkdir()
+    for i in range(6):
+        rgb, mask = render(RoadScene(width_m=3.5, offset_m=0.4 * np.sin(1.3 * i), curvature_1pm=0.02 * np.cos(i)), rng)
+        cv2.imwrite(str(tmp_path / "s1" / "images" / f"f{i:03d}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(tmp_path / "s1" / "masks" / f"f{i:03d}.png"), mask)
+    for m in ("paper", "enhanced"):
+        tracked = evaluate(tmp_path, "right", m)["overall"]
+        fresh = evaluate(tmp_path, "right", m, independent=True)["overall"]
+        best = evaluate(tmp_path, "right", m, oracle="best-of-two")
+        assert best["oracle"] == "best-of-two" and best["overall"]["frames"] == 6
+        assert best["overall"]["verge_mean_px"] <= min(tracked["verge_mean_px"], fresh["verge_mean_px"]) + 0.5
+        truth = evaluate(tmp_path, "right", m, oracle="truth-trained")["overall"]
+        assert truth["window_f1"] > 0.95 and truth["lost_frames"] == 0
+    r = fp("eval", str(tmp_path), "--verge", "right", "--method", "paper", "--oracle", "best-of-two", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["oracle"] == "best-of-two"

@@ -168,19 +168,27 @@ def eval_cmd(
     independent: bool = typer.Option(False, "--independent", help="Reset the tracker before every frame."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
     config: Optional[Path] = typer.Option(None, "--config", help="Vision config YAML."),
+    oracle: Optional[str] = typer.Option(
+        None, "--oracle", help="Score a diagnostic ceiling that looks at the ground truth: truth-trained (classifier fitted on each "
+        "frame's own truth windows) or best-of-two (per frame the better of the tracked estimate and a fresh start)."),
 ) -> None:
     """Verge mean / median / p95 error [px], fraction within 5 px, row coverage, lost frames, window
     F1, verge points per frame and ms per frame, per method and per sequence."""
-    from forkpilot.vision.evaluate import evaluate
+    from forkpilot.vision.evaluate import ORACLES, evaluate
 
     side = _side(verge)
+    if oracle is not None and oracle not in ORACLES:
+        raise InputError(f"--oracle must be one of {', '.join(ORACLES)}, got {oracle!r}")
     cfg = _config(config)
     methods = ["paper", "enhanced"] if method == "both" else [method]
     for m in methods:
         cfg.method(m)
-    results = {m: evaluate(dataset, side, m, cfg, independent) for m in methods}
+    results = {m: evaluate(dataset, side, m, cfg, independent, oracle) for m in methods}
     if as_json:
-        typer.echo(json.dumps({"dataset": str(dataset), "side": side, "independent": independent, "methods": results}))
+        doc = {"dataset": str(dataset), "side": side, "independent": independent, "methods": results}
+        if oracle is not None:
+            doc["oracle"] = oracle
+        typer.echo(json.dumps(doc))
         return
     from rich.console import Console
     from rich.table import Table

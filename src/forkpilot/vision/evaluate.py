@@ -112,8 +112,52 @@ def sequences(dataset: Path) -> list[tuple[str, list[tuple[Path, Path]]]]:
     return found
 
 
-def evaluate(dataset: str | Path, side: str = "left", method: str = "enhanced", config: VisionConfig | None = None, independent: bool = False) -> dict:
-    """Score the tracker on every sequence; returns {"overall": {...}, "sequences": {name: {...}}}."""
+ORACLES = ("truth-trained", "best-of-two")
+
+
+def _frame_error(verge, mask: np.ndarray, side: str) -> float:
+    """Mean verge error [px] of one frame's estimate over its scored rows (inf when lost)."""
+    if verge is None:
+        return float("inf")
+    rows, x_gt = verge_truth(mask, side)
+    sel = (rows >= verge.rows[0]) & (rows <= verge.rows[1])
+    return float(np.mean(np.abs(verge.x_at(rows[sel]) - x_gt[sel]))) if sel.any() else float("inf")
+
+
+def _oracle_step(tracker: VergeTracker, rgb: np.ndarray, mask: np.ndarray, side: str, oracle: str):
+    """One frame of a diagnostic ceiling that looks at the ground truth (never a method):
+
+    - ``truth-trained``: the classifier is fitted on this frame's own ground-truth windows (the
+      supervised start, before every frame), so only the features and the classifier's form limit
+      the segmentation;
+    - ``best-of-two``: the tracked estimate and a fresh start from the road prior are both
+      computed, and the one with the lower error against the ground truth is kept, state included.
+
+    Returns (result, tracker to continue with)."""
+    import copy
+
+    if oracle == "truth-trained":
+        tracker.reset()
+        try:
+            tracker.supervise(np.where(mask == 255, 1, 0))
+        except ValueError:
+            pass  # too few road or non-road windows: the road prior starts this frame
+        return tracker.process(rgb), tracker
+    memo = {id(tracker.config): tracker.config}
+    fresh = copy.deepcopy(tracker, memo)
+    fresh.reset()
+    tracked = tracker.process(rgb)
+    started = fresh.process(rgb)
+    if _frame_error(started.verge, mask, side) < _frame_error(tracked.verge, mask, side):
+        return started, fresh
+    return tracked, tracker
+
+
+def evaluate(dataset: str | Path, side: str = "left", method: str = "enhanced", config: VisionConfig | None = None, independent: bool = False, oracle: str | None = None) -> dict:
+    """Score the tracker on every sequence; returns {"overall": {...}, "sequences": {name: {...}}}.
+    ``oracle`` (one of :data:`ORACLES`) scores a diagnostic ceiling instead (:func:`_oracle_step`)."""
+    if oracle is not None and oracle not in ORACLES:
+        raise InputError(f"--oracle must be one of {', '.join(ORACLES)}, got {oracle!r}")
     total = Score()
     per_seq = {}
     for name, pairs in sequences(Path(dataset)):
@@ -125,9 +169,15 @@ def evaluate(dataset: str | Path, side: str = "left", method: str = "enhanced", 
             if independent:
                 tracker.reset()
             t0 = time.perf_counter()
-            res = tracker.process(to_working(rgb))
+            if oracle is None:
+                res = tracker.process(to_working(rgb))
+            else:
+                res, tracker = _oracle_step(tracker, to_working(rgb), mask, side, oracle)
             s.seconds += time.perf_counter() - t0
             s.add(score_frame(res.verge, res.windows, mask, side))
         per_seq[name] = s.summary()
         total.add(s)
-    return {"method": method, "side": side, "overall": total.summary(), "sequences": per_seq}
+    out = {"method": method, "side": side, "overall": total.summary(), "sequences": per_seq}
+    if oracle is not None:
+        out["oracle"] = oracle
+    return out

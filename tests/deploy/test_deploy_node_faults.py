@@ -171,6 +171,22 @@ def test_demands_are_told_from_normal_commands():
     assert sc_mod.demand_key("stop: watchdog: x stale (120 ms)") == sc_mod.demand_key("stop: watchdog: x stale (140 ms)")
 
 
+def test_a_demand_is_attributed_to_the_node_whose_outputs_it_names_or_reads():
+    from forkpilot.bus.graph import load_graph
+
+    g = load_graph(sc_mod.graph_path("truck"))
+    vision, central, odo = set(g.node("vision").outputs), set(g.node("central_unit").outputs), set(g.node("dead_reckoning").outputs)
+    path_gen = set(g.node("path_generation").outputs)
+    a = sc_mod.attributable
+    assert a("stale_slow:vision/proposal", "vehicle/actuator_command", vision, g)
+    assert not a("stale_slow:vehicle/odometry", "vehicle/actuator_command", vision, g)  # a late odometry, not the camera
+    assert a("safety_stop,odometry_stale", "vehicle/actuator_command", odo, g)  # the central unit's alias for odometry
+    assert a("late", "vehicle/drive_command", central, g)  # motor control reads the central unit's commands
+    assert not a("late", "vehicle/drive_command", vision, g)
+    assert a("path late (300 ms): slowing", "guidance/proposal", path_gen, g)  # path tracking reads guidance/path
+    assert not a("path late (300 ms): slowing", "guidance/proposal", vision, g)
+
+
 @pytest.mark.slow
 def test_without_a_fault_the_truck_graph_shows_no_demand_and_the_verdict_fails():
     """The reactions above are the faults' doing: the same run without a fault shows no slow-down or

@@ -427,15 +427,24 @@ class Supervisor:
         saw the liveliness token go, the first slow-down or stop demand of the central unit, the
         safety node or motor control (in ``c``'s periods from the kill and from the token loss),
         and when the truck stood still."""
-        from forkpilot.deploy.scenarios import demand_text, scenario_file
+        from forkpilot.deploy.scenarios import attributable, demand_text, scenario_file
 
         markers = scenario_file().thresholds.demand_markers
         down = next((e.t_ns for e in log.events if e.kind == "node_down" and e.detail.startswith(f"{c.name} ") and e.t_ns >= t_kill), None)
-        first = None
+        outputs = set(self.graph.node(c.name).outputs)
+        first = other = None
         for topic, msgs in streams:
-            m = next((m for m in msgs if m.t_ns >= t_kill and demand_text(topic, m, markers) is not None), None)
-            if m is not None and (first is None or m.t_ns < first[0]):
-                first = (m.t_ns, f"{topic}: {demand_text(topic, m, markers)}")
+            for m in msgs:
+                if m.t_ns < t_kill or (first is not None and m.t_ns >= first[0]):
+                    continue
+                text = demand_text(topic, m, markers)
+                if text is None:
+                    continue
+                if attributable(text, topic, outputs, self.graph):
+                    first = (m.t_ns, f"{topic}: {text}")
+                    break
+                if other is None or m.t_ns < other[0]:
+                    other = (m.t_ns, f"{topic}: {text}")
         stopped = next((m.t_ns for m in truth if m.t_ns >= t_kill and abs(m.speed_mps) <= scenario_file().thresholds.stop_speed_mps), None)
         period_ns = c.period_s * 1e9
         n = None if first is None else (first[0] - t_kill) / period_ns
@@ -451,6 +460,8 @@ class Supervisor:
             # the launcher's health monitor hears the token go (the process's link closes at once)
             "token_lost_after_s": None if down is None else (down - t_kill) / 1e9,
             "reaction": None if first is None else first[1],
+            # an earlier demand that answers something else (a late input of a loaded machine)
+            "unrelated_demand": None if other is None or (first is not None and other[0] >= first[0]) else {"t_s": other[0] / 1e9, "demand": other[1]},
             "reaction_s": None if first is None else (first[0] - t_kill) / 1e9,
             "reaction_periods": n,
             "reaction_periods_from_token_loss": None if first is None or down is None else (first[0] - down) / period_ns,
@@ -622,6 +633,11 @@ def launch_command(
         typer.echo(f"  process {name}: restarts {p['restarts']}, exits {p['exit_codes']}, steps {p.get('steps', '-')}, overruns {p.get('overruns', '-')}")
     for r in la["kill_reactions"]:
         lost = "-" if r["token_lost_after_s"] is None else f"{r['token_lost_after_s'] * 1e3:.0f} ms"
-        n = "none" if r["reaction_periods"] is None else f"{r['reaction_periods']:.1f} of its {r['period_s'] * 1e3:g} ms periods ({r['reaction']})"
+        missed = r["reaction_periods_from_missed_output"]
+        n = "none" if r["reaction_periods"] is None else (
+            f"{r['reaction_periods']:.1f} of its {r['period_s'] * 1e3:g} ms periods after the kill"
+            + ("" if missed is None else f", {missed:.1f} after its first missed output")
+            + f" ({r['reaction']})"
+        )
         stopped = "-" if r["stopped_after_s"] is None else f"{r['stopped_after_s']:.2f} s"
         typer.echo(f"  killed {r['node']} at {r['killed_at_s']:.2f} s: token lost after {lost}, reaction after {n}, stopped after {stopped}")

@@ -229,6 +229,30 @@ def demand_text(topic: str, msg: s.Message, markers: dict[str, tuple[str, ...]])
     return None
 
 
+#: limit names that stand for a topic without spelling it (central unit: ``odometry_stale``, ``safety_stale``)
+_TOPIC_ALIASES = {"odometry_": "vehicle/odometry", "safety_": "safety/demand"}
+
+
+def named_topics(text: str) -> set[str]:
+    """The registry topics a demand's text names (spelt out, or by a limit alias)."""
+    from forkpilot.bus.registry import TOPICS
+
+    return {tp for tp in TOPICS if tp in text} | {tp for alias, tp in _TOPIC_ALIASES.items() if alias in text}
+
+
+def attributable(text: str, demand_topic: str, node_outputs: set[str], graph) -> bool:
+    """Whether a demand on ``demand_topic`` answers the loss of a node producing ``node_outputs``:
+    its text names one of those topics, or it names no topic at all and its producer (in ``graph``)
+    reads one of them (motor control's ``late`` for the central unit, path tracking's ``path late``
+    for path generation). A demand naming only other topics answers something else (a loaded
+    machine delivering odometry late)."""
+    named = named_topics(text)
+    if named:
+        return bool(named & node_outputs)
+    producers = [n for n in graph.nodes if demand_topic in n.outputs]
+    return any(set(n.inputs) & node_outputs for n in producers)
+
+
 _NUMBER = re.compile(r"-?\d+(\.\d+)?")
 
 

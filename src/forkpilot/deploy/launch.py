@@ -453,6 +453,8 @@ class Supervisor:
         horizon = t_kill + self.cfg.launch.restart_backoff_s * 1e9
         stamps = [t for per in self.output_stamps.values() for t in per.get(c.name, ()) if t < horizon]
         missed = None if not stamps else max(stamps) + period_ns
+        # judged from the first missed output when the node's outputs were heard, else from the kill
+        judged = n if first is None or missed is None else (first[0] - missed) / period_ns
         return {
             "node": c.name,
             "period_s": c.period_s,
@@ -467,7 +469,7 @@ class Supervisor:
             "reaction_periods_from_token_loss": None if first is None or down is None else (first[0] - down) / period_ns,
             "last_output_s": None if missed is None else (missed - period_ns) / 1e9,
             "reaction_periods_from_missed_output": None if first is None or missed is None else (first[0] - missed) / period_ns,
-            "within_three_periods": n is not None and n <= 3.0,
+            "within_three_periods": judged is not None and judged <= 3.0,
             "stopped_after_s": None if stopped is None else (stopped - t_kill) / 1e9,
         }
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
@@ -106,9 +107,16 @@ def reflectors(world: World, t_s: float, near: tuple[float, float, float] | None
     return faces, fn, verts, vn, circ
 
 
+_TRANSDUCERS: dict = {}
+
+
 def transducers_world(pose: Pose2D, spec: VehicleSpec) -> np.ndarray:
     """(20, 3) transducer positions and axis angles in the world frame."""
-    tp = sig.transducer_poses(spec)
+    # the truck-frame poses are fixed by the spec (a frozen model): computed once per spec
+    hit = _TRANSDUCERS.get(id(spec))
+    if hit is None or hit[0] is not spec:
+        hit = _TRANSDUCERS[id(spec)] = (spec, np.asarray(sig.transducer_poses(spec), float))
+    tp = hit[1]
     c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     x = pose.x_m + c * tp[:, 0] - s * tp[:, 1]
     y = pose.y_m + s * tp[:, 0] + c * tp[:, 1]
@@ -319,9 +327,10 @@ class SweepSynthesizer:
             # a start in [prev + n, prev + big - n] (mod big): disjoint from the previous window
             off = (self._prev_offsets + n + rng.integers(0, big - 2 * n + 1, size=self.n_channels)) % big
         self._prev_offsets = off
-        k = np.float32(self.noise_rms)
+        k = float(self.noise_rms)
+        bank = self._bank
         for ch, o in enumerate(off.tolist()):
-            out[ch] += k * self._bank[o : o + n]
+            cv2.scaleAdd(bank[o : o + n], k, out[ch], dst=out[ch])  # in place, no temporary
 
     def _delay(self, emitter: int) -> float:
         """Firing delay of an emitter after the sweep start (the sonar room's staggered firing)."""

@@ -218,3 +218,41 @@ def test_adjacent_points_split_where_the_stripe_jumps():
     # the unordered grid grouping (for remembered points) agrees on the shuffled points
     grid = cluster_points(np.random.default_rng(0).permutation(xy), VS.max_gap_m)
     assert sorted(len(g) for g in grid) == [20, 20]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 80), st.integers(1, 9))
+def test_running_median_equals_scipy_median_filter(seed, n, window):
+    """The stripe's running median (a sorting network for the default window of five) selects the
+    same values as scipy's median filter with edge rows repeated, ties included."""
+    from scipy.ndimage import median_filter
+
+    from forkpilot.infrared.virtual_space import _running_median
+
+    rng = np.random.default_rng(seed)
+    a = np.round(rng.normal(size=(n, 3)), 1)  # rounding makes ties common
+    want = a if (window <= 1 or n < 3) else median_filter(a, size=(min(window, n | 1), 1), mode="nearest")
+    assert np.array_equal(_running_median(a, window), want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(-40, 40), min_size=1, max_size=200))
+def test_sector_keys_by_counting_equal_np_unique(keys):
+    from forkpilot.infrared.virtual_space import _unique_inverse
+
+    k = np.array(keys, dtype=np.int64)
+    got_keys, got_inv = _unique_inverse(k)
+    want_keys, want_inv = np.unique(k, return_inverse=True)
+    assert np.array_equal(got_keys, want_keys) and np.array_equal(got_inv, want_inv)
+
+
+def test_cached_candidate_arcs_follow_the_closed_form():
+    """The tabulated candidate poses are the arcs of arc_poses (x = sin(κs)/κ, y = (1 − cos κs)/κ)."""
+    from forkpilot.infrared.virtual_space import _candidate_arcs, arc_poses
+
+    vs = default_config().virtual_space
+    ks, s, poses = _candidate_arcs(vs.max_curvature_1pm, vs.arc_count, vs.safety_distance_m, vs.arc_step_m)
+    rows = poses.reshape(len(ks), len(s), 3)
+    for i, k in enumerate(ks):
+        np.testing.assert_allclose(rows[i], arc_poses(float(k), vs.safety_distance_m, vs.arc_step_m), rtol=0, atol=1e-12)
+    assert not poses.flags.writeable

@@ -222,6 +222,29 @@ class VirtualSpace:
         return self.chosen is None
 
 
+def _arc_rows(ks: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Poses (x, y, θ) of P along arcs of curvatures ``ks`` at arc lengths ``s``, arc after arc."""
+    kk = ks[:, None]
+    th = kk * s[None, :]
+    small = np.abs(kk) < 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = np.where(small, s[None, :], np.sin(th) / np.where(small, 1.0, kk))
+        py = np.where(small, 0.0, (1.0 - np.cos(th)) / np.where(small, 1.0, kk))
+    return np.stack([px.ravel(), py.ravel(), th.ravel()], axis=1)
+
+
+@lru_cache(maxsize=16)
+def _candidate_arcs(max_curvature_1pm: float, arc_count: int, safety_m: float, arc_step_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The candidate curvatures, the arc lengths sampled and the candidates' poses (read-only)."""
+    ks = np.linspace(-max_curvature_1pm, max_curvature_1pm, arc_count) if arc_count > 1 else np.zeros(1)
+    n_steps = max(1, int(np.ceil(safety_m / arc_step_m)))
+    s = np.linspace(0.0, safety_m, n_steps + 1)
+    poses = _arc_rows(ks, s)
+    for a in (ks, s, poses):
+        a.setflags(write=False)
+    return ks, s, poses
+
+
 @lru_cache(maxsize=16)
 def _padded(footprint: tuple, pad_m: float) -> np.ndarray:
     out = pad_footprint(np.array(footprint), pad_m)
@@ -229,12 +252,40 @@ def _padded(footprint: tuple, pad_m: float) -> np.ndarray:
     return out
 
 
+# compare-exchange pairs of an optimal sorting network for five values (Knuth, 9 comparators)
+_SORT5 = ((0, 1), (3, 4), (2, 4), (2, 3), (0, 3), (0, 2), (1, 4), (1, 3), (1, 2))
+
+
 def _running_median(a: np.ndarray, window: int) -> np.ndarray:
+    """scipy.ndimage.median_filter(a, size=(w, 1), mode="nearest") with w = min(window, len | 1).
+    The default window of five runs as a sorting network of elementwise min / max on the five
+    shifted copies (edge rows repeated): the same selected values, without the generic filter's
+    per-call set-up, which costs more than the work on a few hundred points."""
     if window <= 1 or len(a) < 3:
         return a
-    from scipy.ndimage import median_filter
+    w = min(window, len(a) | 1)
+    if w != 5 or a.ndim != 2:
+        from scipy.ndimage import median_filter
 
-    return median_filter(a, size=(min(window, len(a) | 1), 1), mode="nearest")
+        return median_filter(a, size=(w, 1), mode="nearest")
+    n = len(a)
+    padded = np.concatenate([a[:1], a[:1], a, a[-1:], a[-1:]])
+    v = [padded[k : k + n] for k in range(5)]
+    for i, j in _SORT5:
+        lo = np.minimum(v[i], v[j])
+        v[j] = np.maximum(v[i], v[j])
+        v[i] = lo
+    return v[2]
+
+
+def _unique_inverse(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(keys, return_inverse=True) for integer keys of a small range (sector indices):
+    by counting instead of sorting."""
+    lo = int(keys.min())
+    off = keys - lo
+    present = np.bincount(off) > 0
+    rank = np.cumsum(present) - 1
+    return lo + np.flatnonzero(present), rank[off]
 
 
 def classify(points_truck: np.ndarray, cfg: VirtualSpaceConfig, camera_origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -325,18 +376,17 @@ def build_virtual_space(
     pts, obst, oxy = classify(points_truck, cfg, camera_origin)
     if extra_obstacle_xy is not None and len(extra_obstacle_xy):
         oxy = np.vstack([oxy, np.asarray(extra_obstacle_xy, dtype=np.float64).reshape(-1, 2)])
-    dist = rect_distance(oxy, raw_rect)
-    nearest = float(dist.min()) if len(dist) else float("inf")
-
     # first sectorisation: bearings seen from the middle of the front edge
     step = np.radians(cfg.sector_deg)
     sectors: list[Sector] = []
     all_xy = np.vstack([pts[:, :2], oxy]) if len(oxy) else pts[:, :2]
+    d_all = rect_distance(all_xy, raw_rect)
+    dist = d_all[len(all_xy) - len(oxy) :]  # the obstacle points are the tail of all_xy
+    nearest = float(dist.min()) if len(dist) else float("inf")
     if len(all_xy):
         bear = np.arctan2(all_xy[:, 1], all_xy[:, 0] - raw_rect[2])
         is_obst = np.concatenate([obst, np.ones(len(all_xy) - len(pts), dtype=bool)])
-        d_all = rect_distance(all_xy, raw_rect)
-        keys, inv = np.unique(np.floor(bear / step).astype(np.int64), return_inverse=True)
+        keys, inv = _unique_inverse(np.floor(bear / step).astype(np.int64))
         near = np.bincount(inv, weights=(is_obst & (d_all <= safety)).astype(np.float64), minlength=len(keys)) > 0
         d_sec = np.full(len(keys), np.inf)
         np.minimum.at(d_sec, inv[is_obst], d_all[is_obst])
@@ -355,19 +405,13 @@ def build_virtual_space(
     grown = [grow_obstacle(h, fp, 0.0) for h in hulls]
 
     arcs: list[ArcCheck] = []
-    ks = np.linspace(-cfg.max_curvature_1pm, cfg.max_curvature_1pm, cfg.arc_count) if cfg.arc_count > 1 else np.zeros(1)
-    # the truck's present course is checked too (last row): avoiding is needed only when it is blocked
-    ks = np.append(ks, float(np.clip(preferred_curvature_1pm, -10.0, 10.0)))
-    # every arc's poses in one array: one vectorised separation pass per obstacle
-    n_steps = max(1, int(np.ceil(safety / cfg.arc_step_m)))
-    s = np.linspace(0.0, safety, n_steps + 1)
-    kk = ks[:, None]
-    th = kk * s[None, :]
-    small = np.abs(kk) < 1e-9
-    with np.errstate(divide="ignore", invalid="ignore"):
-        px = np.where(small, s[None, :], np.sin(th) / np.where(small, 1.0, kk))
-        py = np.where(small, 0.0, (1.0 - np.cos(th)) / np.where(small, 1.0, kk))
-    poses = np.stack([px.ravel(), py.ravel(), th.ravel()], axis=1)
+    # the candidates' poses depend on the configuration only (built once); the truck's present
+    # course is checked too (last row): avoiding is needed only when it is blocked. Every arc's
+    # poses in one array: one vectorised separation pass per obstacle
+    cand_ks, s, cand_poses = _candidate_arcs(cfg.max_curvature_1pm, cfg.arc_count, float(safety), cfg.arc_step_m)
+    pref = float(np.clip(preferred_curvature_1pm, -10.0, 10.0))
+    ks = np.append(cand_ks, pref)
+    poses = np.concatenate([cand_poses, _arc_rows(np.array([pref]), s)])
     if hulls:
         gap = np.min(np.stack([separation(poses, rect, h) for h in hulls]), axis=0).reshape(len(ks), -1)
     else:

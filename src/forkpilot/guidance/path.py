@@ -89,14 +89,16 @@ def local_quadratic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, stations: n
     (× the station's total weight × h⁴) pulls c towards 0 where the points are too few to fix it."""
     dx = x[None, :] - stations[:, None]  # (J, N)
     k = w[None, :] * np.exp(-0.5 * (dx / bandwidth_m) ** 2)
+    k1 = k * dx
+    k2 = k1 * dx
     s0 = k.sum(axis=1)
-    s1 = (k * dx).sum(axis=1)
-    s2 = (k * dx**2).sum(axis=1)
-    s3 = (k * dx**3).sum(axis=1)
-    s4 = (k * dx**4).sum(axis=1)
-    t0 = (k * y[None, :]).sum(axis=1)
-    t1 = (k * dx * y[None, :]).sum(axis=1)
-    t2 = (k * dx**2 * y[None, :]).sum(axis=1)
+    s1 = k1.sum(axis=1)
+    s2 = k2.sum(axis=1)
+    s3 = (k2 * dx).sum(axis=1)
+    s4 = (k2 * (dx * dx)).sum(axis=1)
+    t0 = k @ y
+    t1 = k1 @ y
+    t2 = k2 @ y
     a = np.empty((len(stations), 3, 3))
     a[:, 0] = np.stack([s0, s1, s2], axis=1)
     a[:, 1] = np.stack([s1, s2, s3], axis=1)
@@ -132,6 +134,7 @@ class PathGenerationNode(NodeCore):
         self.outputs = ("guidance/path",)
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
+        self._verge_cache = None
         self._last_verge_ns: int | None = None
         self._verge_seen: tuple[int, float] | None = None  # (t, odometry distance) of the last usable verge
         self._rejecting_since: int | None = None
@@ -145,6 +148,7 @@ class PathGenerationNode(NodeCore):
         self._obs_sonar: dict[tuple[int, int], list] = {}
         self._last_echoes_ns: int | None = None
         self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
+        self._grid_cells = None  # (grid, its occupied (rows, cols))
         laser = self.spec.sensors.laser
         self._laser_tan = math.tan(laser.pitch_rad)
         self._x_ground = laser.x_m + laser.z_m / self._laser_tan  # where the plane meets flat ground
@@ -343,6 +347,18 @@ class PathGenerationNode(NodeCore):
             for key in set(map(tuple, np.floor(w / _CELL_M).astype(np.int64).tolist())):
                 self._obs_sonar[key] = [msg.t_ns, 0]
 
+    def _verge_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The remembered verge points as arrays (world points, their frame times [ns], confidence),
+        rebuilt only when the memory changed (it is read two or three times per update)."""
+        key = (len(self._verge_pts), id(self._verge_pts[0][0]), id(self._verge_pts[-1][0]))
+        if self._verge_cache is None or self._verge_cache[0] != key:
+            pts = np.concatenate([v[0] for v in self._verge_pts])
+            lens = [len(v[0]) for v in self._verge_pts]
+            t_pts = np.repeat(np.array([v[1] for v in self._verge_pts], dtype=np.int64), lens)
+            conf = np.repeat(np.array([v[2] for v in self._verge_pts], dtype=float), lens)
+            self._verge_cache = (key, pts, t_pts, conf)
+        return self._verge_cache[1:]
+
     def _consistent(self, t_ns: int, world: np.ndarray) -> bool:
         """Gate a new verge frame against the remembered road path.
 
@@ -391,26 +407,41 @@ class PathGenerationNode(NodeCore):
                 if not ok:
                     del mem[k]
             parts.append(p[keep])
-        if grid is not None and grid.valid:
-            try:
-                cells = grid.cells.to_numpy()
-            except ValueError:
-                cells = None
-            if cells is not None and cells.ndim == 2 and grid.resolution_m > 0:
+        occupied = self._grid_occupied(grid)
+        if occupied is not None:
+            rows_all, cols_all = occupied
+            if len(rows_all):
                 res = grid.resolution_m
                 r = self.cfg.grid_radius_m
                 c0 = int(math.floor((pose[0] - r - grid.origin_x_m) / res))
                 r0 = int(math.floor((pose[1] - r - grid.origin_y_m) / res))
                 c1, r1 = c0 + int(2 * r / res) + 2, r0 + int(2 * r / res) + 2
                 c0, r0 = max(c0, 0), max(r0, 0)
-                sub = cells[r0:r1, c0:c1]
-                rows, cols = np.nonzero(sub > self.cfg.grid_occupied_cv)
+                win = (rows_all >= r0) & (rows_all < r1) & (cols_all >= c0) & (cols_all < c1)
+                rows, cols = rows_all[win], cols_all[win]
                 if len(rows):
-                    wx = grid.origin_x_m + (cols + c0 + 0.5) * res
-                    wy = grid.origin_y_m + (rows + r0 + 0.5) * res
+                    wx = grid.origin_x_m + (cols + 0.5) * res
+                    wy = grid.origin_y_m + (rows + 0.5) * res
                     p = truck_from_world(pose, np.stack([wx, wy], axis=1))
                     parts.append(p[p[:, 0] >= behind])
         return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+    def _grid_occupied(self, grid) -> tuple[np.ndarray, np.ndarray] | None:
+        """(rows, cols) of the grid's cells above ``grid_occupied_cv`` (row-major order), found once
+        per grid taken, not once per update; None for no usable grid."""
+        if grid is None or not grid.valid:
+            return None
+        if self._grid_cells is not None and self._grid_cells[0] is grid:
+            return self._grid_cells[1]
+        try:
+            cells = grid.cells.to_numpy()
+        except ValueError:
+            cells = None
+        occ = None
+        if cells is not None and cells.ndim == 2 and grid.resolution_m > 0:
+            occ = np.nonzero(cells > self.cfg.grid_occupied_cv)
+        self._grid_cells = (grid, occ)
+        return occ
 
     # ------------------------------------------------------------------ planning
     def road_fit(self, t_ns: int, pose, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -418,9 +449,8 @@ class PathGenerationNode(NodeCore):
         farthest supported x [m]; None when memory holds too little."""
         if not self._verge_pts:
             return None
-        pts = np.concatenate([v[0] for v in self._verge_pts])
-        ages = np.concatenate([np.full(len(v[0]), (t_ns - v[1]) * 1e-9) for v in self._verge_pts])
-        conf = np.concatenate([np.full(len(v[0]), v[2]) for v in self._verge_pts])
+        pts, t_pts, conf = self._verge_arrays()
+        ages = (t_ns - t_pts) * 1e-9
         p = truck_from_world(pose, pts)
         sel = (p[:, 0] >= -self.cfg.fit_back_m) & (p[:, 0] <= self.cfg.fit_ahead_m)
         if sel.sum() < 3 or float(np.ptp(p[sel, 0])) < 0.5:

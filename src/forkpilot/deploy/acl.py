@@ -217,3 +217,99 @@ def producers_of(graph) -> dict[str, list[str]]:
     for t in getattr(graph.spec, "external", None) or []:
         out.setdefault(t, []).append("drivers")
     return out
+
+
+# ---------------------------------------------------------------------- a user's own session config
+
+#: what a locked-down session config must hold, as (key, why) for the report
+_TLS_KEYS = ("root_ca_certificate", "listen_certificate", "listen_private_key", "connect_certificate", "connect_private_key")
+
+
+def check_session_config(path: str | Path) -> dict:
+    """Read a full Zenoh session config (JSON5 or YAML, as ``zenoh.Config.from_file`` takes it: a
+    per-board file from ``forkpilot security generate`` or one of the user's own) and say whether
+    it keeps the bus locked down. Returns a report whose ``problems`` each name the config key;
+    an unreadable file raises :class:`ConfigError`.
+
+    Locked down means: multicast and gossip scouting off (no peer found but the configured ones);
+    the access control enabled with deny rules; an authenticated identity for the ACL's subjects:
+    user/password (a dictionary file readable by its owner only) or mutual TLS on every endpoint
+    (CA, certificates and private keys present, keys readable by their owner only)."""
+    import zenoh
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"zenoh config {p} not found")
+    try:
+        conf = zenoh.Config.from_file(str(p))
+    except zenoh.ZError as exc:
+        raise ConfigError(f"{p}: not a valid zenoh config: {exc}") from None
+
+    def get(key: str):
+        try:
+            return json.loads(conf.get_json(key))
+        except (zenoh.ZError, ValueError):
+            return None
+
+    problems: list[str] = []
+    endpoints = list(get("listen/endpoints") or []) + list(get("connect/endpoints") or [])
+    for key in ("scouting/multicast/enabled", "scouting/gossip/enabled"):
+        if get(key) is not False:
+            problems.append(f"{key}: must be false on a locked-down bus (an unconfigured peer could join), got {get(key)!r}")
+    acl = get("access_control") or {}
+    rules = acl.get("rules") or []
+    if acl.get("enabled") is not True:
+        problems.append("access_control/enabled: must be true (without it any authenticated process may put any topic)")
+    elif not any(r.get("permission") == "deny" for r in rules):
+        problems.append("access_control/rules: no deny rule (nothing is refused)")
+    subject_kinds = {k for s in acl.get("subjects") or [] for k in s if k != "id"}
+    user = get("transport/auth/usrpwd/user")
+    dictionary = get("transport/auth/usrpwd/dictionary_file")
+    tls = get("transport/link/tls") or {}
+    schemes = {e.split("/", 1)[0] for e in endpoints}
+    auth = "none"
+    if "tls" in schemes:
+        auth = "mtls" if tls.get("enable_mtls") else "tls"
+        if schemes != {"tls"}:
+            problems.append(f"listen/connect endpoints: mix {sorted(schemes)}; every link must be tls/ for the certificates to identify it")
+        if not tls.get("enable_mtls"):
+            problems.append("transport/link/tls/enable_mtls: must be true (without it a peer's certificate is not asked for, its identity unknown)")
+        for k in _TLS_KEYS:
+            f = tls.get(k)
+            if not f or not Path(f).is_file():
+                problems.append(f"transport/link/tls/{k}: file {f!r} not found")
+            elif k.endswith("private_key") and Path(f).stat().st_mode & 0o077:
+                problems.append(f"transport/link/tls/{k}: {f} is readable by others (mode {Path(f).stat().st_mode & 0o777:o}, want 600)")
+        if subject_kinds and "cert_common_names" not in subject_kinds:
+            problems.append("access_control/subjects: TLS identities are matched by cert_common_names, none given")
+    elif user:
+        auth = "usrpwd"
+        if not dictionary or not Path(dictionary).is_file():
+            problems.append(f"transport/auth/usrpwd/dictionary_file: file {dictionary!r} not found")
+        elif Path(dictionary).stat().st_mode & 0o077:
+            problems.append(f"transport/auth/usrpwd/dictionary_file: {dictionary} is readable by others (mode {Path(dictionary).stat().st_mode & 0o777:o}, want 600)")
+        if subject_kinds and "usernames" not in subject_kinds:
+            problems.append("access_control/subjects: user/password identities are matched by usernames, none given")
+    else:
+        problems.append("transport: no authentication (transport/auth/usrpwd or tls/ endpoints with transport/link/tls/enable_mtls): the ACL cannot tell processes apart")
+    return {
+        "config": str(p),
+        "mode": get("mode"),
+        "auth": auth,
+        "user": user,
+        "endpoints": endpoints,
+        "acl_rules": len(rules),
+        "locked_down": not problems,
+        "problems": problems,
+    }
+
+
+def load_session_config(path: str | Path, require_locked: bool = True):
+    """A ``zenoh.Config`` from a file, refused (:class:`ConfigError`, naming the key) when it would
+    not keep the bus locked down and ``require_locked``."""
+    import zenoh
+
+    report = check_session_config(path)
+    if require_locked and report["problems"]:
+        raise ConfigError(f"{path}: not a locked-down zenoh config: {report['problems'][0]}" + (f" (and {len(report['problems']) - 1} more: forkpilot security check)" if len(report["problems"]) > 1 else ""))
+    return zenoh.Config.from_file(str(path))

@@ -260,6 +260,27 @@ def security_generate(
         typer.echo(f"{len(principals)} principals, {res['rules']} deny rules, configs in {out} (fill in listen/connect endpoints)")
 
 
+@security_app.command("check")
+def security_check(
+    config: Path = typer.Argument(..., help="A Zenoh session config (JSON5/YAML): a board's file from 'security generate' or your own."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON document."),
+) -> None:
+    """Say whether a Zenoh session config keeps the bus locked down (scouting off, access control on,
+    authenticated identities, credential files private). Exit 1 and name the keys when it does not."""
+    from forkpilot.deploy.acl import check_session_config
+
+    rep = check_session_config(config)
+    if as_json:
+        _echo_json(rep)
+    else:
+        typer.echo(f"{config}: mode {rep['mode']}, auth {rep['auth']}{' as ' + rep['user'] if rep['user'] else ''}, {rep['acl_rules']} ACL rules, endpoints {', '.join(rep['endpoints']) or 'none'}")
+        typer.echo("locked down" if rep["locked_down"] else "NOT locked down:")
+        for prob in rep["problems"]:
+            typer.echo(f"  {prob}")
+    if not rep["locked_down"]:
+        raise typer.Exit(1)
+
+
 def register(root: typer.Typer) -> None:
     from forkpilot.deploy.launch import launch_command
 

@@ -47,6 +47,31 @@ class ConfiguredZenohBus(ZenohBus):
         self._keep = []
         self.rejected = 0
 
+    @classmethod
+    def from_file(cls, vehicle: str, path: str | Path, require_locked: bool = True) -> "ConfiguredZenohBus":
+        """A bus opened with a full Zenoh config file (JSON5 or YAML: a board's file from
+        ``forkpilot security generate`` or the user's own with their certificates), checked by
+        :func:`forkpilot.deploy.acl.check_session_config` first: with ``require_locked`` a config
+        that would not keep the bus locked down is refused, naming the key."""
+        import zenoh
+
+        from forkpilot.deploy.acl import load_session_config
+        from forkpilot.errors import ConfigError
+
+        conf = load_session_config(path, require_locked=require_locked)
+        self = cls.__new__(cls)
+        self.vehicle = vehicle
+        self.listen = json.loads(conf.get_json("listen/endpoints") or "[]")
+        self.connect = json.loads(conf.get_json("connect/endpoints") or "[]")
+        try:
+            self.session = zenoh.open(conf)
+        except zenoh.ZError as exc:
+            raise ConfigError(f"cannot open a zenoh session with {path}: {exc}") from None
+        self._zenoh = zenoh
+        self._keep = []
+        self.rejected = 0
+        return self
+
 
 class FaultyPublisher:
     """Stands in for a :class:`ZenohPublisher` inside a node shell: what the node publishes goes
@@ -183,8 +208,12 @@ def main(argv: list[str] | None = None) -> int:
                 stop.set()
 
     threading.Thread(target=orphan_watch, daemon=True).start()
-    config = json.loads(Path(spec["zenoh_config"]).read_text()) if spec.get("zenoh_config") else plain_config([], spec["connect"])
-    bus = ConfiguredZenohBus(spec["vehicle"], config)
+    if spec.get("zenoh_config"):
+        # the launcher's file, checked like a user's: a locked-down launch must get a locked-down session
+        locked = "access_control" in json.loads(Path(spec["zenoh_config"]).read_text())
+        bus = ConfiguredZenohBus.from_file(spec["vehicle"], spec["zenoh_config"], require_locked=locked)
+    else:
+        bus = ConfiguredZenohBus(spec["vehicle"], plain_config([], spec["connect"]))
     import logging
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(message)s")

@@ -484,14 +484,25 @@ class SolidTable:
         top = np.array([s.top_m for s in solids], float).reshape(n)
         self.bottom = bot
         self.zc = (bot + top) / 2
+        # the footprint's axis-aligned box (world x, y)
+        xy = self.corners[..., :2]
+        self.xy_lo = xy.min(axis=1).reshape(n, 2)
+        self.xy_hi = xy.max(axis=1).reshape(n, 2)
         self.r3 = np.hypot(self.bound, (top - bot) / 2)
 
     @staticmethod
     def concat(a: "SolidTable", b: "SolidTable") -> "SolidTable":
         out = SolidTable.__new__(SolidTable)
-        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners", "bottom", "zc", "r3"):
+        for k in ("x", "y", "z0", "radius", "bound", "sphere", "corners", "bottom", "zc", "r3", "xy_lo", "xy_hi"):
             setattr(out, k, np.concatenate([getattr(a, k), getattr(b, k)]))
         return out
+
+
+def solids_in_box(tab: SolidTable, lo, hi, z_max: float) -> np.ndarray:
+    """Which solids (bool per row of ``tab``) reach below ``z_max`` with a footprint whose box
+    overlaps the world box [lo, hi] (x, y): nothing else can meet a segment inside that box
+    below that height."""
+    return (tab.bottom < z_max) & (tab.xy_hi[:, 0] > lo[0]) & (tab.xy_lo[:, 0] < hi[0]) & (tab.xy_hi[:, 1] > lo[1]) & (tab.xy_lo[:, 1] < hi[1])
 
 
 def solid_table(world: World, solids: list[Solid]) -> SolidTable:

@@ -40,6 +40,17 @@ from forkpilot.vehicle.mounts import laser_plane_truck, project_truck_points
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
 
+def _in_box(world: World, solids, lo, hi, z_max: float) -> list:
+    """The solids whose footprint box overlaps the world box [lo, hi] and that reach below
+    ``z_max`` (see :func:`forkpilot.sim.camera.solids_in_box`), in their order."""
+    from forkpilot.sim.camera import solid_table, solids_in_box
+
+    if not solids:
+        return []
+    keep = solids_in_box(solid_table(world, solids), lo, hi, z_max)
+    return [solids[i] for i in np.flatnonzero(keep)]
+
+
 def scaled_mount(mount: CameraMount, scale: int) -> CameraMount:
     """The same camera binned by ``scale`` (pixel centres kept consistent)."""
     return mount.model_copy(
@@ -114,7 +125,9 @@ class IrCamera:
         # a fan that only descends never reaches above the emitter: solids wholly higher (tree
         # crowns) cannot be lit
         top = o_w[2] if np.all(d_w[:, 2] < 0) else o_w[2] + cfg.max_range_m
-        near = [q for q in solids if q.bottom_m < top and math.hypot(q.x_m - o_w[0], q.y_m - o_w[1]) < self.reach_m + q.bound_radius_m]
+        # solids whose footprint box meets the box of the fan's rays (emitter to their ends)
+        ends = o_w[:2] + t_max[:, None] * d_w[:, :2]
+        near = _in_box(world, solids, np.minimum(ends.min(axis=0), o_w[:2]), np.maximum(ends.max(axis=0), o_w[:2]), top)
         t_hit, idx, nrm = world.raycast(o_w, d_w, near, t_max)
         lit_pt = np.isfinite(t_hit) & ((idx >= 0) | (t_ground <= cfg.max_range_m))
         on_ground = idx < 0
@@ -128,7 +141,7 @@ class IrCamera:
         # occluders must reach into the box spanned by the points and the camera
         lo = np.minimum(pts.min(axis=0), cam_w)
         hi = np.maximum(pts.max(axis=0), cam_w)
-        occluders = [q for q in solids if q.bottom_m < hi[2] and lo[0] - q.bound_radius_m < q.x_m < hi[0] + q.bound_radius_m and lo[1] - q.bound_radius_m < q.y_m < hi[1] + q.bound_radius_m]
+        occluders = _in_box(world, solids, lo[:2], hi[:2], hi[2])
         t_occ, _, _ = world.raycast(pts, to_cam, occluders, 1.0)
         visible = lit_pt & facing & (t_occ >= 1.0 - 1e-6)
         pts_t = np.concatenate([world_to_truck(pose, pts[:, :2]), pts[:, 2:3]], axis=1)
@@ -205,7 +218,13 @@ class IrCamera:
         for v in st.values():
             v.setflags(write=False)  # shared by every frame's stripe dictionary
         gi = np.flatnonzero(st["ok"] & (st["peak"] > 0))
-        return {"stripe": st, "k": st["peak"], "ground": gi, "lerp": (ia, ib, f), "pts_xy": st["points_truck"][:, :2].copy()}
+        # the fan's horizontal extent: the emitter and every ray's end (ground or max range)
+        fo = self.fan_truck
+        with np.errstate(divide="ignore"):
+            tg = np.where(fo[:, 2] < -1e-9, -self.laser_origin[2] / fo[:, 2], np.inf)
+        ends = self.laser_origin[:2] + np.minimum(tg, self.cfg.max_range_m)[:, None] * fo[:, :2]
+        fan_xy = np.concatenate([ends, self.laser_origin[None, :2]])
+        return {"stripe": st, "k": st["peak"], "ground": gi, "lerp": (ia, ib, f), "pts_xy": st["points_truck"][:, :2].copy(), "fan_xy": fan_xy}
 
     def _flat_stripe(self, pose: Pose2D, solids) -> dict | None:
         """The stripe from the flat-ground table when no solid can meet a laser ray or hide a
@@ -217,19 +236,15 @@ class IrCamera:
         world = self.world
         pts_w = truck_to_world(pose, fl["pts_xy"])
         if solids:
-            from forkpilot.sim.camera import solid_table
+            from forkpilot.sim.camera import solid_table, solids_in_box
 
             tab = solid_table(world, solids)
-            o = truck_to_world(pose, self.laser_origin[:2])
-            cam = truck_to_world(pose, self.cam_origin[:2])
-            low = tab.bottom < self.fan_top_m
-            if np.any(low & (np.hypot(tab.x - o[0], tab.y - o[1]) < self.reach_m + tab.bound)):
+            fan = truck_to_world(pose, fl["fan_xy"])
+            if solids_in_box(tab, fan.min(axis=0), fan.max(axis=0), self.fan_top_m).any():
                 return None
-            st0 = fl["stripe"]
-            z = st0["points_truck"][:, 2]
-            lo = np.minimum(np.append(pts_w.min(axis=0), z.min()), np.append(cam, self.cam_origin[2]))
-            hi = np.maximum(np.append(pts_w.max(axis=0), z.max()), np.append(cam, self.cam_origin[2]))
-            if np.any((tab.bottom < hi[2]) & (lo[0] - tab.bound < tab.x) & (tab.x < hi[0] + tab.bound) & (lo[1] - tab.bound < tab.y) & (tab.y < hi[1] + tab.bound)):
+            cam = truck_to_world(pose, self.cam_origin[:2])
+            z_hi = max(float(fl["stripe"]["points_truck"][:, 2].max()), float(self.cam_origin[2]))
+            if solids_in_box(tab, np.minimum(pts_w.min(axis=0), cam), np.maximum(pts_w.max(axis=0), cam), z_hi).any():
                 return None
         _, ir_map, res, _, far_ir = world.albedo_maps
         ox, oy = world.raster_origin

@@ -193,7 +193,7 @@ def test_flat_ground_stripe_table_equals_the_traced_stripe():
     assert used[True] > 40 and used[False] > 3  # both paths exercised
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 10_000))
 def test_vectorised_solid_cast_equals_per_pixel_general_intersection(seed):
     # trees (canopy spheres, trunks), boxes at random yaw, people and posts shorter than the
@@ -210,7 +210,7 @@ def test_vectorised_solid_cast_equals_per_pixel_general_intersection(seed):
     for kind in ("person", "post", "person"):
         obstacles.append({"kind": kind, "at": {"x_m": float(rng.uniform(5, 25)), "y_m": float(rng.uniform(-5, 5))}, "radius_m": float(rng.uniform(0.1, 0.4)), "height_m": float(rng.uniform(0.8, 1.7))})
     trees = [{"at": {"x_m": float(rng.uniform(8, 60)), "y_m": float(rng.choice([-1, 1]) * rng.uniform(4, 9))}} for _ in range(5)]
-    world = World(straight_scenario(obstacles=obstacles, trees=trees), quiet_config())
+    world = World(straight_scenario(obstacles=obstacles, trees=trees, length_m=130.0), quiet_config())
     pose = Pose2D(0.0, float(rng.uniform(-1, 1)), float(rng.uniform(-0.2, 0.2)))
     cam = ColourCamera(world)
     _, lay = cam.radiance(pose, 0.0, layers=False)

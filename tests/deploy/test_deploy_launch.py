@@ -88,3 +88,22 @@ def test_live_forged_commands_never_reach_the_motors_on_the_locked_bus(tmp_path)
     assert la["fault"]["bus"] == "locked" and la["fault"]["passed"], verdict
     assert verdict["forged_never_delivered"]["value"] == 0.0
     assert verdict["keep_moving_mps"]["value"] > 0.9
+
+
+def test_a_kill_scenario_runs_live_and_the_node_returns_at_the_scenarios_end(tmp_path):
+    """truck-kill-path-tracking launched live (half real time, see test_deploy_launch_kills): the
+    launcher SIGKILLs path tracking at the scenario's 5 s, keeps it down until 8 s instead of its
+    restart back-off, and the simulated scenario's own checks judge the record."""
+    pytest.importorskip("forkpilot.guidance.run", reason="forkpilot run is not in this build")
+    res = launch(None, fault="truck-kill-path-tracking", time_scale=0.5, secure="usrpwd", run_dir=tmp_path)
+    la = res["launch"]
+    verdict = {c["name"]: c for c in la["fault"]["checks"]}
+    assert la["fault"]["passed"], verdict
+    assert verdict["react_within_periods"]["value"] <= 3.0 and verdict["reaction_logged"]["passed"]
+    ev = {e["kind"]: e for e in la["events"] if e["detail"].startswith("path_tracking")}
+    assert 5.0 <= ev["node_killed"]["t_ns"] / 1e9 < 5.1
+    assert "until 8 s" in ev["node_left_down"]["detail"]
+    assert 8.0 <= ev["node_restarted"]["t_ns"] / 1e9 < 8.1  # not after the 1 s back-off
+    (r,) = la["kill_reactions"]
+    assert r["node"] == "path_tracking" and r["token_lost_after_s"] <= 0.05
+    assert la["processes"]["path_tracking"]["restarts"] == 1

@@ -127,6 +127,9 @@ class Supervisor:
             from forkpilot.deploy.scenarios import get_scenario
 
             self.fault = get_scenario(fault)
+        #: a scenario's kills: node -> simulated time it comes back (None: never), instead of the
+        #: restart policy's back-off, so the live run follows the simulated scenario's window
+        self.scheduled_restarts: dict[str, float | None] = {}
 
     # ------------------------------------------------------------------ setup
     def _node_params(self, node) -> dict:
@@ -157,7 +160,7 @@ class Supervisor:
             names.append("clock")
             periods["clock"] = min(periods.values())
         forged = [f for f in (self.fault.faults if self.fault else ()) if f.get("kind") == "forge"]
-        streamed = [f for f in (self.fault.faults if self.fault else ()) if f.get("kind") != "forge"]
+        streamed = [f for f in (self.fault.faults if self.fault else ()) if f.get("kind") not in ("forge", "kill")]
         if forged:
             names.append("forger")  # a process of its own, authenticated but owning no topic
             periods["forger"] = min(f.get("period_s", 0.02) for f in forged)
@@ -323,6 +326,17 @@ class Supervisor:
             self._spawn(c)
         self.wall_start = time.monotonic()
         wall_limit = time.monotonic() + self.cfg.launch.startup_timeout_s + self.duration_s / self.time_scale * 3 + 30
+        if self.fault is not None:
+            from forkpilot.deploy.faults import Kill, fault_from_dict
+
+            for f in (fault_from_dict(d) for d in self.fault.faults):
+                if isinstance(f, Kill):
+                    if f.node not in self.children:
+                        from forkpilot.errors import InputError
+
+                        raise InputError(f"scenario {self.fault_name}: kill names {f.node!r}, not a node of {self.graph_path}")
+                    self.kills = sorted([*self.kills, (f.node, f.start_s)], key=lambda k: k[1])
+                    self.scheduled_restarts[f.node] = f.end_s
         pending_kills = list(self.kills)
         clock_name = self.clock_node or "clock"
         end_ns = int(self.duration_s * 1e9)
@@ -353,7 +367,7 @@ class Supervisor:
                     if c.proc is not None and c.proc.poll() is None:
                         os.killpg(c.proc.pid, signal.SIGKILL)
                         c.killed_at_sim_ns.append(now_ns)
-                        log.record(now_ns, "node_killed", f"{node} killed (SIGKILL) by --kill")
+                        log.record(now_ns, "node_killed", f"{node} killed (SIGKILL)" + (" by the scenario" if node in self.scheduled_restarts else " by --kill"))
                 for c in self.children.values():
                     if c.proc is not None and c.proc.poll() is not None:
                         code = c.proc.returncode
@@ -363,11 +377,17 @@ class Supervisor:
                             continue  # the clock source ends the run
                         log.record(now_ns, "process_exit", f"{c.name} exited with code {code}")
                         policy = "never" if (not self.restart or c.name == clock_name) else self.cfg.launch.policy(c.name)
-                        if policy == "on-failure" and c.restarts < self.cfg.launch.max_restarts:
+                        if c.name in self.scheduled_restarts and c.killed_at_sim_ns:
+                            back = self.scheduled_restarts[c.name]
+                            log.record(now_ns, "node_left_down", f"{c.name} stays down " + ("(the scenario's kill: never back)" if back is None else f"until {back:g} s (the scenario's kill)"))
+                        elif policy == "on-failure" and c.restarts < self.cfg.launch.max_restarts:
                             c.restart_at = time.monotonic() + self.cfg.launch.restart_backoff_s
                         else:
                             why = f"policy {policy}" if policy == "never" else f"{c.restarts} restarts used"
                             log.record(now_ns, "node_left_down", f"{c.name} stays down ({why})")
+                    back = self.scheduled_restarts.get(c.name)
+                    if c.proc is None and c.killed_at_sim_ns and back is not None and now_ns >= back * 1e9 and c.restarts == 0:
+                        c.restart_at = time.monotonic()  # the scenario's end: restart it now
                     if c.proc is None and c.restart_at is not None and time.monotonic() >= c.restart_at:
                         c.restart_at = None
                         c.restarts += 1
@@ -512,13 +532,18 @@ class Supervisor:
             from forkpilot.deploy.scenarios import evaluate
 
             with self.lock:
-                rec = [(m.t_ns, "sim/truth", m) for m in truth] + [(m.t_ns, "vehicle/actuator_command", m) for m in commands] + [(m.t_ns, "vehicle/drive_command", m) for m in drive] + [(m.t_ns, "safety/demand", m) for m in self.demands]
+                rec = [(m.t_ns, "sim/truth", m) for m in truth] + [(m.t_ns, "vehicle/actuator_command", m) for m in commands] + [(m.t_ns, "vehicle/drive_command", m) for m in drive] + [(m.t_ns, "safety/demand", m) for m in self.demands] + [(m.t_ns, "guidance/proposal", m) for m in self.proposals]
             rec.sort(key=lambda r: r[0])
             sc = self.fault
             locked = self.secure != "none" and sc.expect_locked is not None
             if locked:
                 sc = sc.model_copy(update={"expect": sc.expect_locked})
-            verdict = evaluate(self.fault_name, sc, rec, list(log.events))
+            from types import SimpleNamespace
+
+            from forkpilot.deploy.scenarios import faulted_period
+
+            built = [SimpleNamespace(name=n.name, period_s=self.periods[n.name], outputs=tuple(n.outputs)) for n in self.graph.nodes]
+            verdict = evaluate(self.fault_name, sc, rec, list(log.events), faulted=faulted_period(sc, built))
             checks = [c.__dict__ for c in verdict.checks]
             passed = verdict.passed
             if locked:

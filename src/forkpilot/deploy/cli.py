@@ -55,7 +55,7 @@ def fault_list(as_json: bool = typer.Option(False, "--json", help="Print one JSO
     for c in ("name", "graph", "faults", "expected reaction"):
         t.add_column(c)
     for r in rows:
-        t.add_row(r["name"], r["graph"], "; ".join(f"{f['kind']} {','.join(f.get('topics', []))}" for f in r["faults"]), ", ".join(f"{k}={v}" for k, v in r["expect"].items()))
+        t.add_row(r["name"], r["graph"], "; ".join(f"{f['kind']} {f['node'] if f['kind'] == 'kill' else ','.join(f.get('topics', []))}" for f in r["faults"]), ", ".join(f"{k}={v}" for k, v in r["expect"].items()))
     Console().print(t)
 
 

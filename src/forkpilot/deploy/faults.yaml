@@ -5,6 +5,11 @@
 #   keep_moving_mps     speed stays >= this during the whole fault (no false stop)
 #   recover_within_s    speed back to recover_fraction of the pre-fault speed within this time of the fault's end
 #   reaction            a message on `topic` after the fault's start whose limits/level/reason/state holds `contains`
+#   react_within_periods  the first slow-down or stop demand (demand_markers below) within this many of the
+#                       faulted node's periods (read from the graph), and a `reaction` event in the log
+# Fault kinds: drop, loss, delay, spikes, corrupt, forge (forkpilot.deploy.faults) and
+#   kill {node, start_s, end_s, restart: fresh|never}: the node's process dies (no steps, no outputs)
+#   and comes back rebuilt from the graph at end_s, or never (default: its restart policy in deploy.yaml).
 # Always checked: no collision, never faster than the vehicle's maximum speed, the fault is in the log.
 # expect_locked: the reaction instead when launched on the locked-down bus (forged traffic is never delivered).
 thresholds:

@@ -231,33 +231,3 @@ def test_vectorised_solid_cast_equals_per_pixel_general_intersection(seed):
     same = ~differ & (who >= 0)
     np.testing.assert_allclose(got_t[same], best[same], rtol=1e-5)
 
-
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 100_000))
-def test_convex_outline_distance_equals_shapely(seed):
-    # the collision checker's vectorised distance (separating axes, vertex-to-edge) against
-    # shapely's polygon distance: rectangles and 16-gons, overlapping, touching or apart
-    import shapely
-
-    from forkpilot.sim.truck import _padded, convex_distances
-
-    rng = np.random.default_rng(seed)
-
-    def rect(c, yaw, length, width):
-        loc = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * (length / 2, width / 2)
-        rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
-        return c + loc @ rot.T
-
-    fp = rect(rng.uniform(-3, 3, 2), rng.uniform(-3.2, 3.2), *rng.uniform(0.3, 3, 2))
-    polys = []
-    for _ in range(5):
-        if rng.random() < 0.5:
-            polys.append(rect(rng.uniform(-5, 5, 2), rng.uniform(-3.2, 3.2), *rng.uniform(0.1, 4, 2)))
-        else:
-            c, r = rng.uniform(-5, 5, 2), rng.uniform(0.05, 1.5)
-            a = np.linspace(0, 2 * np.pi, 16, endpoint=False)
-            polys.append(np.stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)], axis=1))
-    polys.append(fp[[1, 2]].mean(axis=0) + rect(np.zeros(2), 0.3, 0.5, 0.5) - rect(np.zeros(2), 0.3, 0.5, 0.5)[0])  # a corner on an edge: touching
-    got = convex_distances(fp, _padded(polys))
-    want = shapely.distance(shapely.Polygon(fp), np.array([shapely.Polygon(p) for p in polys], dtype=object))
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)

@@ -113,56 +113,18 @@ class TruckModel:
         return np.stack([st.x_m + c * fp[:, 0] - s * fp[:, 1], st.y_m + s * fp[:, 0] + c * fp[:, 1]], axis=1)
 
 
-def _padded(polys: list[np.ndarray]) -> np.ndarray:
-    """Polygons (K_i, 2) as one (M, V, 2) array, each padded by repeating its first vertex (the
-    padding edges have zero length: they neither separate nor bring anything nearer)."""
-    v = max((len(p) for p in polys), default=1)
-    out = np.empty((len(polys), v, 2))
-    for i, p in enumerate(polys):
-        out[i, : len(p)] = p
-        out[i, len(p) :] = p[0]
-    return out
-
-
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points ``p`` (..., 2) to segments a-b (..., 2), broadcast."""
-    ab = b - a
-    ap = p - a
-    den = np.maximum((ab * ab).sum(-1), 1e-30)
-    t = np.clip((ap * ab).sum(-1) / den, 0.0, 1.0)
-    d = ap - t[..., None] * ab
-    return np.sqrt((d * d).sum(-1))
-
-
-def convex_distances(fp: np.ndarray, polys: np.ndarray) -> np.ndarray:
-    """Distance (M,) from the convex polygon ``fp`` (K, 2) to each convex polygon of ``polys``
-    (M, V, 2): 0 when they overlap or touch (no separating axis among both polygons' edge
-    normals), else the least vertex-to-edge distance either way — what shapely's distance gives
-    for convex outlines, without building geometry objects every 10 ms."""
-    fa, fb = fp, np.roll(fp, -1, axis=0)
-    pa, pb = polys, np.roll(polys, -1, axis=1)
-    d1 = _point_segment_distance(fp[None, None, :, :], pa[:, :, None, :], pb[:, :, None, :]).min(axis=(1, 2))
-    d2 = _point_segment_distance(polys[:, :, None, :], fa[None, None, :, :], fb[None, None, :, :]).min(axis=(1, 2))
-    dist = np.minimum(d1, d2)
-    # separating axis test: the edge normals of both polygons
-    ef = fb - fa
-    ep = pb - pa
-    axes = np.concatenate([np.broadcast_to(np.stack([-ef[:, 1], ef[:, 0]], -1), (len(polys), len(fp), 2)), np.stack([-ep[..., 1], ep[..., 0]], -1)], axis=1)
-    proj_f = np.einsum("mak,vk->mav", axes, fp)
-    proj_p = np.einsum("mak,mvk->mav", axes, polys)
-    separated = (proj_f.max(-1) < proj_p.min(-1)) | (proj_p.max(-1) < proj_f.min(-1))
-    return np.where(separated.any(axis=1), dist, 0.0)
-
-
 class CollisionChecker:
-    """Footprint vs obstacle outlines (convex: boxes, circles as 16-gons). Static outlines are
-    tabulated once; moving ones taken at each query time."""
+    """Footprint vs obstacle outlines. Static outlines are indexed once (STRtree); moving ones are
+    rebuilt at each query time."""
 
     def __init__(self, world, search_m: float = 6.0):
+        import shapely
+
         self.world = world
         self.search_m = search_m
         obst = [s for s in world.static_solids if s.obstacle]
-        self.static = _padded([s.footprint() for s in obst])
+        self.static = [shapely.Polygon(s.footprint()) for s in obst]
+        self.tree = shapely.STRtree(self.static) if self.static else None
         self.centres = np.array([[s.x_m, s.y_m] for s in obst]).reshape(-1, 2)
         self.radii = np.array([s.bound_radius_m for s in obst])
         self.max_mover_speed_mps = max((s.speed_mps for s in world.moving_solids), default=0.0)
@@ -184,11 +146,9 @@ class CollisionChecker:
         self._free = None
         reach = float(np.max(np.hypot(*(footprint - c).T)))
         slack = math.inf
-        near = np.zeros(0, int)
         if len(self.radii):
-            gaps = np.hypot(*(self.centres - c).T) - self.radii - reach - self.search_m
-            slack = float(gaps.min())
-            near = np.flatnonzero(gaps <= 0.0)
+            slack = float(np.min(np.hypot(*(self.centres - c).T) - self.radii)) - reach - self.search_m
+        near_static = slack <= 0.0
         movers = []
         for s in self.world.moving_solids:
             m = s.at(t_s)
@@ -196,17 +156,22 @@ class CollisionChecker:
             if gap <= 0.0:
                 movers.append(m)
             slack = min(slack, gap)
-        if not len(near) and not movers:
+        if not near_static and not movers:
             self._free = (float(c[0]), float(c[1]), float(t_s), slack)
             return False, math.inf  # nothing within reach: skip the polygon tests
-        # an outline within search_m of the footprint has its bounding circle within
-        # reach + search_m of the footprint's centre: the others cannot be the answer
-        fp = np.asarray(footprint, float)
-        m = math.inf
-        if len(near):
-            m = float(convex_distances(fp, self.static[near]).min())
-        if movers:
-            m = min(m, float(convex_distances(fp, _padded([q.footprint() for q in movers])).min()))
+        import shapely
+
+        fp = shapely.Polygon(footprint)
+        cands = []
+        if self.tree is not None and near_static:
+            lo, hi = footprint.min(axis=0) - self.search_m, footprint.max(axis=0) + self.search_m
+            idx = self.tree.query(shapely.box(lo[0], lo[1], hi[0], hi[1]))
+            cands = [self.static[i] for i in idx]
+        cands.extend(shapely.Polygon(m.footprint()) for m in movers)
+        if not cands:
+            return False, math.inf
+        dist = shapely.distance(fp, np.array(cands, dtype=object))
+        m = float(np.min(dist))
         if m > self.search_m:
             return False, math.inf
         return bool(m <= 0.0), m

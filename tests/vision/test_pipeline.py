@@ -212,3 +212,42 @@ def test_process_scaled_matches_process_of_the_scaled_frame(rng):
                 # the only difference is the 8-bit rounding of the scaled levels
                 assert np.abs(ra.verge.x_at(np.arange(120, 240)) - rb.verge.x_at(np.arange(120, 240))).max() < 0.5
         assert found >= 3
+
+
+def test_rival_prior_keeps_the_better_supported_of_the_two_classifiers():
+    """With ``rival_prior`` the frame's estimate is the one of two independent runs, the tracked
+    classifier and this frame's road-prior classifier, both searched around the same prediction,
+    that has more consensus points (then the lower RMS)."""
+    import copy
+
+    from forkpilot.vision.config import default_config
+
+    rng = np.random.default_rng(12345)
+    cfg = default_config()
+    enh = cfg.methods["enhanced"].model_copy(update={"prior_weight": 0.0, "rival_prior": True})
+    cfg = cfg.model_copy(update={"methods": {**cfg.methods, "enhanced": enh}})
+    plain_cfg = cfg.model_copy(update={"methods": {**cfg.methods, "enhanced": enh.model_copy(update={"rival_prior": False})}})
+    tracker = VergeTracker("right", "enhanced", cfg)
+    compared = differing = 0
+    for k in range(16):
+        shadow = [(4.0 + 0.5 * k, 5.0 + 0.5 * k), (2.0, 3.5), None, (3.0, 9.0)][k % 4]
+        scene = RoadScene(width_m=3.5, offset_m=0.3 * np.sin(0.9 * k), curvature_1pm=0.02 * np.cos(0.7 * k), shadow=shadow, shadow_gain=0.4, noise=12.0)
+        rgb, _ = render(scene, rng)
+        a = b = None
+        if tracker.tracking:
+            tracked = copy.deepcopy(tracker)
+            tracked.config, tracked.method = plain_cfg, plain_cfg.methods["enhanced"]
+            prior = copy.deepcopy(tracked)
+            feats = np.ascontiguousarray(ZoneFeatures(rgb[120:], enh.features).windows[:, ::-1])  # right verge: mirrored grid
+            prior.classifier = prior._prior_classifier(feats)
+            a, b = tracked.process(rgb), prior.process(rgb)
+        res = tracker.process(rgb)
+        if a is None or a.verge is None or b.verge is None or a.reinitialised or b.reinitialised:
+            continue
+        key = lambda v: (len(v.points), -v.rms_px)  # noqa: E731
+        want = b if key(b.verge) > key(a.verge) else a
+        compared += 1
+        differing += len(a.verge.points) != len(b.verge.points)
+        assert np.allclose(res.verge.coeffs, want.verge.coeffs, rtol=1e-9, atol=1e-12)
+        assert np.array_equal(res.windows, want.windows)
+    assert compared >= 10 and differing >= 1

@@ -34,6 +34,7 @@ class MethodConfig(BaseModel):
     prior_weight: float = Field(ge=0.0, le=1.0)
     adapt_gate: float = Field(ge=0.0, le=1e6)
     straight_weight: float = Field(default=0.0, ge=0.0, le=1e6)
+    rival_prior: bool = False
 
     @field_validator("features")
     @classmethod

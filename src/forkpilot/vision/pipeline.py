@@ -541,6 +541,8 @@ class VergeTracker:
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved
                 result = None
+            elif self.method.rival_prior:
+                result = self._rival(feats, band, result, saved)
         if result is None:
             reinit = True
             if self._supervised is not None:
@@ -584,6 +586,26 @@ class VergeTracker:
         verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)
         self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
+
+    def _rival(self, feats, band, tracked, saved):
+        """The tracked classifier against this frame's road-prior classifier, both searched within
+        the margin of the same predicted verge: the one whose verge has more consensus points
+        wins, then the one with the lower residual RMS; the tracked one on a tie.
+
+        Interpretation: the classifier a track carries can lock it on an inner lane line once it
+        has learnt the road beyond the line (a cycle lane, a strip in shadow) as non-road, and its
+        own adaptation then keeps it there. The bottom-centre prior of the current frame has not
+        learnt that. Searched around the same prediction, the classifier that explains more of the
+        verge is kept, and it is adapted from as usual. No threshold is involved. A fresh start
+        that also drops the prediction was tried and did not hold up on held-out frames
+        (docs/vision.md)."""
+        kept = (self.rls.theta, self.rls.P, self.rls.updates)
+        self.rls.theta, self.rls.P, self.rls.updates = saved
+        rival = self._attempt(feats, band, self._prior_classifier(feats), tracking=True)
+        if rival[3] is None and (len(rival[2][0]), -rival[4]) > (len(tracked[2][0]), -tracked[4]):
+            return rival
+        self.rls.theta, self.rls.P, self.rls.updates = kept
+        return tracked
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Move each verge point to a colour step of its 10-row band on the non-road side: the

@@ -231,3 +231,23 @@ def test_vectorised_solid_cast_equals_per_pixel_general_intersection(seed):
     same = ~differ & (who >= 0)
     np.testing.assert_allclose(got_t[same], best[same], rtol=1e-5)
 
+
+
+def test_camera_scratch_buffers_give_the_frames_of_fresh_buffers():
+    # the running camera resets its depth and solid buffers only where solids were drawn in the
+    # previous frame; a sequence past trees, a building and moving people must give the bytes
+    # of frames rendered with fresh buffers
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.camera import ColourCamera
+
+    world = World(load_scenario("obstacles"))
+    a, b = ColourCamera(world), ColourCamera(world)
+    ra, rb = np.random.default_rng(3), np.random.default_rng(3)
+    drawn = 0
+    for i, pose in enumerate(_poses(world, 40)):
+        img_a = a.render(pose, 0.3 * i, ra)
+        dn, lay = b._signal(pose, 0.3 * i, b.gain)
+        img_b = b._expose_signal(dn, rb)
+        assert np.array_equal(img_a, img_b), i
+        drawn += int((lay["solid"] >= 0).sum() > 0)
+    assert drawn > 10

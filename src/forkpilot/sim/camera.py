@@ -337,6 +337,7 @@ class ColourCamera:
         # std of read and photon noise, sqrt(read^2 + shot^2 DN), at each output code
         codes = np.arange(256, dtype=np.float64)
         self._sigma_lut = np.sqrt(cfg.noise_std**2 + cfg.shot_noise**2 * codes).astype(np.float32).reshape(1, 256)
+        self._scratch: tuple | None = None
 
     def radiance(self, pose: Pose2D, t_s: float, layers: bool = True) -> tuple[np.ndarray, dict]:
         """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
@@ -379,13 +380,15 @@ class ColourCamera:
                 layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         return out, layers
 
-    def _signal(self, pose: Pose2D, t_s: float, gain: float) -> tuple[np.ndarray, dict]:
+    def _signal(self, pose: Pose2D, t_s: float, gain: float, scratch: bool = False) -> tuple[np.ndarray, dict]:
         """Radiance x ``gain`` (H, W, 3) float32 — the exposed signal before noise, or the radiance
         itself with gain 1 — from the baked albedo + lit maps, and the layers (``depth_m``,
         ``solid``; ``lit`` 1 and ``material`` -1 everywhere). The light of a ground pixel is a
         function of its 8-bit lit code only, so it comes from a 256-entry table (sun x lit + sky,
         times the gain) and the ground costs one warp, one table lookup and one product; the
-        gain is folded into the table, the sky and the solids' light instead of a pass of its own."""
+        gain is folded into the table, the sky and the solids' light instead of a pass of its own.
+        With ``scratch`` the layers are the camera's buffers (valid until its next frame), reset
+        only where solids were drawn last time instead of copied whole."""
         world, g = self.world, self.geom
         h, w = g.shape
         solids = world.solids_at(t_s)
@@ -405,11 +408,20 @@ class ColourCamera:
             idx, val = self._mixed_sky
             if len(idx):
                 out.reshape(-1, 3)[idx] = val * np.float32(gain)
-        depth = self.ground_depth.copy()
-        solid_idx = np.full(g.shape, -1, np.int32)
-        mat = np.full(g.shape, -1, np.int16)
-        draw_solids(world, g, pose, solids, sun.astype(np.float32), sky.astype(np.float32), out, depth, solid_idx, mat, infrared=False)
-        lit = np.ones(g.shape, np.float32)
+        if scratch:
+            if self._scratch is None:
+                self._scratch = (self.ground_depth.copy(), np.full(g.shape, -1, np.int32), np.full(g.shape, -1, np.int16), np.ones(g.shape, np.float32), _NO_PIXELS)
+            depth, solid_idx, mat, lit, last = self._scratch
+            np.put(depth.reshape(-1), last, self.ground_depth.reshape(-1).take(last))
+            np.put(solid_idx.reshape(-1), last, -1)
+        else:
+            depth = self.ground_depth.copy()
+            solid_idx = np.full(g.shape, -1, np.int32)
+            mat = np.full(g.shape, -1, np.int16)
+            lit = np.ones(g.shape, np.float32)
+        won = draw_solids(world, g, pose, solids, sun.astype(np.float32), sky.astype(np.float32), out, depth, solid_idx, mat, infrared=False)
+        if scratch:
+            self._scratch = (depth, solid_idx, mat, lit, won)
         return self._distort(out, {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids})
 
     def prime_noise(self, rng: np.random.Generator) -> None:
@@ -461,7 +473,7 @@ class ColourCamera:
         if layers:
             rad, lay = self.radiance(pose, t_s, layers=True)
             return self.expose(rad, rng), lay
-        dn, _ = self._signal(pose, t_s, self.gain)
+        dn, _ = self._signal(pose, t_s, self.gain, scratch=True)
         return self._expose_signal(dn, rng)
 
 
@@ -623,13 +635,14 @@ def _dot3(v: np.ndarray, d) -> np.ndarray:
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
     in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
-    updated in place."""
+    updated in place; returns the flat indices of the pixels the solids won."""
     cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
     max_view = min(world.config.world.max_view_m, g.max_ground_xy_m)
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
     batch = [(k, solids[k], r0, r1, c0, c1) for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov)]
     if batch:
-        _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared)
+        return _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared)
+    return _NO_PIXELS
 
 
 def _rect_pixels(w: int, r0: np.ndarray, r1: np.ndarray, c0: np.ndarray, c1: np.ndarray) -> np.ndarray:
@@ -647,6 +660,7 @@ def _rect_pixels(w: int, r0: np.ndarray, r1: np.ndarray, c0: np.ndarray, c1: np.
 
 
 _PIX12 = np.dtype((np.void, 12))
+_NO_PIXELS = np.zeros(0, np.int64)
 _KIND_ORDER = {SPHERE: 0, CYLINDER: 1, BOX: 2}
 
 
@@ -741,7 +755,7 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
     dflat = depth.reshape(-1)
     sel = np.flatnonzero(t < dflat.take(idx))  # NaN (missed) compares False
     if not len(sel):
-        return
+        return _NO_PIXELS
     pix = idx.take(sel)
     t = t.take(sel).astype(dflat.dtype)  # ufunc.at of mixed types takes a path ~30x slower
     # nearest hit per pixel: an unbuffered minimum into the depth buffer (cheaper than sorting
@@ -799,6 +813,7 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
     np.put(dflat, pix, t)
     np.put(solid_idx.reshape(-1), pix, np.array([b[0] for b in batch], np.int32).take(own))
     np.put(mat_full.reshape(-1), pix, -1)
+    return pix
 
 
 def render_camera(world: World, pose: Pose2D | tuple, t_s: float = 0.0, rng: np.random.Generator | None = None, spec: VehicleSpec | None = None, layers: bool = False, settle: bool = True):

@@ -109,8 +109,13 @@ class TruckModel:
     def footprint_world(self) -> np.ndarray:
         st = self.state
         c, s = math.cos(st.theta_rad), math.sin(st.theta_rad)
-        fp = np.array(self.spec.geometry.footprint)
-        return np.stack([st.x_m + c * fp[:, 0] - s * fp[:, 1], st.y_m + s * fp[:, 0] + c * fp[:, 1]], axis=1)
+        fp = self.__dict__.get("_fp_truck")
+        if fp is None:  # the spec is frozen: its footprint polygon is built once
+            fp = self.__dict__["_fp_truck"] = np.array(self.spec.geometry.footprint, float)
+        out = fp @ np.array([[c, s], [-s, c]])
+        out[:, 0] += st.x_m
+        out[:, 1] += st.y_m
+        return out
 
 
 class CollisionChecker:

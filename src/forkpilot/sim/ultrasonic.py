@@ -313,8 +313,8 @@ class SweepSynthesizer:
             bank[big:] = bank[:n]  # the wrap-around of the circle, so every window is one slice
             self._bank = bank
 
-    def _add_noise(self, out: np.ndarray, rng: np.random.Generator) -> None:
-        """White Gaussian noise of ``noise_rms`` from a circular bank drawn once from ``rng``
+    def _add_noise(self, base: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``base`` plus white Gaussian noise of ``noise_rms`` from a circular bank drawn once from ``rng``
         (fresh draws cost ~4 ms a sweep). Every channel reads its own window at an independent
         random offset, never overlapping that channel's window of the previous sweep, so no
         channel repeats noise from one sweep to the next; other windows share samples only by
@@ -329,8 +329,10 @@ class SweepSynthesizer:
         self._prev_offsets = off
         k = float(self.noise_rms)
         bank = self._bank
+        out = np.empty_like(base)
         for ch, o in enumerate(off.tolist()):
-            cv2.scaleAdd(bank[o : o + n], k, out[ch], dst=out[ch])  # in place, no temporary
+            cv2.scaleAdd(bank[o : o + n], k, base[ch], dst=out[ch])  # base + noise, no temporary
+        return out
 
     def _delay(self, emitter: int) -> float:
         """Firing delay of an emitter after the sweep start (the sonar room's staggered firing)."""
@@ -342,7 +344,9 @@ class SweepSynthesizer:
 
     def synthesize(self, arrivals, rng: np.random.Generator) -> np.ndarray:
         cfg = self.cfg
-        out = self.ringing.copy()
+        # ringing plus noise in one pass per channel (the noise windows are drawn first; the
+        # echoes are added after)
+        out = self._add_noise(self.ringing, rng) if self.noise_rms > 0 else self.ringing.copy()
         n = self.n
         fs = cfg.fs_hz
         for a in arrivals:
@@ -360,8 +364,6 @@ class SweepSynthesizer:
             m = min(len(tpl), n - n0)
             if m > 0:
                 out[a.channel, n0 : n0 + m] += np.float32(a.amplitude) * tpl[:m]
-        if self.noise_rms > 0:
-            self._add_noise(out, rng)
         if cfg.clip_level is not None:
             np.clip(out, -cfg.clip_level, cfg.clip_level, out=out)
         return out

@@ -132,13 +132,10 @@ class LocalBus:
         # subscribers, the number of subscribers]. Per node: its period, its input plan (latest
         # topics, (topic, inbox) pairs of its queues) and its output routes by topic (which is
         # also the check that a node publishes only what it declared).
-        self._routes: dict[str, tuple[type, list[list[Message]], list[int]]] = {}
-        for topic, t in TOPICS.items():
-            self._routes[topic] = (t.type, [], [0])
+        self._routes: dict = {topic: (t.type, [], [0]) for topic, t in TOPICS.items()}
         self._period_ns: list[int] = []
         self._latest_inputs: list[tuple[str, ...]] = []
         self._queue_inputs: list[tuple[tuple[str, list[Message]], ...]] = []
-        self._out_routes: list[dict[str, tuple]] = []
         offsets: list[int] = []
         for i, node in enumerate(self.nodes):
             period_ns = int(node.period_ns)
@@ -166,8 +163,10 @@ class LocalBus:
             self._period_ns.append(period_ns)
             self._latest_inputs.append(tuple(latest_in))
             self._queue_inputs.append(tuple(queue_in))
-            self._out_routes.append({topic: self._routes[topic] for topic in node.outputs})
             offsets.append(offset_ns)
+        # the subscriber counts are final now: freeze every route as (type, inboxes, count)
+        self._routes = {topic: (r[0], tuple(r[1]), r[2][0]) for topic, r in self._routes.items()}
+        self._out_routes = [{topic: self._routes[topic] for topic in node.outputs} for node in self.nodes]
         self._schedule = _Schedule(self.start_ns, offsets, self._period_ns)
         self.published = 0  # messages published
         self.delivered = 0  # (message, subscribing node) pairs, latest and queue alike
@@ -271,6 +270,15 @@ class LocalBus:
                         if value is None:
                             continue
                         expected, boxes, n_subs = route
+                        if type(value) is expected:  # one message (the common case)
+                            latest[topic] = value
+                            published += 1
+                            delivered += n_subs
+                            for box in boxes:
+                                box.append(value)
+                            for sink in sinks:
+                                sink(topic, value, t)
+                            continue
                         msgs = value if isinstance(value, (list, tuple)) else (value,)
                         for m in msgs:
                             if type(m) is not expected:
@@ -285,7 +293,7 @@ class LocalBus:
                         if msgs:
                             latest[topic] = msgs[-1]
                             published += len(msgs)
-                            delivered += len(msgs) * n_subs[0]
+                            delivered += len(msgs) * n_subs
         finally:
             self.steps += steps
             self.published += published
@@ -300,7 +308,7 @@ class LocalBus:
         self.published += 1
         for box in boxes:
             box.append(msg)
-        self.delivered += n_subs[0]
+        self.delivered += n_subs
         for sink in self._sinks:
             sink(topic, msg, t)
 

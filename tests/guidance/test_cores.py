@@ -273,9 +273,28 @@ def test_wheel_speed_capped_at_large_steering():
 # ---------------------------------------------------------------- safety node
 
 
-def echo_ahead(t_ns, range_m, channel=8):
-    # channel 8 = sensor 2 (the centre one, facing forward)
-    return s.Echoes(t_ns=t_ns, echoes=(s.Echo(channel=channel, tof_s=2 * range_m / 343.0, range_m=range_m, amplitude=1.0),))
+def echo_ahead(t_ns, range_m, channel=8, lone=False):
+    # channel 8 = sensor 2 (the centre one, facing forward); a reflector is heard by two of the
+    # sensor's transducers (channels 8 and 9), a ghost by one (``lone``)
+    chans = (channel,) if lone else (channel, channel + 1)
+    return s.Echoes(t_ns=t_ns, echoes=tuple(s.Echo(channel=c, tof_s=2 * range_m / 343.0, range_m=range_m + 0.01 * i, amplitude=1.0) for i, c in enumerate(chans)))
+
+
+def test_a_lone_echo_in_the_emergency_field_gives_a_controlled_stop_not_a_latch():
+    """One transducer's echo inside the emergency field (no other transducer of the sensor heard it
+    within estop_corroborate_m): a controlled stop, not latched; the same echo heard by two
+    transducers latches the emergency stop."""
+    mount_x, front = SPEC.sensors.sonar.mounts[2].x_m, SPEC.geometry.front_m
+    rng = 0.3 + front - mount_x + 0.05
+    node = SafetyNode(SPEC, CFG)
+    out = node.update(0, safety_inputs(0, 1.0, echo_ahead(0, rng, lone=True)))["safety/demand"]
+    assert out.level == "stop" and node.latched is None and node.emergency_stops == 0
+    t = int(1e9)
+    assert node.update(t, safety_inputs(t, 0.0))["safety/demand"].level == "clear"  # gone: drives on
+    far = s.Echoes(t_ns=0, echoes=(s.Echo(channel=8, tof_s=0.0, range_m=rng, amplitude=1.0), s.Echo(channel=9, tof_s=0.0, range_m=rng + CFG.safety.estop_corroborate_m + 0.05, amplitude=1.0)))
+    assert SafetyNode(SPEC, CFG).update(0, safety_inputs(0, 1.0, far))["safety/demand"].level == "stop"
+    node = SafetyNode(SPEC, CFG)
+    assert node.update(0, safety_inputs(0, 1.0, echo_ahead(0, rng)))["safety/demand"].level == "estop" and node.latched
 
 
 def safety_inputs(t, v=1.0, echoes=None, obstacles=None, od_valid=True):

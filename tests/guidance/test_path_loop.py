@@ -331,6 +331,8 @@ def test_stale_verge_slows_then_stops_and_resumes():
         ref = min(p.cruise_speed_mps * max(0.0, (p.verge_stop_s - age_s) / (p.verge_stop_s - gen.verge_stale_s)), math.sqrt(2 * p.decel_mps2 * max(0.0, p.verge_blind_m - driven)))
         assert vmax <= ref + 1e-9
         assert "verge stale" in reason
+    first = next(k for k, _, reason in caps if "stale" in reason)
+    assert first - 20 <= 3  # slowing within three verge periods of the last usable verge (issue 9)
     assert caps[20 + int(p.verge_stop_s / 0.1) + 1][1] == 0.0  # standing once the verge is verge_stop_s old
     assert caps[-1][1] == pytest.approx(p.cruise_speed_mps) and "stale" not in caps[-1][2]  # resumed
 

@@ -58,6 +58,7 @@ class SafetyConfig(BaseModel):
     corridor_margin_m: float = Field(ge=0.0, le=2.0)
     slow_speed_mps: float = Field(ge=0.0, le=5.0)
     estop_margin_m: float = Field(ge=0.0, le=2.0)
+    estop_corroborate_m: float = Field(ge=0.0, le=5.0)
     clear_hold_s: float = Field(ge=0.0, le=30.0)
     min_field_m: float = Field(ge=0.0, le=5.0)
     sonar_arc_samples: int = Field(ge=1, le=101)

@@ -30,6 +30,7 @@ safety:
   corridor_margin_m: 0.15       # added to each side of the footprint for the protective field
   slow_speed_mps: 0.3           # the speed cap inside the slow zone never drops below this
   estop_margin_m: 0.05          # emergency field = emergency braking distance + reaction + this
+  estop_corroborate_m: 0.15     # an echo latches an emergency stop only if another transducer of its sensor heard one this close in range (the array's span)
   clear_hold_s: 0.5             # a controlled stop resumes only after the field has been clear this long
   min_field_m: 0.2              # the stop field never shrinks below this, even at rest
   sonar_arc_samples: 7          # points along an echo's beam arc tested against the field

@@ -107,17 +107,18 @@ class SafetyNode(NodeCore):
         d_estop = stopping_distance_m(speed_mps, dr.emergency_decel_mps2, sp.response_time_s, self.cfg.estop_margin_m)
         return d_estop, d_stop, sp.slow_zone_factor * d_stop
 
-    def obstacle_points(self, echoes: s.Echoes | None, obstacles: s.VirtualObstacles | None) -> list[tuple[np.ndarray, int]]:
-        """Candidate obstacle points in the truck frame with the time they were measured."""
+    def obstacle_points(self, echoes: s.Echoes | None, obstacles: s.VirtualObstacles | None, corroborated: bool = False) -> list[tuple[np.ndarray, int]]:
+        """Candidate obstacle points in the truck frame with the time they were measured. With
+        ``corroborated``, only echoes that another transducer of the same sensor also heard within
+        ``estop_corroborate_m`` of the same range (the paper's grouping across transducers)."""
         out: list[tuple[np.ndarray, int]] = []
         son = self.spec.sensors.sonar
         if echoes is not None and echoes.valid:
             pts = []
-            for e in echoes.echoes:
+            usable = [e for e in echoes.echoes if math.isfinite(e.range_m) and son.min_range_m <= e.range_m <= son.max_range_m and 0 <= e.channel // 4 < len(self._sonar_dirs)]
+            for e in usable:
                 sensor = e.channel // 4
-                if not (0 <= sensor < len(self._sonar_dirs)) or not math.isfinite(e.range_m):
-                    continue
-                if e.range_m < son.min_range_m or e.range_m > son.max_range_m:
+                if corroborated and not any(o.channel != e.channel and o.channel // 4 == sensor and abs(o.range_m - e.range_m) <= self.cfg.estop_corroborate_m for o in usable):
                     continue
                 mx, my, cx, cy = self._sonar_dirs[sensor]
                 pts.append(np.stack([mx + e.range_m * cx, my + e.range_m * cy], axis=1))
@@ -186,11 +187,17 @@ class SafetyNode(NodeCore):
         else:
             curvature = 0.0
         d_estop, d_stop, d_slow = self.fields(speed)
-        gap = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(inputs.get("sonar/echoes"), inputs.get("ir/obstacles")))
+        echoes, ir = inputs.get("sonar/echoes"), inputs.get("ir/obstacles")
+        gap = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir))
         self.last_fields = {"gap_m": gap, "estop_m": d_estop, "stop_m": d_stop, "slow_m": d_slow, "speed_mps": speed}
         if self.latched is None and gap < d_estop and speed > 0.05:
-            self.latched = f"obstacle {gap:.2f} m ahead inside the emergency field {d_estop:.2f} m at {speed:.2f} m/s"
-            self.emergency_stops += 1
+            # Interpretation: a latched emergency stop (operator reset) wants the obstacle heard by two
+            # transducers of a sensor or seen by the stripe; one transducer's lone echo (a campus run at
+            # 2 m/s was stopped for good by one at 1.5 m, on an empty road) gets the controlled stop
+            sure = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir, corroborated=True))
+            if sure < d_estop:
+                self.latched = f"obstacle {sure:.2f} m ahead inside the emergency field {d_estop:.2f} m at {speed:.2f} m/s"
+                self.emergency_stops += 1
         if self.latched is not None:
             return s.SafetyDemand(t_ns=t_ns, level="estop", speed_limit_mps=0.0, reason=f"emergency stop (latched): {self.latched}")
         why = self._watchdog(t_ns, inputs)

@@ -89,6 +89,116 @@ def _local_rows(quick: bool) -> list[BenchRow]:
     ]
 
 
+class _Replay(NodeCore):
+    """A node that returns, step after step, what a real node returned in a recorded run."""
+
+    def __init__(self, node: NodeCore, outputs: list):
+        self.name = node.name
+        self.period_s = node.period_s
+        self.offset_ns = int(getattr(node, "offset_ns", 0))
+        self.inputs = dict(node.inputs)
+        self.outputs = tuple(node.outputs)
+        self._outs = outputs
+        self._k = 0
+
+    def update(self, t_ns, inputs):
+        k = self._k
+        self._k = k + 1
+        return self._outs[k] if k < len(self._outs) else {}
+
+
+def _truck_traffic(duration_s: float):
+    """Every node of ``forkpilot run``'s graph (campus) run for ``duration_s``; returns the nodes and
+    what each returned at each step."""
+    from forkpilot.bus.graph import build_nodes, graph_from_text
+    from forkpilot.guidance.run import RunOptions, build_graph_text, mission_for
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.vehicle.spec import default_spec
+
+    opts = RunOptions(scenario="campus")
+    nodes = build_nodes(graph_from_text(build_graph_text(opts, mission_for(load_scenario("campus"), default_spec()))))
+    rec: dict[str, list] = {n.name: [] for n in nodes}
+    for n in nodes:
+        inner = n.update
+
+        def recording(t_ns, inputs, _inner=inner, _out=rec[n.name]):
+            out = _inner(t_ns, inputs)
+            _out.append(out)
+            return out
+
+        n.update = recording
+    LocalBus(nodes).run(int(duration_s * 1e9))
+    return nodes, rec
+
+
+def _truck_rows(quick: bool) -> list[BenchRow]:
+    duration_s = 2.0 if quick else 5.0
+    nodes, rec = _truck_traffic(duration_s)
+    horizon = int(duration_s * 1e9)
+
+    def ours():
+        LocalBus([_Replay(n, rec[n.name]) for n in nodes]).run(horizon)
+
+    # a plain dispatcher of the same traffic, written the obvious way: call every node at its
+    # recorded steps (same order) with a fresh inputs dict built from its declarations, keep each
+    # topic's latest message, append it to every queue subscriber's list, hand the lists over
+    probe = LocalBus([_Replay(n, rec[n.name]) for n in nodes])
+    stepped: list[int] = []
+    for i, n in enumerate(probe.nodes):
+        inner = n.update
+
+        def mark(t_ns, inputs, _inner=inner, _i=i):
+            stepped.append(_i)
+            return _inner(t_ns, inputs)
+
+        n.update = mark
+    probe.run(horizon)
+    order = stepped
+    queues = {}
+    for i, n in enumerate(nodes):
+        for topic, mode in n.inputs.items():
+            if mode == "queue":
+                queues.setdefault(topic, []).append((i, topic))
+
+    def bare():
+        replays = [_Replay(n, rec[n.name]) for n in nodes]
+        latest: dict = {}
+        boxes = {key: [] for subs in queues.values() for key in subs}
+        for i in order:
+            node = replays[i]
+            inputs = {}
+            for topic, mode in node.inputs.items():
+                if mode == "latest":
+                    inputs[topic] = latest.get(topic)
+                else:
+                    inputs[topic] = boxes[(i, topic)]
+                    boxes[(i, topic)] = []
+            out = node.update(0, inputs)
+            for topic, value in out.items():
+                for m in value if isinstance(value, list) else (value,):
+                    latest[topic] = m
+                    for key in queues.get(topic, ()):
+                        boxes[key].append(m)
+
+    rep = 5 if quick else 15
+    t_ours = time_call(ours, repeat=rep)
+    t_bare = time_call(bare, repeat=rep)
+    per_sim_s = [t / duration_s for t in t_ours]
+    return [
+        BenchRow(
+            stage=STAGE,
+            case=f"local bus, the truck graph's recorded traffic (campus, {duration_s:.0f} s: {probe.steps} steps, {probe.published} messages), wall s per simulated s",
+            median_s=median(per_sim_s),
+            p99_s=percentile(per_sim_s, 99),
+            baseline="plain dict/list dispatch of the same traffic, written the obvious way (no schedule, no checks)",
+            baseline_median_s=median([t / duration_s for t in t_bare]),
+            goal="<= 0.6 ms per simulated s (half the 1.0-1.2 ms of the heap-scheduled bus on a quiet machine)",
+            goal_met=median(per_sim_s) <= 0.6e-3,
+            extra={"steps_per_sim_s": probe.steps / duration_s, "messages_per_sim_s": probe.published / duration_s},
+        )
+    ]
+
+
 def _codec_rows(quick: bool) -> list[BenchRow]:
     img = np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8)
     frame = s.CameraFrame(t_ns=1, image=s.Array.from_numpy(img))
@@ -173,7 +283,7 @@ def _zenoh_rows(quick: bool) -> list[BenchRow]:
 
 def run(quick: bool = False) -> list[BenchRow]:
     t0 = time.perf_counter()
-    rows = _local_rows(quick) + _codec_rows(quick) + _zenoh_rows(quick)
+    rows = _local_rows(quick) + _truck_rows(quick) + _codec_rows(quick) + _zenoh_rows(quick)
     for r in rows:
         r.extra.setdefault("bench_wall_s", round(time.perf_counter() - t0, 2))
     return rows

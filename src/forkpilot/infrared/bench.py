@@ -155,5 +155,15 @@ def run(quick: bool = False) -> list[BenchRow]:
     node = InfraredNode(spec, cfg)
     msg = LaserImage(t_ns=0, image=Array.from_numpy(scene))
     t_node = time_call(lambda: node.update(0, {"sensors/laser": [msg], "vehicle/odometry": None}), repeat=repeat)
-    rows.append(BenchRow(stage="ir", case="node update (frame -> points, obstacles, proposal)", median_s=median(t_node), p99_s=percentile(t_node, 99)))
+    rows.append(
+        BenchRow(
+            stage="ir",
+            case="node update (frame -> points, obstacles, proposal)",
+            median_s=median(t_node),
+            p99_s=percentile(t_node, 99),
+            goal="<= 0.8 ms (0.008 s per simulated s at 10 frames/s)",
+            goal_met=median(t_node) <= 0.8e-3,
+            extra={"cpu_ms": _cpu_ms(lambda: node.update(0, {"sensors/laser": [msg], "vehicle/odometry": None}), 20 if quick else 100)},
+        )
+    )
     return rows

@@ -104,6 +104,41 @@ def run(quick: bool) -> list[BenchRow]:
         det = ours()
         return pipe.sensor.readings(det, 343.2, pipe.n_sensors)
 
+    # the node as the truck runs it: a float16 sweep off the bus (the simulator's wire format)
+    # through the whole chain, map and proposal included, at 10 sweeps per second
+    from forkpilot.bus import schema as sch
+    from forkpilot.sonar.node import SonarNode
+
+    x16 = x.astype(np.float16)
+    node = SonarNode()
+    odo = sch.Odometry(t_ns=0, pose=pose, speed_mps=1.0, yaw_rate_radps=0.0, steer_rad=0.0, distance_m=0.0)
+    msg = sch.SonarSweep(t_ns=0, waveforms=sch.Array.from_numpy(x16), fs_hz=cfg.signal.fs_hz, emitters=(0, 3), pose=pose)
+    tick = {"t": 0}
+
+    def node_update():
+        tick["t"] += 100_000_000
+        return node.update(tick["t"], {"sensors/sonar": [msg], "vehicle/odometry": odo})
+
+    def node_numpy_widening():
+        # the same chain with numpy's element-wise float16 -> float32 (the previous conversion)
+        return pipe.process(np.asarray(x16, dtype=np.float32), cfg.signal.fs_hz, 20.0, pose)
+
+    node_update()
+    tn = time_call(node_update, repeat=repeat)
+    tw = time_call(node_numpy_widening, repeat=repeat)
+    rows.append(
+        BenchRow(
+            stage="sonar",
+            case="node update: float16 sweep -> echoes, Table 2, HAM, grid, proposal",
+            median_s=median(tn),
+            p99_s=percentile(tn, 99),
+            baseline="sweep widened by numpy, echo processing + Table 2 + HAM (no messages)",
+            baseline_median_s=median(tw),
+            goal="<= 0.8 ms (0.008 s per simulated s at 10 sweeps/s)",
+            goal_met=bool(median(tn) <= 0.8e-3),
+        )
+    )
+
     tt = time_call(lambda: pipe.sensor.readings(proc.process(x, min_tof_s=0.00175, codes_per_channel=pipe.codes_per_channel), 343.2, pipe.n_sensors), repeat=repeat)
     rows.append(BenchRow(stage="sonar", case="sweep + Table 2 readings of the five sensors", median_s=median(tt), p99_s=percentile(tt, 99), extra={"readings": len(table2())}))
     return rows

@@ -371,6 +371,13 @@ class VergeTracker:
         c.fit(x[train], labels, 2)
         return c
 
+    def _frame_prior(self, feats: np.ndarray) -> GaussianBayes:
+        """:meth:`_prior_classifier` of the current frame, computed at most once per frame (the
+        blend, the rival and a re-initialisation all use it). The attempts only read it."""
+        if self._prior_cache is None:
+            self._prior_cache = self._prior_classifier(feats)
+        return self._prior_cache
+
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
         score = classifier.score(feats)
         road = score > 0
@@ -526,6 +533,7 @@ class VergeTracker:
 
         reinit = False
         result = None
+        self._prior_cache = None
         was_tracking = self.tracking and self.classifier.fitted
         saved = (self.rls.theta.copy(), self.rls.P.copy(), self.rls.updates)
         if was_tracking:
@@ -536,7 +544,7 @@ class VergeTracker:
                 d = feats.reshape(-1, feats.shape[-1])[self.prior.ravel()].mean(axis=0) - clf.means[1]
                 cov = clf.covs[1] + self.config.classifier.regularisation * np.eye(len(d))
                 if float(d @ inverse(cov) @ d) <= self.config.prior.agree_chi2:
-                    clf = clf.blended(self._prior_classifier(feats), self.method.prior_weight)
+                    clf = clf.blended(self._frame_prior(feats), self.method.prior_weight)
             result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved
@@ -551,7 +559,7 @@ class VergeTracker:
                 init = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
                 init.fit(feats.reshape(-1, feats.shape[-1]), sup.ravel(), 2)
             else:
-                init = self._prior_classifier(feats)
+                init = self._frame_prior(feats)
             result = self._attempt(feats, band, init, tracking=False)
         comp, score, pts, problem, rms, classifier = result
         windows = comp[:, ::-1] if mirrored else comp
@@ -601,7 +609,7 @@ class VergeTracker:
         (docs/vision.md)."""
         kept = (self.rls.theta, self.rls.P, self.rls.updates)
         self.rls.theta, self.rls.P, self.rls.updates = saved
-        rival = self._attempt(feats, band, self._prior_classifier(feats), tracking=True)
+        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True)
         if rival[3] is None and (len(rival[2][0]), -rival[4]) > (len(tracked[2][0]), -tracked[4]):
             return rival
         self.rls.theta, self.rls.P, self.rls.updates = kept

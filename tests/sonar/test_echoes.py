@@ -140,3 +140,21 @@ def test_unresolved_pair_still_reports_the_first(rng, sep_s):
     x = sg.synthesize_sweep([sg.EchoArrival(0, 0.010, 1.0), sg.EchoArrival(0, 0.010 + sep_s, 0.8)], 1, 0.03, rng, SIG, noise_rms=0.005, ringing=False)
     det = _proc().process(x, codes_per_channel=[(0,)])
     assert len(det) >= 1 and abs(det.tof_s[0] - 0.010) < 3e-6
+
+
+def test_float16_sweeps_widen_exactly():
+    """Every float16 value (all 65 536 bit patterns) widens to numpy's float32 value (NaNs stay
+    NaN), for whole sweeps and for strided views of them."""
+    from forkpilot.sonar.echoes import as_float32
+
+    h = np.arange(65536, dtype=np.uint16).view(np.float16).reshape(256, 256)
+    want = h.astype(np.float32)
+    got = as_float32(h)
+    assert got.dtype == np.float32 and got.shape == h.shape
+    nan = np.isnan(want)
+    assert np.array_equal(np.isnan(got), nan)
+    assert np.array_equal(got[~nan].view(np.uint32), want[~nan].view(np.uint32))
+    for view in (h[::3], h[:, 1::2], h.T):
+        assert np.array_equal(as_float32(view), view.astype(np.float32), equal_nan=True)
+    f = want[:2]
+    assert as_float32(f) is f  # float32 passes through untouched

@@ -380,7 +380,7 @@ def as_float32(x: np.ndarray) -> np.ndarray:
     if a.dtype == np.float16 and a.ndim == 2 and a.size:
         import cv2
 
-        return cv2.multiply(a, 1.0, dtype=cv2.CV_32F)
+        return cv2.multiply(np.ascontiguousarray(a), 1.0, dtype=cv2.CV_32F)
     return a.astype(np.float32)
 
 

@@ -575,6 +575,11 @@ def box_rects(g: "ImagingGeometry", corners_truck: np.ndarray, margin_px: int = 
     return status, r0, r1, c0, c1
 
 
+#: pixels added round a solid's exact projected bounds: a ray through a pixel centre outside
+#: [floor(u_min), ceil(u_max)] cannot meet the solid; one more pixel absorbs rounding
+_RECT_MARGIN_PX = 1
+
+
 def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
     """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
     beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
@@ -601,7 +606,7 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
         i = cand[sph]
         ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
         ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
-        st, *rr = sphere_rects(g, ctr, tab.radius[i])
+        st, *rr = sphere_rects(g, ctr, tab.radius[i], margin_px=_RECT_MARGIN_PX)
         status[sph] = st
         rect[:, sph] = rr
     use_corners = ~sph | (status == -1)
@@ -610,9 +615,9 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
         cw = tab.corners[i]
         ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
         ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
-        st, *rr = box_rects(g, ct)
+        st, *rr = box_rects(g, ct, margin_px=_RECT_MARGIN_PX)
         for j in np.flatnonzero(st == -1):
-            r = g.rect_of(ct[j])
+            r = g.rect_of(ct[j], margin_px=_RECT_MARGIN_PX)
             st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
         status[use_corners] = st
         rect[:, use_corners] = rr

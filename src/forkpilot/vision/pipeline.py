@@ -97,17 +97,23 @@ def to_working_zone(rgb: np.ndarray) -> np.ndarray:
 
     When shrinking a frame of even height, area averaging of the lower half alone gives exactly
     the lower half of the scaled frame (the boundary between output rows 119 and 120 falls on
-    source row H/2), at half the cost. The zone is then float32 levels in [0, 255]: the exact area
-    means, without rounding them to 8 bits (OpenCV's float area resampling is also faster than
-    its 8-bit one at non-integer ratios such as 480x360). Otherwise (a 320x240 frame, or
-    enlarging) it is the uint8 zone of :func:`to_working`."""
+    source row H/2), at half the cost. At a non-integer ratio, for frames up to 1280x720, the
+    zone is float32 levels in [0, 255]: the exact area means, not rounded to 8 bits, because
+    OpenCV's float area resampling is faster there than its 8-bit one (480x360: 0.25 against
+    0.36 ms). At integer ratios OpenCV's 8-bit path is much faster (640x480: 0.04 against
+    0.24 ms), and so it is for larger frames, where converting to float costs more than it
+    saves (3840x2160: 3.2 against 11 ms). Those frames, a 320x240 frame and enlarged frames give
+    the uint8 zone of :func:`to_working`."""
     import cv2
 
     h, w = rgb.shape[:2]
     if (w, h) == (WIDTH, HEIGHT):
         return rgb[ZONE_TOP:]
     if w >= WIDTH and h >= HEIGHT and h % 2 == 0:
-        return cv2.resize(rgb[h // 2 :].astype(np.float32), (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
+        half = rgb[h // 2 :]
+        if (w % WIDTH or h % HEIGHT) and w * h <= 1280 * 720:
+            half = half.astype(np.float32)
+        return cv2.resize(half, (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
     return to_working(rgb)[ZONE_TOP:]
 
 

@@ -256,3 +256,20 @@ def test_corrupted_log_records_are_refused_on_replay(tmp_path):
         except codec.DecodeError:
             bad += 1
     assert 0 < bad <= counts["corrupted"]
+
+
+def test_a_kill_on_a_log_removes_the_nodes_outputs_for_its_window(tmp_path):
+    """On a log there is no process to stop: a kill of the central unit is its commands gone, the
+    same deliveries as the drop scenario (kill-central-unit) over the same window."""
+    from forkpilot.bus.logread import iter_raw
+    from forkpilot.deploy.faults import Drop, Kill, apply_to_log
+
+    src = tmp_path / "run.mcap"
+    _record_drive_loop(src, 7.0)
+    killed, dropped = tmp_path / "killed.mcap", tmp_path / "dropped.mcap"
+    apply_to_log(src, killed, [Kill(topics=(), node="central_unit", start_s=5.0, end_s=6.0)], np.random.default_rng(0))
+    apply_to_log(src, dropped, [Drop(topics=("vehicle/actuator_command",), start_s=5.0, end_s=6.0)], np.random.default_rng(0))
+    times = lambda p: [r.log_time_ns for r in iter_raw(p, {"vehicle/actuator_command"})]  # noqa: E731
+    assert times(killed) == times(dropped) and len(times(killed)) == len(times(src)) - 50  # 1 s at 50 Hz
+    with pytest.raises(ConfigError, match="not a node of the log's graph"):
+        apply_to_log(src, tmp_path / "x.mcap", [Kill(topics=(), node="vision", start_s=5.0, end_s=6.0)], np.random.default_rng(0))

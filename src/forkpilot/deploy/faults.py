@@ -525,6 +525,24 @@ def apply_to_log(path_in, path_out, faults: Sequence[Fault], rng: np.random.Gene
 
     meta = metadata(path_in).get("forkpilot.graph", {})
     end = metadata(path_in).get("forkpilot.end", {})
+    faults = list(faults)
+    if any(isinstance(f, Kill) for f in faults):
+        # on a log a killed node is its outputs gone for the window (there is no process to stop)
+        from forkpilot.bus.graph import graph_from_text
+
+        if not meta.get("graph"):
+            raise ConfigError(f"{path_in}: the log embeds no graph, so a kill cannot be turned into the node's outputs")
+        g = graph_from_text(meta["graph"], f"graph of {path_in}")
+        out = []
+        for f in faults:
+            if isinstance(f, Kill):
+                try:
+                    topics = tuple(g.node(f.node).outputs)
+                except (KeyError, ConfigError, ValueError):
+                    raise ConfigError(f"kill {f.node!r}: not a node of the log's graph ({', '.join(n.name for n in g.nodes)})") from None
+                f = Drop(topics=topics, start_s=f.start_s, end_s=f.end_s)
+            out.append(f)
+        faults = out
     items: list[Item] = []
     unreadable = 0
     for rec in iter_raw(path_in):

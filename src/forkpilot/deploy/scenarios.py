@@ -75,7 +75,8 @@ class Thresholds(BaseModel):
     stop_speed_mps: float = Field(gt=0.0, le=1.0)
     recover_fraction: float = Field(gt=0.0, le=1.0)
     # topic -> markers: a message on the topic is a slow-down or stop demand when one of its limits
-    # (actuator and drive commands) contains a marker, or its level (safety demand) is one
+    # (actuator and drive commands) contains a marker, its level (safety demand) is one, or its
+    # reason (a valid command proposal) contains one
     demand_markers: dict[str, tuple[str, ...]] = Field(min_length=1)
 
 

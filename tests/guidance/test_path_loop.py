@@ -446,3 +446,28 @@ def test_obstacle_close_ahead_is_not_forgotten_while_skirting():
     assert len(left) < n_before / 4
     # what is left lies outside the laser's fan, where the stripe never looked
     assert (np.abs(left[:, 1] - laser.y_m) > (left[:, 0] - laser.x_m) * math.tan(laser.fan_half_angle_rad) - 0.1).all()
+
+
+def test_shift_is_held_while_something_alongside_is_closer_than_the_clearance():
+    """Shifted 1 m left of the road path, a box 0.3 m beside the truck's rear right (inside the
+    0.4 m clearance): ramping back would be "free" at the reduced clearance asked of a truck already
+    too close (the ramp starts flat), but it turns the truck towards the box; the shift under way is
+    held instead. With the box 0.5 m away (outside the clearance) the truck ramps back to the road."""
+    g = SPEC.geometry
+
+    def status(gap_m):
+        gen = PathGenerationNode(SPEC, CFG)
+        y_truck = -0.5 + 1.0
+        side = y_truck - g.width_m / 2
+        box = s.Polygon(xs=(-0.2, 0.0, 0.0, -0.2), ys=(side - gap_m - 0.05 - y_truck,) * 2 + (side - gap_m - y_truck,) * 2)
+        for k in range(6):
+            t = k * 100 * MS
+            pose = (0.0, y_truck, 0.0)
+            if k == 5:  # as if a skirt had brought the truck there: the ramp under way is complete
+                gen._target, gen._ramp, gen._ramp_start_m, gen._ramp_from, gen._offset_now = 1.0, CFG.path.ramp_m, -10.0, 1.0, 1.0
+            ir = s.VirtualObstacles(t_ns=t, obstacles=(box,) if k == 5 else ())
+            gen.update(t, {"vision/verge": verge_estimate(t, pose, straight_verge(-2.0)), "vehicle/odometry": [odo(t, *pose)], "ir/obstacles": ir, "sonar/grid": None})
+        return gen.last_status
+
+    assert status(0.3) == "skirting (shift +1.0 m)"
+    assert status(0.5) == "skirting (shift +0.0 m)"  # ramping back to the road path

@@ -577,7 +577,13 @@ class PathGenerationNode(NodeCore):
             # slow or standing (stopped short of an obstacle seen late): tight turns are cheap, so
             # the short ramp is offered too; at cruise speed its curvature would not be driveable
             ramps = ramps + (cfg.tight_ramp_m,)
-        order = [(0.0, cfg.ramp_m), (self._target, self._ramp)] + [(float(d), r) for r in ramps for d in shifts]
+        first = [(0.0, cfg.ramp_m), (self._target, self._ramp)]
+        if now < cfg.clearance_m:
+            # something alongside already closer than wanted: hold the shift under way rather than
+            # ramp back towards it (random:4 ramped back past a person 0.27 m away and the truck,
+            # turning hard at a crawl, came within 0.03 m of them)
+            first.reverse()
+        order = first + [(float(d), r) for r in ramps for d in shifts]
         clr = None
         for d, ramp in order[:2]:  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)

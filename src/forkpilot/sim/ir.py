@@ -5,7 +5,9 @@ The emitter fans a laser sheet in the plane of :func:`forkpilot.vehicle.mounts.l
 an obstacle casts a laser shadow behind it), each lit point is kept when the IR camera sees it (no
 solid between, surface facing the camera) and projected. Between neighbouring fan samples that are
 continuous in the image and in space, the stripe is drawn column by column as a Gaussian profile
-across the rows.
+across the rows. The laser, the camera and the ground are rigid with the truck, so on bare flat
+ground (no solid's footprint box meets the fan's rays or the lit points' view) the stripe comes from
+a truck-frame table traced once and only the albedo under it is looked up per frame.
 
 Interpretation (stripe width): the sheet has a Gaussian thickness ``sheet_sigma_m + divergence_rad
 · range``; its footprint on a surface is the distance along the surface (perpendicular to the

@@ -523,7 +523,15 @@ def solid_table(world: World, solids: list[Solid]) -> SolidTable:
     n = len(static)
     if n and len(solids) >= n and all(a is b for a, b in zip(solids, static)):
         head = world.renderer(("solid-table",), lambda: SolidTable(static))
-        return head if len(solids) == n else SolidTable.concat(head, SolidTable(solids[n:]))
+        if len(solids) == n:
+            return head
+        # the moving solids at one time are fresh objects for each sensor: the whole table of the
+        # last positions is kept, keyed by what defines them
+        key = tuple((q.kind, q.x_m, q.y_m, q.yaw_rad) for q in solids[n:])
+        memo = world.renderer(("solid-table-moving",), dict)
+        if memo.get("key") != key:
+            memo["key"], memo["table"] = key, SolidTable.concat(head, SolidTable(solids[n:]))
+        return memo["table"]
     return SolidTable(solids)
 
 

@@ -17,9 +17,7 @@ from forkpilot.errors import ConfigError, InputError
 NODE_SCENARIOS = [n for n in sc_mod.scenario_names() if sc_mod.get_scenario(n).expect.react_within_periods is not None]
 
 #: scenarios whose reaction is not yet within three periods, and why (measured on seed 0)
-WAITING = {
-    "truck-encoders-unplugged": "dead reckoning flags its odometry invalid 40 ms after the last tick, seen at 4 encoder periods (vehicle room)",
-}
+WAITING: dict[str, str] = {}  # scenario -> why its reaction is not yet within three periods
 
 
 def _truck_available() -> None:

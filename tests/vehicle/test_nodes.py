@@ -140,3 +140,13 @@ def test_motor_refuses_bad_timing_parameters(kwargs, key):
 
     with pytest.raises(ConfigError, match=key):
         MotorControlNode(SPEC, **kwargs)
+
+
+def test_dead_reckoning_rides_one_lost_tick_and_flags_the_second():
+    node = DeadReckoningNode(SPEC)
+    tick = lambda t: {"sensors/encoders": [s.EncoderTicks(t_ns=t, drive_count=0, steer_count=0)]}  # noqa: E731
+    assert node.update(0, tick(0))["vehicle/odometry"].valid
+    assert node.update(10 * MS, {"sensors/encoders": []})["vehicle/odometry"].valid  # one tick lost
+    assert node.update(20 * MS, {"sensors/encoders": []})["vehicle/odometry"].valid  # the second is due now
+    assert not node.update(30 * MS, {"sensors/encoders": []})["vehicle/odometry"].valid  # two missed: invalid
+    assert node.update(40 * MS, tick(40 * MS))["vehicle/odometry"].valid  # back with the next tick

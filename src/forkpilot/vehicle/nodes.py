@@ -17,13 +17,19 @@ class DeadReckoningNode(NodeCore):
 
     Every reading is integrated in order (queue input). When no reading has arrived for more than
     ``stale_periods`` periods, the odometry is published with ``valid=False`` so that no consumer
-    steers on a frozen pose."""
+    steers on a frozen pose.
+
+    Interpretation: the issue asks the central unit to stop or slow within three periods of a stream
+    that vanished. The central unit runs at 20 ms, so it may see the invalid pose up to two encoder
+    periods after it is published; ``stale_periods = 2`` (one lost tick is ridden through, the second
+    one flags the pose) keeps flag + central step within three encoder periods of the first missed
+    tick."""
 
     name = "dead_reckoning"
     inputs = {"sensors/encoders": "queue"}
     outputs = ("vehicle/odometry",)
 
-    def __init__(self, spec: VehicleSpec | None = None, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0, stale_periods: int = 3):
+    def __init__(self, spec: VehicleSpec | None = None, x_m: float = 0.0, y_m: float = 0.0, theta_rad: float = 0.0, stale_periods: int = 2):
         self.spec = spec or default_spec()
         self.period_s = self.spec.odometry.period_s
         self.dr = DeadReckoning(self.spec, x_m, y_m, theta_rad)

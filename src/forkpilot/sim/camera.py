@@ -672,58 +672,6 @@ def _rect_pixels(w: int, r0: np.ndarray, r1: np.ndarray, c0: np.ndarray, c1: np.
     return np.repeat(run_start - first_pix, run_len) + np.arange(int(run_len.sum()))
 
 
-def _solid_runs(g: "ImagingGeometry", pose: Pose2D, cam_w: np.ndarray, sols: list[Solid], r0, r1, c0, c1):
-    """Flat pixel indices of the (pixel, solid) pairs to cast, solid after solid, row after row,
-    and their count per solid. Every row of a solid's rectangle, except for spheres: per row, the
-    columns where the pixel-centre ray meets the sphere, from the quadratic
-    (d·q)² − |d|²(|q|² − r²) ≥ 0 in x = (u − cx)/fx along the row (exact; one pixel of margin
-    each side), so the corners of a sphere's rectangle (1 − π/4 of it) are not cast."""
-    h, w = g.shape
-    m = g.mount
-    nr = r1 - r0
-    row_solid = np.repeat(np.arange(len(sols)), nr)
-    first = np.cumsum(nr) - nr
-    rows = r0[row_solid] + (np.arange(len(row_solid)) - first[row_solid])
-    lo, hi = c0[row_solid].copy(), c1[row_solid].copy()
-    sph = np.array([q.shape == SPHERE for q in sols])
-    if sph.any():
-        c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        k = np.flatnonzero(sph)
-        ex = np.array([sols[i].x_m for i in k]) - float(cam_w[0])
-        ey = np.array([sols[i].y_m for i in k]) - float(cam_w[1])
-        q_t = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, np.array([sols[i].z0_m for i in k]) - float(cam_w[2])], axis=1)
-        q = q_t @ g._r_c2t  # camera frame (the rays are relative to the camera: no origin term)
-        rad = np.array([sols[i].radius_m for i in k])
-        cc = (q * q).sum(axis=1) - rad * rad
-        # a sphere row per rectangle row of a sphere (spheres come first in the batch)
-        on = sph[row_solid]
-        j = np.searchsorted(k, row_solid[on])
-        y = (rows[on] - m.cy) / m.fy
-        qx, qy, qz, cj = q[j, 0], q[j, 1], q[j, 2], cc[j]
-        e = qy * y + qz
-        a = qx * qx - cj
-        b = 2.0 * qx * e
-        cq = e * e - (y * y + 1.0) * cj
-        disc = b * b - 4.0 * a * cq
-        bounded = (a < 0) & (cj > 0)  # camera outside, silhouette bounded along the row
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sq = np.sqrt(np.maximum(disc, 0.0))
-            x1, x2 = (-b + sq) / (2.0 * a), (-b - sq) / (2.0 * a)
-        u1 = m.cx + m.fx * np.minimum(x1, x2)
-        u2 = m.cx + m.fx * np.maximum(x1, x2)
-        lo_s = np.where(bounded, np.maximum(lo[on], np.floor(np.where(bounded, u1, 0.0)).astype(np.int64) - 1), lo[on])
-        hi_s = np.where(bounded, np.minimum(hi[on], np.ceil(np.where(bounded, u2, 0.0)).astype(np.int64) + 2), hi[on])
-        empty = bounded & (disc < 0)
-        hi_s = np.where(empty, lo_s, np.maximum(hi_s, lo_s))
-        lo[on], hi[on] = lo_s, hi_s
-    run_len = hi - lo
-    run_start = rows * w + lo
-    first_pix = np.cumsum(run_len) - run_len
-    idx = np.repeat(run_start - first_pix, run_len) + np.arange(int(run_len.sum()))
-    counts = np.bincount(row_solid, weights=run_len, minlength=len(sols)).astype(np.int64)
-    return idx, counts
-
-
 _PIX12 = np.dtype((np.void, 12))
 _NO_PIXELS = np.zeros(0, np.int64)
 _KIND_ORDER = {SPHERE: 0, CYLINDER: 1, BOX: 2}
@@ -747,7 +695,8 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
     batch = sorted(batch, key=lambda b: _KIND_ORDER[b[1].shape])
     sols = [b[1] for b in batch]
     r0, r1, c0, c1 = (np.array([b[j] for b in batch], np.int64) for j in (2, 3, 4, 5))
-    idx, counts = _solid_runs(g, pose, cam_w, sols, r0, r1, c0, c1)
+    counts = (r1 - r0) * (c1 - c0)
+    idx = _rect_pixels(g.shape[1], r0, r1, c0, c1)
     n = len(idx)
     shape = np.array([q.shape for q in sols])
     bounds = np.cumsum([0] + [int(counts[shape == k].sum()) for k in (SPHERE, CYLINDER, BOX)])

@@ -429,9 +429,10 @@ def test_obstacle_close_ahead_is_not_forgotten_while_skirting():
     near = {c for c in gen.obstacle_cells if (c[0] + 0.5) * 0.1 <= front + CFG.path.skirt_keep_ahead_m - 0.05}
     assert len(near) > 10
     steps = int(3 * CFG.path.ir_forget_s / 0.1)
-    for k in range(5, 5 + steps):
+    for k in range(5, 5 + steps):  # creeping on at 0.1 m/s (standing, what the sensors show empty is empty)
         t = k * 100 * MS
-        gen.update(t, {"vision/verge": verge_estimate(t, (0.0, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, 0.0, -0.5, 0.0)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=()), "sonar/grid": None})
+        x = 0.01 * (k - 5)
+        gen.update(t, {"vision/verge": verge_estimate(t, (x, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, x, -0.5, 0.0, dist=x)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=()), "sonar/grid": None})
     assert gen.last_status.startswith("skirting") and near <= gen.obstacle_cells
     # the same pallet, a truck that may not shift (so never skirting): the empty frames clear it
     still = PathGenerationNode(SPEC, CFG, overrides={"path": {"max_shift_left_m": 0.0, "max_shift_right_m": 0.0}})
@@ -471,3 +472,30 @@ def test_shift_is_held_while_something_alongside_is_closer_than_the_clearance():
 
     assert status(0.3) == "skirting (shift +1.0 m)"
     assert status(0.5) == "skirting (shift +0.0 m)"  # ramping back to the road path
+
+
+def test_a_walking_person_is_tracked_and_predicted_a_jittering_box_is_not(rng):
+    """Infrared outlines at 10 Hz: a person (0.5 m square outline) walking across the road at
+    0.6 m/s, and a box whose outline jitters by 3 cm per frame. The person's track has a velocity
+    within 0.05 m/s of the true one and its outline is carried along it (predicted points reach
+    0.6 × track_predict_s further on); the box makes no prediction. The planner then treats the
+    person's way as blocked: with the person 3 m ahead walking towards the truck's lane the road
+    path is not free."""
+    p = CFG.path
+    gen = PathGenerationNode(SPEC, CFG)
+    sq = lambda cx, cy, h: np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]])
+    box0 = sq(6.0, 2.5, 0.4)
+    for k in range(15):
+        t = k * 100 * MS
+        person = sq(3.0 + SPEC.geometry.front_m, -3.0 + 0.06 * k, 0.25)  # 0.6 m/s towards the lane (y = 0)
+        box = box0 + rng.normal(0.0, 0.03, box0.shape)
+        obs = tuple(s.Polygon(xs=tuple(q[:, 0]), ys=tuple(q[:, 1])) for q in (person, box))
+        out = gen.update(t, {"vision/verge": verge_estimate(t, (0, 0, 0), straight_verge(-2.0)), "vehicle/odometry": [odo(t)], "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=obs), "sonar/grid": None})["guidance/path"]
+    t = 14 * 100 * MS
+    moving = [tr for tr in gen._tracks if np.hypot(*tr["v"]) >= p.track_min_speed_mps]
+    assert len(moving) == 1
+    np.testing.assert_allclose(moving[0]["v"], [0.0, 0.6], atol=0.05)
+    pred = gen.predicted_points(t)
+    assert len(pred) and pred[:, 1].max() == pytest.approx(-3.0 + 0.06 * 14 + 0.25 + 0.6 * p.track_predict_s, abs=0.1)
+    assert (np.abs(pred[:, 0] - (3.0 + SPEC.geometry.front_m)) <= 0.26).all()  # only the person's column
+    assert not gen.last_status.startswith("road")  # its way across the lane is blocked

@@ -124,6 +124,12 @@ class PathConfig(BaseModel):
     grid_occupied_cv: float = Field(gt=-1.0, lt=1.0)
     grid_radius_m: float = Field(gt=0.0, le=50.0)
     grid_period_s: float = Field(ge=0.0, le=60.0)
+    track_gate_m: float = Field(gt=0.0, le=5.0)
+    track_alpha: float = Field(gt=0.0, le=1.0)
+    track_forget_s: float = Field(gt=0.0, le=10.0)
+    track_min_hits: int = Field(ge=2, le=100)
+    track_min_speed_mps: float = Field(ge=0.0, le=10.0)
+    track_predict_s: float = Field(ge=0.0, le=20.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)
     slow_factor_min: float = Field(ge=0.0, le=1.0)
 

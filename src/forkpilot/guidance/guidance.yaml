@@ -82,6 +82,12 @@ path:
   grid_occupied_cv: 0.8         # sonar grid cells above this certainty are obstacles (range-only cells smear sideways: see docs)
   grid_radius_m: 7.0            # only cells this close to P are considered
   grid_period_s: 2.0            # a new grid is taken this long after the last one (its time): the default log's sonar/grid@0.5
+  track_gate_m: 0.7             # infrared outlines followed frame to frame: a centroid this close to a track's predicted place is that track
+  track_alpha: 0.4              # smoothing of a track's velocity (share of the newest displacement)
+  track_forget_s: 1.0           # a track unseen this long is dropped
+  track_min_hits: 6             # a track counts as moving once seen this many times ...
+  track_min_speed_mps: 0.4      # ... and faster than this over the last second (a walking person 0.6 m/s)
+  track_predict_s: 3.0          # a moving track's outline is carried along its velocity this far ahead (every 0.25 s) as obstacles
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:

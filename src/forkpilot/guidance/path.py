@@ -147,6 +147,7 @@ class PathGenerationNode(NodeCore):
         # sonar cell -> [last seen ns, sweeps since then that saw its place empty]
         self._obs_sonar: dict[tuple[int, int], list] = {}
         self._last_echoes_ns: int | None = None
+        self._tracks: list[dict] = []  # infrared outlines followed frame to frame (moving obstacles)
         self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
         self._grid_cells = None  # (grid, its occupied (rows, cols))
         laser = self.spec.sensors.laser
@@ -214,6 +215,7 @@ class PathGenerationNode(NodeCore):
                         old = self._obs_ir.get(key)
                         self._obs_ir[key] = [ir.t_ns, hk if old is None else max(old[1], hk)]
                 self._clear_ir(ir.t_ns, pose, seen)
+                self._track_ir(ir.t_ns, [world_from_truck(pose, o) for o in outl])
         if self.cfg.sonar_reflectors:
             for refl in inputs.get("sonar/reflectors") or []:
                 self._ingest_reflectors(refl)
@@ -222,6 +224,59 @@ class PathGenerationNode(NodeCore):
         mem_ns = int(self.cfg.memory_s * 1e9)
         if not skirting:
             self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
+
+    def _track_ir(self, t_ns: int, outlines_world: list[np.ndarray]) -> None:
+        """Follow the infrared outlines frame to frame: each outline's centroid is matched to the
+        nearest track (its position predicted at its velocity) within ``track_gate_m``; the velocity
+        is smoothed (``track_alpha``) from the centroid's displacement. Tracks unseen for
+        ``track_forget_s`` are dropped. The stripe's outlines are precise (a person's near face), the
+        sonar's reflectors too scattered for a velocity, so only the stripe is tracked."""
+        cfg = self.cfg
+        self._tracks = [tr for tr in self._tracks if t_ns - tr["t"] <= cfg.track_forget_s * 1e9]
+        used: set[int] = set()
+        for pts in outlines_world:
+            c = pts.mean(axis=0)
+            best, best_d = None, cfg.track_gate_m
+            for i, tr in enumerate(self._tracks):
+                if i in used or tr["t"] >= t_ns:
+                    continue
+                dt = (t_ns - tr["t"]) * 1e-9
+                d = float(np.hypot(*(c - (tr["c"] + tr["v"] * dt))))
+                if d < best_d:
+                    best, best_d = i, d
+            if best is None:
+                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12)})
+                used.add(len(self._tracks) - 1)
+                continue
+            tr = self._tracks[best]
+            tr["hist"].append((t_ns, c))
+            # the velocity over the last second (at least half of one), not frame to frame: the outline
+            # of a box being revealed, or a sonar-like jitter of a few cm, is no walking person
+            t0, c0 = tr["hist"][0]
+            span = (t_ns - t0) * 1e-9
+            raw = (c - c0) / span if span >= 0.5 else np.zeros(2)
+            tr["v"] = raw if tr["n"] == 1 else tr["v"] + cfg.track_alpha * (raw - tr["v"])
+            tr.update(c=c, t=t_ns, n=tr["n"] + 1, pts=pts)
+            used.add(best)
+
+    def predicted_points(self, t_ns: int) -> np.ndarray:
+        """World points where the moving tracks' outlines will be over the next ``track_predict_s``
+        (every 0.25 s), for tracks seen ``track_min_hits`` times, last within 0.5 s, moving faster
+        than ``track_min_speed_mps``.
+
+        Interpretation: the paper's obstacles stand still; a person walking across the road does
+        not. Remembering only where they were seen let the truck drive on while a person walked
+        towards its lane (`obstacles`, s = 150 m: they walked into its side). Their outline carried
+        along their velocity makes the planner wait, or stop short, until they have walked clear."""
+        cfg = self.cfg
+        out = []
+        taus = np.arange(0.25, cfg.track_predict_s + 1e-9, 0.25)
+        for tr in self._tracks:
+            if tr["n"] < cfg.track_min_hits or t_ns - tr["t"] > 5e8 or float(np.hypot(*tr["v"])) < cfg.track_min_speed_mps:
+                continue
+            lead = (t_ns - tr["t"]) * 1e-9
+            out.append((tr["pts"][None, :, :] + tr["v"][None, None, :] * (lead + taus)[:, None, None]).reshape(-1, 2))
+        return np.concatenate(out) if out else np.zeros((0, 2))
 
     @property
     def obstacle_cells(self) -> set[tuple[int, int]]:
@@ -238,7 +293,9 @@ class PathGenerationNode(NodeCore):
         Beside the truck the sensors do not cover an obstacle, and a flat face seen obliquely
         returns no sonar echo: unseen there says nothing, and the ramp back to the road must still
         keep clear of it (forgetting it turned the ramp back towards a box in an early run)."""
-        if not self._skirting():
+        if not self._skirting() or self._speed_now() < 0.05:
+            # standing, the view does not change: what the sensors show empty is empty (a person who
+            # walked away from in front of a truck stopped short while shifted left no ghost)
             return np.ones(len(p), dtype=bool)
         return p[:, 0] > self.spec.geometry.front_m + self.cfg.skirt_keep_ahead_m
 
@@ -556,16 +613,22 @@ class PathGenerationNode(NodeCore):
             u = (dist_m - self._ramp_start_m) / self._ramp
             self._offset_now = self._ramp_from + (self._target - self._ramp_from) * float(smoothstep(np.array(u)))
         obst = self._obstacle_points_truck(pose, grid)
+        moving = self.predicted_points(t_ns)
+        real = np.ones(len(obst), dtype=bool)
+        if len(moving):
+            obst = np.concatenate([obst, truck_from_world(pose, moving)])
+            real = np.concatenate([real, np.zeros(len(moving), dtype=bool)])
         if len(obst):
             # only what a candidate's body could come near matters
             # behind the rear edge nothing is in the way of a truck driving forwards (the memory
             # keeps those cells until they are further back, for the clearance of a stop)
             near = (obst[:, 0] > -self.spec.geometry.rear_overhang_m) & (obst[:, 0] < x[-1] + self.spec.geometry.front_m + 1.0)
             near &= np.abs(obst[:, 1] - np.interp(obst[:, 0], x, yroad)) < max(cfg.max_shift_left_m, cfg.max_shift_right_m) + self._half_width + cfg.clearance_m + 1.0
-            obst = obst[near]
+            obst, real = obst[near], real[near]
         # already closer than the wanted clearance (an obstacle that appeared late): ask no more than
         # the truck has now, so that it may still leave; never less than a tenth of the clearance
-        now = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), obst)[0]) if len(obst) else math.inf
+        # (measured to what is there, not to where a walking person is predicted to be)
+        now = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), obst[real])[0]) if real.any() else math.inf
         # (only when clearly inside it: a truck that stopped short at the clearance must not creep on)
         need = cfg.clearance_m if now >= cfg.clearance_m - 0.05 else max(0.1 * cfg.clearance_m, now - 0.02)
         side_in = 1.0 if self.verge_side == "right" else -1.0  # +: the road's interior is to the left

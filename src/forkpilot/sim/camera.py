@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from forkpilot.bus.schema import Pose2D
-from forkpilot.sim.world import BOX, CYLINDER, SPHERE, Solid, World, remap_flat
+from forkpilot.sim.world import BOX, CYLINDER, SPHERE, Solid, World
 from forkpilot.vehicle.mounts import intrinsic_matrix, project_truck_points, rotation_camera2truck
 from forkpilot.vehicle.spec import CameraMount, VehicleSpec, default_spec
 
@@ -83,7 +83,6 @@ class ImagingGeometry:
         self.mount = mount
         self.shape = (mount.height, mount.width)
         self.rays = pixel_rays(mount)
-        self.rays_planes = tuple(np.ascontiguousarray(self.rays[:, i].reshape(mount.height, mount.width).astype(np.float32)) for i in range(3))
         self.origin = np.array([mount.x_m, mount.y_m, mount.z_m])
         #: rows: ray x, y, z and x² + y² (float32) of every pixel (row-major), for ``take``
         rt = self.rays.astype(np.float32)
@@ -637,12 +636,6 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     rect[1] = np.minimum(rect[1], rows_kept)
     ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))
     return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
-
-
-def _dot3(v: np.ndarray, d) -> np.ndarray:
-    """Rows of ``v`` (N, 3) dotted with one direction, without a BLAS call (whose worker threads
-    spin on a shared core for such thin products)."""
-    return v[:, 0] * d[0] + v[:, 1] * d[1] + v[:, 2] * d[2]
 
 
 def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:

@@ -251,3 +251,56 @@ def test_rival_prior_keeps_the_better_supported_of_the_two_classifiers():
         assert np.allclose(res.verge.coeffs, want.verge.coeffs, rtol=1e-9, atol=1e-12)
         assert np.array_equal(res.windows, want.windows)
     assert compared >= 10 and differing >= 1
+
+
+def test_min_lean_is_the_slope_of_a_line_beside_the_truck():
+    """The enhanced ``min_lean`` is the image slope, in the 320x240 working image, of a ground
+    line parallel to the truck axis at half the truck's width, projected through the vehicle's
+    camera mount; the paper method has no such screen."""
+    from forkpilot.vehicle.mounts import project_truck_points
+    from forkpilot.vehicle.spec import default_spec
+    from forkpilot.vision.config import default_config
+    from forkpilot.vision.ground import working_mount
+
+    spec = default_spec()
+    mount = working_mount(spec.sensors.camera)
+    x_m = np.linspace(2.0, 40.0, 200)
+    for side in (1.0, -1.0):
+        pts = np.stack([x_m, np.full_like(x_m, side * spec.geometry.width_m / 2), np.zeros_like(x_m)], axis=1)
+        uv, depth = project_truck_points(mount, pts)
+        seen = (depth > 0) & (uv[:, 1] >= 120) & (uv[:, 1] <= 239)
+        slope = np.polyfit(uv[seen, 1], uv[seen, 0], 1)[0]
+        assert abs(abs(slope) - default_config().methods["enhanced"].min_lean) < 0.005
+        assert np.sign(slope) == -side  # a left verge leans right going up the image, a right one left
+    assert default_config().methods["paper"].min_lean == 0.0
+
+
+def test_direction_screen_prefers_a_verge_that_passes_beside_the_truck():
+    """Seven points on a vertical image line (a pole, or a car's flank: it would run under the
+    truck) and five on a line leaning like a verge: without the screen the consensus is the
+    larger vertical set; with it, the leaning set, and the fitted state is held to the bound."""
+    from forkpilot.vision.config import default_config
+    from forkpilot.vision.pipeline import _LEAN_BOTTOM, ROW_CENTRES
+
+    y = ROW_CENTRES.copy()
+    x = np.where(np.arange(12) < 7, 60.0, 200.0 - 1.2 * (y - ROW_CENTRES[7]))
+    w = np.ones(12)
+    lean_set = set(range(7, 12))
+    assert np.polyfit(y[7:], x[7:], 1)[0] < -default_config().methods["enhanced"].min_lean
+    cfg = default_config()
+    off = cfg.model_copy(update={"methods": {**cfg.methods, "enhanced": cfg.methods["enhanced"].model_copy(update={"min_lean": 0.0})}})
+    keep, screened = VergeTracker("left", "enhanced", off)._consensus(y, x, w)
+    assert not screened and set(range(7)) <= set(keep.tolist())
+    tracker = VergeTracker("left", "enhanced")
+    keep, screened = tracker._consensus(y, x, w)
+    assert screened and set(keep.tolist()) == lean_set
+    # only vertical points: nothing plausible, so the screen is dropped rather than losing the frame
+    keep, screened = tracker._consensus(y[:7], x[:7], w[:7])
+    assert not screened and len(keep) == 7
+    # the state is held to the bound: a fit of a steeper-than-allowed point set ends on it
+    tracker.rls.update(y[:7], x[:7] + 0.1 * (y[:7] - 120), w[:7])
+    assert tracker.rls.theta @ _LEAN_BOTTOM > -tracker.method.min_lean
+    tracker.rls.constrain(_LEAN_BOTTOM, -tracker.method.min_lean)
+    assert abs(tracker.rls.theta @ _LEAN_BOTTOM + tracker.method.min_lean) < 1e-9
+    a, b, _ = tracker.rls.coeffs()
+    assert abs(2 * a * 239 + b + tracker.method.min_lean) < 1e-9  # dx/dy at the bottom row, from the pixel coefficients

@@ -94,3 +94,31 @@ def test_straightness_pseudo_measurement_matches_the_penalised_batch_solution(rn
         free.update(y, x)
         stiff.update(y, x, straight_weight=ws)
     assert abs(stiff.theta[2]) < abs(free.theta[2])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(-3.0, 0.5))
+def test_inequality_constraint_is_the_constrained_least_squares_solution(seed, upper):
+    """``constrain(g, upper)`` against the KKT system of the batch problem: minimise the RLS cost
+    (Hessian P⁻¹ about the unconstrained estimate) subject to gᵀθ = upper when that is active,
+    and leave θ alone when the estimate already satisfies gᵀθ ≤ upper."""
+    rng = np.random.default_rng(seed)
+    rls = VergeRLS(1.0, (1e4, 1e4, 100.0))
+    y = rng.uniform(120, 239, 9)
+    x = 200 + rng.uniform(-2, 1) * (y - 180) + rng.normal(0, 3, 9)
+    w = rng.uniform(0.1, 1.0, 9)
+    rls.update(y, x, w)
+    theta_hat = rls.theta.copy()
+    # batch normal equations of the same problem, built independently of P
+    phi = regressor(y)
+    H = np.diag(1 / np.array([1e4, 1e4, 100.0])) + (phi * w) @ phi.T
+    g = np.array([0.0, 1.0, 2.0 * rng.uniform(-1, 1)]) / 60.0
+    active = rls.constrain(g, upper)
+    assert active == bool(g @ theta_hat > upper)
+    if not active:
+        assert np.array_equal(rls.theta, theta_hat)
+        return
+    kkt = np.block([[H, g[:, None]], [g[None, :], np.zeros((1, 1))]])
+    ref = np.linalg.solve(kkt, np.concatenate([H @ theta_hat, [upper]]))[:3]
+    assert np.allclose(rls.theta, ref, rtol=1e-7, atol=1e-6)
+    assert abs(g @ rls.theta - upper) < 1e-9

@@ -35,6 +35,7 @@ class MethodConfig(BaseModel):
     adapt_gate: float = Field(ge=0.0, le=1e6)
     straight_weight: float = Field(default=0.0, ge=0.0, le=1e6)
     rival_prior: bool = False
+    min_lean: float = Field(default=0.0, ge=0.0, le=20.0)
 
     @field_validator("features")
     @classmethod

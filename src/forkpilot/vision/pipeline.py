@@ -278,6 +278,7 @@ _TRIPLES: dict[int, np.ndarray] = {}
 _RIDGE3 = 1e-9 * np.eye(3)
 _PHI_CENTRES = regressor(ROW_CENTRES).T  # (12, 3): the regressor of the window-row centres, fixed
 _PHI_BOTTOM = regressor(np.array([float(BOTTOM_ROW)]))[:, 0]  # keeps the 3x3 normal equations solvable for degenerate point sets
+_LEAN_BOTTOM = np.diff(regressor(np.array([BOTTOM_ROW - 0.5, BOTTOM_ROW + 0.5])), axis=1)[:, 0]  # dx/dy at the bottom row = this · θ (exact: φ is quadratic)
 _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column j = 1..31
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 
@@ -421,34 +422,62 @@ class VergeTracker:
         w[~(w >= 0.1)] = 0.1  # also a NaN contrast
         return ROW_CENTRES[rows], x, w
 
-    def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
         """Indices of the points that agree with the best quadratic through any three of them
         (exhaustive RANSAC: at most C(12, 3) = 220 hypotheses, solved at once); hypotheses with an
-        implausible curvature are not considered."""
+        implausible curvature are not considered. With ``min_lean`` > 0 neither are hypotheses
+        whose direction at the bottom row is implausible (:meth:`_lean_ok`), unless no hypothesis
+        is plausible, when the screen is dropped. Returns (indices, screened): whether the
+        direction screen was applied, so that the fit may then be held to it as well."""
         import cv2
 
         n = len(y)
         if n <= 3:
-            return np.arange(n)
+            return np.arange(n), False
         phi = regressor(y).T  # (n, 3)
-        # shortcut: when the weighted least-squares fit of all points already has every point
-        # within the inlier tolerance, all points are the consensus
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
+        lean = self.method.min_lean
+        theta = None
+        screened = False
+        if lean > 0:
+            with np.errstate(all="ignore"):
+                theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
+            ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
+            plausible = ok & self._lean_ok(theta)
+            if plausible.any():
+                ok, screened = plausible, True
+        # shortcut: when the weighted least-squares fit of all points already has every point
+        # within the inlier tolerance (and passes the same screens), all points are the consensus
         with np.errstate(all="ignore"):
             solved, th = cv2.solve(pw @ phi + _RIDGE3, (pw @ x)[:, None], flags=cv2.DECOMP_CHOLESKY)  # weighted normal equations
             th = th[:, 0]
-            if solved and np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
-                return np.arange(n)
-            theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
-        ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
+            if solved and np.isfinite(th).all() and abs(th[2]) <= a_max and (not screened or bool(self._lean_ok(th[None])[0])) and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
+                return np.arange(n), screened
+            if theta is None:
+                theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
+                ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
         if not ok.any():
-            return np.arange(n)
+            return np.arange(n), screened
         theta = theta[ok]
         res = np.abs(phi @ theta.T - x[:, None])  # (n, m)
         inl = res <= self.config.tracker.inlier_px
         score = (w[:, None] * inl).sum(axis=0) - 1e-3 * np.where(inl, res, 0.0).sum(axis=0)
-        return np.nonzero(inl[:, int(score.argmax())])[0]
+        return np.nonzero(inl[:, int(score.argmax())])[0], screened
+
+    def _lean_ok(self, theta: np.ndarray) -> np.ndarray:
+        """Whether each state (m, 3) leans towards the road by at least ``min_lean`` at the bottom
+        row: dx/dy ≤ −min_lean in the tracker's left-verge frame.
+
+        Interpretation (geometry): the truck drives on the road, so the verge passes beside it,
+        at least half the truck's width from the camera's axis. On flat ground a straight line at
+        lateral distance d from the camera projects to an image line of slope −d·cos(pitch)/h
+        nearly independent of its heading, which only moves the vanishing point; ``min_lean`` is
+        that slope for d = half the truck width through the vehicle's camera mount (a test checks
+        it). A point set that implies a verge leaning less, or the other way, runs under the
+        truck: a pole, a parked car's flank or a lane line seen across. The bottom row is the
+        nearest to the truck, where a bend changes the direction least."""
+        return theta @ _LEAN_BOTTOM <= -self.method.min_lean
 
     def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:
         t = self.config.tracker
@@ -486,17 +515,21 @@ class VergeTracker:
         if tracking:
             predicted = _PHI_CENTRES @ self.rls.theta
             y, x, w = self._candidates(comp, score, band_score, predicted)
-            keep = self._consensus(y, x, w)
+            keep, screened = self._consensus(y, x, w)
             y, x, w = y[keep], x[keep], w[keep]
             if len(y) >= t.min_points:
                 self.rls.update(y, x, w, straight_weight=m.straight_weight)
+                if screened:
+                    self.rls.constrain(_LEAN_BOTTOM, -m.min_lean)
         else:
             y, x, w = self._candidates(comp, score, band_score, None)
             if len(y) >= t.min_points:
-                keep = self._consensus(y, x, w)
+                keep, screened = self._consensus(y, x, w)
                 y, x, w = y[keep], x[keep], w[keep]
                 self.rls.reset()
                 self.rls.update(y, x, w, forgetting=1.0, straight_weight=m.straight_weight)
+                if screened:
+                    self.rls.constrain(_LEAN_BOTTOM, -m.min_lean)
         problem, rms = self._check(y, x, w)
         if problem is None:
             sep = classifier.separation()

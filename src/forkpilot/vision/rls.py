@@ -108,5 +108,20 @@ class VergeRLS:
         self.theta = self.theta + self.P @ (phi @ (w * (x - x_hat)))  # (c)
         self.updates += 1
 
+    def constrain(self, g: np.ndarray, upper: float) -> bool:
+        """Enforce the linear inequality gᵀθ ≤ ``upper`` on the state; returns whether it was active.
+
+        When violated, θ moves to θ − P g (gᵀθ − upper) / (gᵀ P g), the minimiser of the RLS cost
+        (whose Hessian is P⁻¹ up to a positive factor) on the boundary gᵀθ = upper: the equality
+        constrained least-squares solution, which a test checks against the KKT system of the batch
+        problem. P is left as it is, so the constraint does not make the track overconfident."""
+        g = np.asarray(g, dtype=float)
+        v = float(g @ self.theta)
+        if not v > upper:
+            return False
+        pg = self.P @ g
+        self.theta = self.theta - pg * ((v - upper) / float(g @ pg))
+        return True
+
     def coeffs(self) -> tuple[float, float, float]:
         return theta_to_coeffs(self.theta)

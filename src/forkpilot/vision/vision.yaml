@@ -14,6 +14,7 @@ methods:
     adapt_gate: 0.0           # every road window of the estimate adapts the classifier (paper)
     straight_weight: 0.0      # no straightness prior beyond P0 (paper)
     rival_prior: false        # only the classifier adapted from the previous verge (paper)
+    min_lean: 0.0             # no plausibility screen of the verge's direction (paper)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, p, rn, grad]   # the paper's R and P, red chromaticity R/(R+G+B), texture energy mean |dI/dx| + |dI/dy|
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
@@ -26,6 +27,8 @@ methods:
     adapt_gate: 9.0           # road windows farther than gate x D (squared Mahalanobis) from the road model do not adapt it (0 = off)
     straight_weight: 1.0      # weight of the per-frame pseudo-measurement "no bend" (a = 0) in the RLS block, like one point (0 = off)
     rival_prior: true         # this frame's road-prior classifier competes with the tracked one around the same prediction (more points wins)
+    min_lean: 0.295           # the verge passes beside the truck: at the bottom row it leans at least this much towards the road [px/px] (0 = off);
+                              # = image slope of a ground line parallel to the truck axis at half the truck width (0.55 m) through the camera mount (1.8 m, 15°)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
   adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics

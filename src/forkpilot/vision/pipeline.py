@@ -438,25 +438,23 @@ class VergeTracker:
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         lean = self.method.min_lean
-        theta = None
-        screened = False
-        if lean > 0:
-            with np.errstate(all="ignore"):
-                theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
-            ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
-            plausible = ok & self._lean_ok(theta)
-            if plausible.any():
-                ok, screened = plausible, True
         # shortcut: when the weighted least-squares fit of all points already has every point
         # within the inlier tolerance (and passes the same screens), all points are the consensus
         with np.errstate(all="ignore"):
             solved, th = cv2.solve(pw @ phi + _RIDGE3, (pw @ x)[:, None], flags=cv2.DECOMP_CHOLESKY)  # weighted normal equations
             th = th[:, 0]
-            if solved and np.isfinite(th).all() and abs(th[2]) <= a_max and (not screened or bool(self._lean_ok(th[None])[0])) and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px:
-                return np.arange(n), screened
-            if theta is None:
-                theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
-                ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
+            fits = solved and np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px
+            if fits and (lean <= 0 or bool(self._lean_ok(th[None])[0])):
+                return np.arange(n), lean > 0
+            theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
+        ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
+        screened = False
+        if lean > 0:
+            plausible = ok & self._lean_ok(theta)
+            if plausible.any():
+                ok, screened = plausible, True
+            elif fits:
+                return np.arange(n), False  # nothing plausible: the unscreened shortcut
         if not ok.any():
             return np.arange(n), screened
         theta = theta[ok]
@@ -470,13 +468,15 @@ class VergeTracker:
         row: dx/dy ≤ −min_lean in the tracker's left-verge frame.
 
         Interpretation (geometry): the truck drives on the road, so the verge passes beside it,
-        at least half the truck's width from the camera's axis. On flat ground a straight line at
-        lateral distance d from the camera projects to an image line of slope −d·cos(pitch)/h
-        nearly independent of its heading, which only moves the vanishing point; ``min_lean`` is
-        that slope for d = half the truck width through the vehicle's camera mount (a test checks
-        it). A point set that implies a verge leaning less, or the other way, runs under the
-        truck: a pole, a parked car's flank or a lane line seen across. The bottom row is the
-        nearest to the truck, where a bend changes the direction least."""
+        at least half the truck's width from the camera's axis. On flat ground a straight line
+        parallel to the truck axis at lateral distance d projects to an image line of slope
+        −d·cos(pitch)/h (camera height h); ``min_lean`` is that slope for d = half the truck width
+        through the vehicle's camera mount (a test checks it). A point set that implies a verge
+        leaning less, or the other way, runs under the truck: a pole, a parked car's flank or a
+        lane line seen across. The bound assumes the truck roughly parallel to the verge: with
+        this mount a line at d = 0.55 m converging at 10° (20°) leans 0.25 (0.20), so a verge
+        that close and that steep is screened out too. The bottom row is the nearest to the
+        truck, where a bend changes the direction least."""
         return theta @ _LEAN_BOTTOM <= -self.method.min_lean
 
     def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:

@@ -31,7 +31,7 @@ launch:
     dead_reckoning: never       # a restarted dead reckoning has lost the pose: the truck stays stopped
     safety: never               # a restarted safety node has lost its latched emergency stop
   max_restarts: 3               # per node, then the node is left down and the run is marked degraded
-  restart_backoff_s: 1.0        # wait before restarting a crashed node: longer than the truck takes to stop
+  restart_backoff_s: 1.0        # simulated s before restarting a crashed node: longer than the truck takes to stop
                                 #   after the 0.2 s command timeout (0.4 s from 1 m/s), so a restarted node never
                                 #   takes over a truck that is still braking
   startup_timeout_s: 20.0       # every node must declare its liveliness token within this time

@@ -381,7 +381,8 @@ class Supervisor:
                             back = self.scheduled_restarts[c.name]
                             log.record(now_ns, "node_left_down", f"{c.name} stays down " + ("(the scenario's kill: never back)" if back is None else f"until {back:g} s (the scenario's kill)"))
                         elif policy == "on-failure" and c.restarts < self.cfg.launch.max_restarts:
-                            c.restart_at = time.monotonic() + self.cfg.launch.restart_backoff_s
+                            # the back-off is the truck's time (it must have stopped first): wall = simulated / scale
+                            c.restart_at = time.monotonic() + self.cfg.launch.restart_backoff_s / self.time_scale
                         else:
                             why = f"policy {policy}" if policy == "never" else f"{c.restarts} restarts used"
                             log.record(now_ns, "node_left_down", f"{c.name} stays down ({why})")

@@ -499,3 +499,69 @@ def test_a_walking_person_is_tracked_and_predicted_a_jittering_box_is_not(rng):
     assert len(pred) and pred[:, 1].max() == pytest.approx(-3.0 + 0.06 * 14 + 0.25 + 0.6 * p.track_predict_s, abs=0.1)
     assert (np.abs(pred[:, 0] - (3.0 + SPEC.geometry.front_m)) <= 0.26).all()  # only the person's column
     assert not gen.last_status.startswith("road")  # its way across the lane is blocked
+
+
+def _side_echoes(t, truck_x, truck_y, reflectors):
+    """Sonar echoes of the default sensors for round reflectors (centre x, y, radius) in the world,
+    the truck driving along +x: a sensor hears a reflector whose centre lies within its beam, at the
+    range of the reflector's near surface (all four transducers alike)."""
+    son = SPEC.sensors.sonar
+    echoes = []
+    for k, m in enumerate(son.mounts):
+        ranges = []
+        for cx, cy, rad in reflectors:
+            dx, dy = cx - (truck_x + m.x_m), cy - (truck_y + m.y_m)
+            off = math.atan2(math.sin(math.atan2(dy, dx) - m.yaw_rad), math.cos(math.atan2(dy, dx) - m.yaw_rad))
+            r = math.hypot(dx, dy) - rad
+            if abs(off) <= son.beam_half_angle_rad and son.min_range_m <= r <= son.max_range_m:
+                ranges.append(r)
+        if ranges:
+            echoes += [s.Echo(channel=4 * k + c, tof_s=0.0, range_m=min(ranges), amplitude=1.0) for c in range(4)]
+    return s.Echoes(t_ns=t, echoes=tuple(echoes))
+
+
+def _walk_in_from_the_side(overrides=None):
+    """The truck drives along its lane (y = -0.5) at 0.5 m/s; a person (radius 0.25 m) 2.1 m to the
+    right of its centre line, 5 m ahead, walks across towards it at 0.6 m/s for 4 s, then back,
+    outside the stripe's fan (no infrared), heard by the side sonars only; a post stands still
+    2.5 m to the left. Returns per step (person y, movers {sensor: speed}, path y at the person's x
+    or None when the path ends before them)."""
+    gen = PathGenerationNode(SPEC, CFG, overrides=overrides)
+    px, py0, rad = 5.0, -0.5 - 2.1, 0.25
+    post = (4.0, -0.5 + 2.5, 0.1)
+    g = SPEC.geometry
+    steps = []
+    for k in range(60):
+        t = k * 100 * MS
+        x = 0.05 * k
+        py = py0 + 0.06 * k if k < 40 else py0 + 0.06 * 40 - 0.06 * (k - 40)
+        echoes = _side_echoes(t, x, -0.5, [(px, py, rad), post])
+        out = gen.update(t, {"vision/verge": verge_estimate(t, (x, -0.5, 0.0), straight_verge(-2.0)), "vehicle/odometry": [odo(t, x, -0.5, 0.0, x)], "ir/obstacles": None, "sonar/grid": None, "sonar/echoes": [echoes]})["guidance/path"]
+        xs, ys = np.asarray(out.xs), np.asarray(out.ys)
+        reaches = len(xs) > 0 and xs.max() + g.front_m > px - rad
+        steps.append((py, {k_: m["speed"] for k_, m in gen._sonar_movers.items()}, float(np.interp(px, xs, ys)) if reaches else None))
+    return steps
+
+
+def test_a_person_walking_in_from_the_side_heard_by_the_sonar_shifts_or_stops_the_path():
+    """Told from the still post (its range shrinks no faster than the truck's motion explains, so
+    sensors 0 and 1 never flag it), the person is flagged on the right sensors within 1 s of being
+    heard, their speed within 0.25 m/s of the true 0.6 m/s (range only: the bearing is not known).
+    From then on, while they walk in, the path no longer runs through their crossing: it ends before
+    it or passes it with the footprint's right side 0.3 m beyond where they will turn (y = -0.2 +
+    their radius). Without the sonar tracking (control), the same path drives straight through
+    (y = -0.5 at their crossing). 3 s after last heard approaching, the mover is let go."""
+    g = SPEC.geometry
+    steps = _walk_in_from_the_side()
+    control = _walk_in_from_the_side({"path": {"sonar_track_sensors": []}})
+    flagged = [k for k, (_, mv, _) in enumerate(steps) if set(mv) & {3, 4}]
+    assert flagged and flagged[0] <= 10
+    assert all(not set(mv) & {0, 1} for _, mv, _ in steps)
+    first = steps[flagged[0]][1]
+    assert max(first.values()) == pytest.approx(0.6, abs=0.25)
+    turn_y = -0.2 + 0.25
+    for k in range(flagged[0], 36):
+        y_path = steps[k][2]
+        assert y_path is None or y_path - g.width_m / 2 >= turn_y + 0.3, k
+    assert all(c[2] is not None and c[2] == pytest.approx(-0.5, abs=0.05) for c in control[flagged[0]:36])
+    assert not set(steps[-1][1]) & {3, 4}

@@ -88,6 +88,17 @@ path:
   track_min_hits: 6             # a track counts as moving once seen this many times ...
   track_min_speed_mps: 0.4      # ... and faster than this over the last second (a walking person 0.6 m/s)
   track_predict_s: 3.0          # a moving track's outline is carried along its velocity this far ahead (every 0.25 s) as obstacles
+  sonar_track_sensors: [0, 1, 3, 4]  # sonar sensors whose first echo is followed sweep to sweep for movers (the side-looking ones)
+  sonar_track_window_s: 1.0     # ... its range change is measured over this long (at least half of it)
+  sonar_track_min_sweeps: 4     # ... from at least this many sweeps
+  sonar_track_jump_m: 0.3       # ... a range jump larger than this between sweeps is another reflector (history restarts)
+  sonar_track_margin_mps: 0.2   # ... closing faster than any still reflector in the beam could, by this much: a mover approaching
+  sonar_track_hold_s: 3.0       # an approaching mover is kept this long after it was last seen approaching (unless seen moving away)
+  sonar_track_predict_s: 4.0    # ... and carried towards the truck's lane at its speed for this long, as obstacles ahead of the front edge
+  sonar_track_max_speed_mps: 2.0 # ... speed estimate bound (range-only: the bearing is not known)
+  mover_zone_hold_s: 15.0       # where a moving object (tracked outline, approaching echo) was seen stays an obstacle this long (a person walking to and fro comes back)
+  mover_zone_min_speed_mps: 0.3  # ... a tracked outline counts as a mover for the zone above this speed over the last second
+  mover_zone_extend_m: 0.3      # ... and the zone runs on this far both ways along its direction of motion (to and fro)
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:

@@ -148,6 +148,13 @@ class PathGenerationNode(NodeCore):
         self._obs_sonar: dict[tuple[int, int], list] = {}
         self._last_echoes_ns: int | None = None
         self._tracks: list[dict] = []  # infrared outlines followed frame to frame (moving obstacles)
+        # sonar sensor -> its first echoes, sweep after sweep: (t, range, sensor x, y, yaw in the world)
+        self._sonar_hist: dict[int, deque] = {}
+        self._sonar_movers: dict[int, dict] = {}  # sonar sensor -> the mover it last heard approaching
+        self._last_track_echoes_ns: int | None = None
+        # world 0.1 m cells where a moving object was seen (walking to and fro: its observed extent)
+        # -> last time seen there [ns]
+        self._mover_zone: dict[tuple[int, int], int] = {}
         self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
         self._grid_cells = None  # (grid, its occupied (rows, cols))
         laser = self.spec.sensors.laser
@@ -220,6 +227,7 @@ class PathGenerationNode(NodeCore):
             for refl in inputs.get("sonar/reflectors") or []:
                 self._ingest_reflectors(refl)
         for echoes in inputs.get("sonar/echoes") or []:
+            self._track_sonar(echoes)
             self._clear_sonar(echoes)
         mem_ns = int(self.cfg.memory_s * 1e9)
         if not skirting:
@@ -245,7 +253,7 @@ class PathGenerationNode(NodeCore):
                 if d < best_d:
                     best, best_d = i, d
             if best is None:
-                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12)})
+                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12), "trail": [pts]})
                 used.add(len(self._tracks) - 1)
                 continue
             tr = self._tracks[best]
@@ -258,6 +266,45 @@ class PathGenerationNode(NodeCore):
             tr["v"] = raw if tr["n"] == 1 else tr["v"] + cfg.track_alpha * (raw - tr["v"])
             tr.update(c=c, t=t_ns, n=tr["n"] + 1, pts=pts)
             used.add(best)
+            if tr["trail"] is not None:
+                tr["trail"] = tr["trail"][-39:] + [pts]
+            if tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.mover_zone_min_speed_mps:
+                # a slower bar than the prediction's: a person turning round at the end of their walk
+                # (0.3 m/s over the last second at s = 150 m of `obstacles`) is still a mover; once
+                # it is one, the whole way it was seen on is its zone (it walked in front of the truck
+                # before its velocity was known)
+                self._mark_zone(t_ns, np.concatenate(tr["trail"]) if tr["trail"] else pts, tr["v"])
+                tr["trail"] = None
+
+    def _mark_zone(self, t_ns: int, world_pts: np.ndarray, velocity: np.ndarray) -> None:
+        """Mark the cells of ``world_pts`` and of the line they lie on along ``velocity``, both ways
+        for ``mover_zone_extend_m``: a person walking to and fro goes on and comes back along it."""
+        ext = self.cfg.mover_zone_extend_m
+        if ext > 0:
+            u = velocity / max(float(np.hypot(*velocity)), 1e-9)
+            d = np.arange(-ext, ext + 1e-9, _CELL_M)
+            world_pts = (world_pts[None, :, :] + d[:, None, None] * u[None, None, :]).reshape(-1, 2)
+        for key in set(map(tuple, np.floor(world_pts / _CELL_M).astype(np.int64).tolist())):
+            self._mover_zone[key] = t_ns
+
+    def mover_zone_points(self, t_ns: int, pose) -> np.ndarray:
+        """Truck-frame centres of the cells where a moving object was seen within the last
+        ``mover_zone_hold_s`` (dropped once behind the truck).
+
+        Interpretation: a person walking to and fro across the road comes back; where they were
+        seen walking is where they may be again. The `obstacles` person at s = 150 m, remembered
+        only where last seen and predicted 3 s ahead, walked away, was forgotten, and walked back
+        into the side of the truck ramping back to its lane; kept as a zone, the skirt holds its
+        shift (or the truck stops short) until the zone is behind."""
+        if not self._mover_zone:
+            return np.zeros((0, 2))
+        hold_ns = int(self.cfg.mover_zone_hold_s * 1e9)
+        keys = [k for k, v in self._mover_zone.items() if t_ns - v <= hold_ns]
+        p = truck_from_world(pose, (np.asarray(keys, dtype=float) + 0.5) * _CELL_M) if keys else np.zeros((0, 2))
+        behind = -self.spec.geometry.rear_overhang_m - self.cfg.obstacle_forget_behind_m
+        keep = p[:, 0] >= behind
+        self._mover_zone = {k: self._mover_zone[k] for k, ok in zip(keys, keep) if ok}
+        return p[keep]
 
     def predicted_points(self, t_ns: int) -> np.ndarray:
         """World points where the moving tracks' outlines will be over the next ``track_predict_s``
@@ -277,6 +324,100 @@ class PathGenerationNode(NodeCore):
             lead = (t_ns - tr["t"]) * 1e-9
             out.append((tr["pts"][None, :, :] + tr["v"][None, None, :] * (lead + taus)[:, None, None]).reshape(-1, 2))
         return np.concatenate(out) if out else np.zeros((0, 2))
+
+    def _track_sonar(self, msg: s.Echoes) -> None:
+        """Follow each side sonar sensor's first echo sweep to sweep and tell a mover closing in.
+
+        Interpretation: an echo is a range, not a bearing. A reflector that stands still, anywhere in
+        the beam (mount yaw ± beam half-angle), was at the range the sensor's motion explains: for
+        each bearing of the beam the point heard now is placed in the world and its range from
+        where the sensor was ``sonar_track_window_s`` ago is worked out (our own odometry). A first
+        echo whose range shrank by more than every such still point allows, by
+        ``sonar_track_margin_mps``, is a mover approaching (a person walking in from beside the
+        lane, outside the stripe's fan: `obstacles`, s = 150 m); one whose range grew by more than
+        any still point allows is moving away. Range jumps above ``sonar_track_jump_m`` between
+        sweeps are another reflector: the history restarts."""
+        cfg = self.cfg
+        if not msg.valid or msg.t_ns == self._last_track_echoes_ns or not cfg.sonar_track_sensors:
+            return
+        self._last_track_echoes_ns = msg.t_ns
+        pose = self._pose_at(msg.t_ns)
+        if pose is None:
+            return
+        son = self.spec.sensors.sonar
+        first: dict[int, float] = {}
+        for e in msg.echoes:
+            k = e.channel // 4
+            if math.isfinite(e.range_m) and son.min_range_m <= e.range_m <= son.max_range_m:
+                first[k] = min(first.get(k, math.inf), e.range_m)
+        c, sn = math.cos(pose[2]), math.sin(pose[2])
+        window_ns = int(cfg.sonar_track_window_s * 1e9)
+        offs = np.linspace(-son.beam_half_angle_rad, son.beam_half_angle_rad, 7)
+        for k in cfg.sonar_track_sensors:
+            if not 0 <= k < len(son.mounts):
+                continue
+            hist = self._sonar_hist.setdefault(k, deque(maxlen=64))
+            r = first.get(k)
+            if r is None:
+                hist.clear()
+                continue
+            if hist and abs(r - hist[-1][1]) > cfg.sonar_track_jump_m:
+                hist.clear()
+            m = son.mounts[k]
+            sx, sy = pose[0] + c * m.x_m - sn * m.y_m, pose[1] + sn * m.x_m + c * m.y_m
+            hist.append((msg.t_ns, r, sx, sy, pose[2] + m.yaw_rad))
+            while msg.t_ns - hist[0][0] > window_ns:
+                hist.popleft()
+            t0, r0, x0, y0, _ = hist[0]
+            dt = (msg.t_ns - t0) * 1e-9
+            if len(hist) < cfg.sonar_track_min_sweeps or dt < 0.5 * cfg.sonar_track_window_s:
+                continue
+            bearings = pose[2] + m.yaw_rad + offs
+            pts = np.stack([sx + r * np.cos(bearings), sy + r * np.sin(bearings)], axis=1)
+            r0_still = np.hypot(pts[:, 0] - x0, pts[:, 1] - y0)
+            closing = (r0 - r0_still.max()) / dt  # faster than any still reflector of the beam
+            opening = (r0_still.min() - r0) / dt
+            if closing > cfg.sonar_track_margin_mps:
+                # towards the truck's centre line, across the travel direction (the road's width)
+                side = -1.0 if m.y_m > 0 else 1.0
+                normal = np.array([-sn, c]) * side
+                speed = min(cfg.sonar_track_max_speed_mps, closing / max(abs(math.sin(m.yaw_rad)), 0.3))
+                self._sonar_movers[k] = {"t": msg.t_ns, "pts": pts, "dir": normal, "speed": speed}
+            elif opening > cfg.sonar_track_margin_mps:
+                self._sonar_movers.pop(k, None)
+
+    def sonar_mover_points(self, t_ns: int, pose) -> tuple[np.ndarray, bool]:
+        """Truck-frame points where the movers the side sonars heard approaching may be over the next
+        ``sonar_track_predict_s`` (the beam's arc at their range, carried towards the lane at their
+        speed, kept ``sonar_track_hold_s`` after they were last heard approaching), and whether the
+        truck must escape instead: (points, escape).
+
+        Interpretation: the bearing is unknown, so the whole arc is carried; the direction is across
+        the travel direction (a person walks across a road, not along the truck). A mover the truck
+        can still stop short of (its nearest arc point, less ``clearance_m``, beyond the front edge
+        by more than the stopping distance v²/(2a) + v·t_response at the present speed) becomes an
+        obstacle: the path shifts round it or stops before its crossing line. One heard too late for
+        that would walk into the side of a truck that stopped: it is left out of the obstacles and
+        the truck drives on and away (escape: the shift under way held, the skirt speed cap lifted)."""
+        cfg = self.cfg
+        v = abs(self._speed_now())
+        d_stop = v * v / (2.0 * cfg.decel_mps2) + v * self.spec.safety.response_time_s
+        out = []
+        escape = False
+        for k, mv in list(self._sonar_movers.items()):
+            age_s = (t_ns - mv["t"]) * 1e-9
+            if age_s > cfg.sonar_track_hold_s:
+                del self._sonar_movers[k]
+                continue
+            reach = mv["speed"] * (age_s + cfg.sonar_track_predict_s)
+            d = np.arange(0.0, reach + 1e-9, 0.1)
+            band = truck_from_world(pose, (mv["pts"][None, :, :] + d[:, None, None] * mv["dir"][None, None, :]).reshape(-1, 2))
+            room = float(band[:, 0].min()) - self.spec.geometry.front_m - cfg.clearance_m
+            if room >= d_stop:
+                out.append(band)
+            elif float(band[:, 0].max()) > -self.spec.geometry.rear_overhang_m:
+                escape = True
+        return (np.concatenate(out) if out else np.zeros((0, 2))), escape
 
     @property
     def obstacle_cells(self) -> set[tuple[int, int]]:
@@ -614,9 +755,17 @@ class PathGenerationNode(NodeCore):
             self._offset_now = self._ramp_from + (self._target - self._ramp_from) * float(smoothstep(np.array(u)))
         obst = self._obstacle_points_truck(pose, grid)
         moving = self.predicted_points(t_ns)
+        moving = truck_from_world(pose, moving) if len(moving) else np.zeros((0, 2))
+        heard, escape = self.sonar_mover_points(t_ns, pose)
+        zone = self.mover_zone_points(t_ns, pose)
+        g = self.spec.geometry
+        # a mover's zone alongside: it may walk (back) into the side, so the truck does not ramp back
+        # towards it and drives on past it at its speed rather than at the skirt's crawl
+        escape = escape or bool(((zone[:, 0] > -g.rear_overhang_m - 0.5) & (zone[:, 0] < g.front_m + 0.5) & (np.abs(zone[:, 1]) < g.width_m / 2 + cfg.clearance_m + 1.0)).any())
+        moving = np.concatenate([moving, heard, zone])
         real = np.ones(len(obst), dtype=bool)
         if len(moving):
-            obst = np.concatenate([obst, truck_from_world(pose, moving)])
+            obst = np.concatenate([obst, moving])
             real = np.concatenate([real, np.zeros(len(moving), dtype=bool)])
         if len(obst):
             # only what a candidate's body could come near matters
@@ -641,7 +790,7 @@ class PathGenerationNode(NodeCore):
             # the short ramp is offered too; at cruise speed its curvature would not be driveable
             ramps = ramps + (cfg.tight_ramp_m,)
         first = [(0.0, cfg.ramp_m), (self._target, self._ramp)]
-        if now < cfg.clearance_m:
+        if now < cfg.clearance_m or escape:
             # something alongside already closer than wanted: hold the shift under way rather than
             # ramp back towards it (random:4 ramped back past a person 0.27 m away and the truck,
             # turning hard at a crawl, came within 0.03 m of them)
@@ -677,8 +826,14 @@ class PathGenerationNode(NodeCore):
             d, ramp, xy = chosen
             status = "road" if d == 0.0 and abs(self._offset_now) < 1e-3 else f"skirting (shift {d:+.1f} m)"
         self._set_ramp(d, ramp, dist_m)
+        if escape:
+            # escaping a mover: slowing down for it (predicted, its zone, or what the sensors show of
+            # it beside the truck) keeps the truck in its way longer; only what is ahead of the front
+            # edge slows it
+            ahead = real & (obst[:, 0] > g.front_m)
+            clr = self.body_clearance(xy, obst[ahead]) if ahead.any() else np.full(len(xy), np.inf)
         speeds = self._speeds(xy, clr)
-        if self._skirting():
+        if self._skirting() and not escape:
             # a skirt is planned on what the sensors have revealed so far; slow, the truck can still
             # stop short or take a tight ramp when more of the obstacle shows (the box at s = 60 m of
             # `obstacles`, revealed over 3 m at 1 m/s, left no way round from where it stopped)

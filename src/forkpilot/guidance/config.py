@@ -141,6 +141,7 @@ class PathConfig(BaseModel):
     mover_zone_hold_s: float = Field(ge=0.0, le=120.0)
     mover_zone_min_speed_mps: float = Field(ge=0.0, le=10.0)
     mover_zone_extend_m: float = Field(ge=0.0, le=10.0)
+    escape_shift_m: float = Field(ge=0.0, le=5.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)
     slow_factor_min: float = Field(ge=0.0, le=1.0)
 

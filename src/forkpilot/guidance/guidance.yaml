@@ -99,6 +99,7 @@ path:
   mover_zone_hold_s: 15.0       # where a moving object (tracked outline, approaching echo) was seen stays an obstacle this long (a person walking to and fro comes back)
   mover_zone_min_speed_mps: 0.3  # ... a tracked outline counts as a mover for the zone above this speed over the last second
   mover_zone_extend_m: 0.3      # ... and the zone runs on this far both ways along its direction of motion (to and fro)
+  escape_shift_m: 0.5           # escaping a mover heard too late to stop for: the path shifts this far away from its side
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:

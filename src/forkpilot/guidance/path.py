@@ -382,15 +382,15 @@ class PathGenerationNode(NodeCore):
                 side = -1.0 if m.y_m > 0 else 1.0
                 normal = np.array([-sn, c]) * side
                 speed = min(cfg.sonar_track_max_speed_mps, closing / max(abs(math.sin(m.yaw_rad)), 0.3))
-                self._sonar_movers[k] = {"t": msg.t_ns, "pts": pts, "dir": normal, "speed": speed}
+                self._sonar_movers[k] = {"t": msg.t_ns, "pts": pts, "dir": normal, "speed": speed, "side": 1.0 if m.y_m > 0 else -1.0}
             elif opening > cfg.sonar_track_margin_mps:
                 self._sonar_movers.pop(k, None)
 
-    def sonar_mover_points(self, t_ns: int, pose) -> tuple[np.ndarray, bool]:
+    def sonar_mover_points(self, t_ns: int, pose) -> tuple[np.ndarray, float]:
         """Truck-frame points where the movers the side sonars heard approaching may be over the next
         ``sonar_track_predict_s`` (the beam's arc at their range, carried towards the lane at their
         speed, kept ``sonar_track_hold_s`` after they were last heard approaching), and whether the
-        truck must escape instead: (points, escape).
+        truck must escape instead: (points, side of the mover to escape from: +1 left, −1 right, 0 none).
 
         Interpretation: the bearing is unknown, so the whole arc is carried; the direction is across
         the travel direction (a person walks across a road, not along the truck). A mover the truck
@@ -403,7 +403,7 @@ class PathGenerationNode(NodeCore):
         v = abs(self._speed_now())
         d_stop = v * v / (2.0 * cfg.decel_mps2) + v * self.spec.safety.response_time_s
         out = []
-        escape = False
+        escape = 0.0
         for k, mv in list(self._sonar_movers.items()):
             age_s = (t_ns - mv["t"]) * 1e-9
             if age_s > cfg.sonar_track_hold_s:
@@ -416,7 +416,7 @@ class PathGenerationNode(NodeCore):
             if room >= d_stop:
                 out.append(band)
             elif float(band[:, 0].max()) > -self.spec.geometry.rear_overhang_m:
-                escape = True
+                escape = mv["side"]
         return (np.concatenate(out) if out else np.zeros((0, 2))), escape
 
     @property
@@ -761,7 +761,9 @@ class PathGenerationNode(NodeCore):
         g = self.spec.geometry
         # a mover's zone alongside: it may walk (back) into the side, so the truck does not ramp back
         # towards it and drives on past it at its speed rather than at the skirt's crawl
-        escape = escape or bool(((zone[:, 0] > -g.rear_overhang_m - 0.5) & (zone[:, 0] < g.front_m + 0.5) & (np.abs(zone[:, 1]) < g.width_m / 2 + cfg.clearance_m + 1.0)).any())
+        beside = (zone[:, 0] > -g.rear_overhang_m - 0.5) & (zone[:, 0] < g.front_m + 0.5) & (np.abs(zone[:, 1]) < g.width_m / 2 + cfg.clearance_m + 1.0)
+        if not escape and beside.any():
+            escape = 1.0 if float(zone[beside, 1].mean()) > 0 else -1.0
         moving = np.concatenate([moving, heard, zone])
         real = np.ones(len(obst), dtype=bool)
         if len(moving):
@@ -790,7 +792,13 @@ class PathGenerationNode(NodeCore):
             # the short ramp is offered too; at cruise speed its curvature would not be driveable
             ramps = ramps + (cfg.tight_ramp_m,)
         first = [(0.0, cfg.ramp_m), (self._target, self._ramp)]
-        if now < cfg.clearance_m or escape:
+        if escape:
+            # a mover heard too late to stop short of, or its zone alongside: move away from its side
+            # (a gentle shift, the full ramp: at speed a larger one would slow the truck in its way)
+            # and keep a shift already further away
+            away = (-escape * cfg.escape_shift_m, cfg.ramp_m)
+            first = [(self._target, self._ramp), (0.0, cfg.ramp_m)] if -escape * self._target >= cfg.escape_shift_m - 1e-6 else [away, (self._target, self._ramp)]
+        elif now < cfg.clearance_m:
             # something alongside already closer than wanted: hold the shift under way rather than
             # ramp back towards it (random:4 ramped back past a person 0.27 m away and the truck,
             # turning hard at a crawl, came within 0.03 m of them)

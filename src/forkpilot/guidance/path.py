@@ -39,6 +39,13 @@ else the current shift while it stays free (no dithering); else the free shift n
 path, ties towards the road's interior. No free candidate: the road path cut short before the
 first blocked point, and no path at all (a stop) when what is left is shorter than ``min_path_m``.
 
+Movers. Tracked outlines (stripe) are carried along their velocity; where a moving outline was seen
+stays a zone for a while (a person walking to and fro comes back); the side sonars' first echoes are
+followed sweep to sweep and one closing faster than any still reflector of the beam allows is a
+mover approaching: an obstacle when the truck can still stop short of it, otherwise the truck
+escapes (drives on, shifted away from its side). See :meth:`PathGenerationNode._track_sonar`,
+:meth:`PathGenerationNode.sonar_mover_points`, :meth:`PathGenerationNode.mover_zone_points`.
+
 Speed profile along the path: the cruise speed capped by √(a_lat/|κ|), by √(2·a·remaining) to stop
 at the end, and by obstacle proximity (linear from 1 to ``slow_factor_min`` as an obstacle comes
 within ``clearance_m + slow_band_m`` of the footprint).

@@ -425,6 +425,17 @@ class FaultyPublish:
         return n
 
 
+def _take_schedule(wrapper: NodeCore, inner: NodeCore) -> None:
+    """A wrapping core runs on the bus exactly where the wrapped one would: same name, period, phase,
+    inputs and outputs."""
+    wrapper.name = inner.name
+    wrapper.period_s = inner.period_s
+    wrapper.inputs = inner.inputs
+    wrapper.outputs = inner.outputs
+    if hasattr(inner, "offset_ns"):
+        wrapper.offset_ns = inner.offset_ns
+
+
 class FaultyNode(NodeCore):
     """A node core whose outputs pass through faults (the local-bus form of the publish shim).
 
@@ -437,12 +448,7 @@ class FaultyNode(NodeCore):
     def __init__(self, inner: NodeCore, injector: FaultInjector):
         self.inner = inner
         self.injector = injector
-        self.name = inner.name
-        self.period_s = inner.period_s
-        self.inputs = inner.inputs
-        self.outputs = inner.outputs
-        if hasattr(inner, "offset_ns"):
-            self.offset_ns = inner.offset_ns
+        _take_schedule(self, inner)
         self.refused_payloads = 0
 
     def update(self, t_ns, inputs):
@@ -459,12 +465,7 @@ class KilledNode(NodeCore):
 
     def __init__(self, inner: NodeCore, kill: Kill, rebuild: Callable[[], NodeCore], log: EventLog):
         self.inner, self.kill, self.rebuild, self.log = inner, kill, rebuild, log
-        self.name = inner.name
-        self.period_s = inner.period_s
-        self.inputs = inner.inputs
-        self.outputs = inner.outputs
-        if hasattr(inner, "offset_ns"):
-            self.offset_ns = inner.offset_ns
+        _take_schedule(self, inner)
         self.state = "up"
         self.restarts = 0
 

@@ -36,6 +36,8 @@ from pathlib import Path
 
 import typer
 
+from forkpilot.errors import InputError
+
 #: heartbeat period of every launched process [s]: the registry's rate of system/status (1 Hz)
 HEARTBEAT_S = 1.0
 
@@ -57,8 +59,6 @@ class Child:
 def default_graph_path() -> Path:
     from importlib import resources
 
-    from forkpilot.errors import InputError
-
     p = Path(str(resources.files("forkpilot.graphs").joinpath("truck.yaml")))
     if not p.is_file():
         raise InputError(f"the default truck graph {p} is not shipped in this build; pass a GRAPH file")
@@ -77,8 +77,6 @@ def _constructor_params(class_path: str) -> set[str]:
 
 
 def _parse_kills(kills: list[str], names: list[str]) -> list[tuple[str, float]]:
-    from forkpilot.errors import InputError
-
     out = []
     for k in kills:
         node, sep, t = k.partition("@")
@@ -253,13 +251,11 @@ class Supervisor:
         from forkpilot.deploy.events import EventLog
         from forkpilot.deploy.health import HealthMonitor
 
-        from forkpilot.deploy.scenarios import demand_key, demand_text, scenario_file
+        from forkpilot.deploy.scenarios import ReactionTracker, scenario_file
 
         self.prepare()
         log = EventLog("launch")
-        markers = scenario_file().thresholds.demand_markers
-        demand_prev: dict[str, str | None] = {}
-        from forkpilot.deploy.scenarios import _DEMAND_SOURCE as demand_source
+        reactions = ReactionTracker(scenario_file().thresholds.demand_markers)
         # heartbeats come once per heartbeat_s; a node is stale after stale_periods of the slower of
         # its own period and the heartbeat period (a vanished process is seen at once by its token)
         health = HealthMonitor({n: max(p, HEARTBEAT_S) for n, p in self.periods.items() if n != "forger"}, self.cfg.health.stale_periods, log)
@@ -285,17 +281,12 @@ class Supervisor:
                         health.heard(self.clock_ns, msg.node, msg)
                     elif store is not None:
                         store.append(msg)
-                    if topic in markers:
-                        # the reaction, logged as it happens: each change of the kind of slow-down
-                        # or stop demand a node shows, stamped with the message's simulated time
-                        text = demand_text(topic, msg, markers)
-                        key = demand_key(text)
-                        if key != demand_prev.get(topic):
-                            if text is not None:
-                                log.record(msg.t_ns, "reaction", f"{demand_source[topic]} {topic}: {text}")
-                            elif demand_prev.get(topic) is not None:
-                                log.record(msg.t_ns, "reaction_end", f"{demand_source[topic]} {topic}", level=20)
-                            demand_prev[topic] = key
+                    # the reaction, logged as it happens: each change of the kind of slow-down or
+                    # stop demand a node shows, stamped with the message's simulated time
+                    ev = reactions.feed(topic, msg)
+                    if ev is not None:
+                        kind, source, detail = ev
+                        log.record(msg.t_ns, kind, f"{source} {detail}", **({"level": 20} if kind == "reaction_end" else {}))
                     if self.scoring is not None and topic not in ("sim/clock", "system/status", "vehicle/drive_command"):
                         self.scoring[1](topic, msg, msg.t_ns)
 
@@ -332,8 +323,6 @@ class Supervisor:
             for f in (fault_from_dict(d) for d in self.fault.faults):
                 if isinstance(f, Kill):
                     if f.node not in self.children:
-                        from forkpilot.errors import InputError
-
                         raise InputError(f"scenario {self.fault_name}: kill names {f.node!r}, not a node of {self.graph_path}")
                     self.kills = sorted([*self.kills, (f.node, f.start_s)], key=lambda k: k[1])
                     self.scheduled_restarts[f.node] = f.end_s
@@ -575,8 +564,6 @@ def _read_stats(path: Path) -> dict:
 def truck_graph_like_run(scenario: str, seed: int, duration_s: float | None, run_dir: Path):
     """The shipped truck graph filled in exactly as ``forkpilot run`` fills it (scenario, seed, start
     pose, lane), its duration rule, and its scorer: (graph path, duration [s], scoring)."""
-    from forkpilot.errors import InputError
-
     default_graph_path()  # a clear error when the graph is not shipped
     try:
         from forkpilot.guidance import run as run_mod
@@ -598,8 +585,6 @@ def truck_graph_like_run(scenario: str, seed: int, duration_s: float | None, run
 
 def launch(graph: Path | None = None, *, sim: str | None = None, seed: int = 0, duration_s: float | None = None, time_scale: float = 1.0, secure: str = "usrpwd", kills: list[str] = (), restart: bool = True, run_dir: Path | None = None, fault: str | None = None) -> dict:
     """Run a graph distributed and return the summary (see the module docstring)."""
-    from forkpilot.errors import InputError
-
     if not (0 < time_scale <= 1000):
         raise InputError(f"--time-scale must be in (0, 1000], got {time_scale}")
     if secure not in ("none", "usrpwd", "tls"):

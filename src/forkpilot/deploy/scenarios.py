@@ -395,25 +395,47 @@ def _scenario_graph(sc: ScenarioSpec, seed: int):
 
 
 #: who shows a demand on each topic
-_DEMAND_SOURCE = {"vehicle/actuator_command": "central_unit", "vehicle/drive_command": "motor_control", "safety/demand": "safety", "guidance/proposal": "path_tracking"}
+DEMAND_SOURCE = {"vehicle/actuator_command": "central_unit", "vehicle/drive_command": "motor_control", "safety/demand": "safety", "guidance/proposal": "path_tracking"}
+
+
+class ReactionTracker:
+    """Turns a stream of messages into reaction events: one each time the kind of slow-down or
+    stop demand on a topic changes. Shared by the simulated scenarios (on their log) and the live
+    launcher (as messages arrive), so both call the same change a reaction."""
+
+    def __init__(self, markers: dict[str, tuple[str, ...]]):
+        self.markers = markers
+        self._prev: dict[str, str | None] = {}
+
+    def feed(self, topic: str, msg: s.Message) -> tuple[str, str, str] | None:
+        """``(kind, source node, detail)`` when ``msg`` changes its topic's demand, else ``None``;
+        kind is ``reaction`` (detail ``topic: demand``) or ``reaction_end`` (detail ``topic``)."""
+        if topic not in self.markers:
+            return None
+        text = demand_text(topic, msg, self.markers)
+        key = demand_key(text)
+        was = self._prev.get(topic)
+        if key == was:
+            return None
+        self._prev[topic] = key
+        source = DEMAND_SOURCE.get(topic, topic)
+        if text is not None:
+            return ("reaction", source, f"{topic}: {text}")
+        if was is not None:
+            return ("reaction_end", source, topic)
+        return None
 
 
 def reaction_events(log: list[tuple[int, str, s.Message]], markers: dict[str, tuple[str, ...]]) -> list[Event]:
     """The reactions as a log records them: one ``reaction`` event each time the kind of slow-down
     or stop demand on a topic changes (``reaction_end`` when it is gone)."""
-    prev: dict[str, str | None] = {}
+    tracker = ReactionTracker(markers)
     out = []
     for t, tp, m in log:
-        if tp not in markers:
-            continue
-        text = demand_text(tp, m, markers)
-        key = demand_key(text)
-        if key != prev.get(tp):
-            if text is not None:
-                out.append(Event(t, _DEMAND_SOURCE.get(tp, tp), "reaction", f"{tp}: {text}"))
-            elif prev.get(tp) is not None:
-                out.append(Event(t, _DEMAND_SOURCE.get(tp, tp), "reaction_end", tp))
-            prev[tp] = key
+        ev = tracker.feed(tp, m)
+        if ev is not None:
+            kind, source, detail = ev
+            out.append(Event(t, source, kind, detail))
     return out
 
 

@@ -117,6 +117,17 @@ def local_quadratic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, stations: n
     return coef[:, 0], coef[:, 1]
 
 
+def first_echo_ranges(msg: s.Echoes, n_sensors: int, min_range_m: float) -> np.ndarray:
+    """Range of the first echo of each sonar sensor (its four transducers together) in a sweep, inf
+    where it heard nothing beyond its blind range."""
+    first = np.full(n_sensors, math.inf)
+    for e in msg.echoes:
+        k = e.channel // 4
+        if 0 <= k < n_sensors and math.isfinite(e.range_m) and e.range_m >= min_range_m:
+            first[k] = min(first[k], e.range_m)
+    return first
+
+
 def smoothstep(u: np.ndarray) -> np.ndarray:
     u = np.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
@@ -352,11 +363,7 @@ class PathGenerationNode(NodeCore):
         if pose is None:
             return
         son = self.spec.sensors.sonar
-        first: dict[int, float] = {}
-        for e in msg.echoes:
-            k = e.channel // 4
-            if math.isfinite(e.range_m) and son.min_range_m <= e.range_m <= son.max_range_m:
-                first[k] = min(first.get(k, math.inf), e.range_m)
+        first = first_echo_ranges(msg, len(son.mounts), son.min_range_m)
         c, sn = math.cos(pose[2]), math.sin(pose[2])
         window_ns = int(cfg.sonar_track_window_s * 1e9)
         offs = np.linspace(-son.beam_half_angle_rad, son.beam_half_angle_rad, 7)
@@ -364,8 +371,8 @@ class PathGenerationNode(NodeCore):
             if not 0 <= k < len(son.mounts):
                 continue
             hist = self._sonar_hist.setdefault(k, deque(maxlen=64))
-            r = first.get(k)
-            if r is None:
+            r = float(first[k])
+            if r > son.max_range_m:  # nothing heard within range (inf: nothing at all)
                 hist.clear()
                 continue
             if hist and abs(r - hist[-1][1]) > cfg.sonar_track_jump_m:
@@ -503,11 +510,7 @@ class PathGenerationNode(NodeCore):
         if pose is None:
             return
         son = self.spec.sensors.sonar
-        first = np.full(len(son.mounts), son.max_range_m)
-        for e in msg.echoes:
-            k = e.channel // 4
-            if 0 <= k < len(first) and math.isfinite(e.range_m) and e.range_m >= son.min_range_m:
-                first[k] = min(first[k], e.range_m)
+        first = np.minimum(first_echo_ranges(msg, len(son.mounts), son.min_range_m), son.max_range_m)
         keys = list(self._obs_sonar)
         p = truck_from_world(pose, (np.asarray(keys, dtype=float) + 0.5) * _CELL_M)
         empty = np.zeros(len(keys), dtype=bool)

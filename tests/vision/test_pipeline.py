@@ -304,3 +304,63 @@ def test_direction_screen_prefers_a_verge_that_passes_beside_the_truck():
     assert abs(tracker.rls.theta @ _LEAN_BOTTOM + tracker.method.min_lean) < 1e-9
     a, b, _ = tracker.rls.coeffs()
     assert abs(2 * a * 239 + b + tracker.method.min_lean) < 1e-9  # dx/dy at the bottom row, from the pixel coefficients
+
+
+def _consensus_reference(y, x, w, a_max_px, lean, tol):
+    """The consensus rule written out plainly: one 3x3 solve per triple, then the best inlier set."""
+    from itertools import combinations
+
+    from forkpilot.vision.pipeline import _LEAN_BOTTOM
+    from forkpilot.vision.rls import regressor
+
+    n = len(y)
+    if n <= 3:
+        return list(range(n)), False
+    phi = regressor(y).T
+    a_max = a_max_px * 3600.0
+    th = np.linalg.solve((phi.T * w) @ phi + 1e-9 * np.eye(3), (phi.T * w) @ x)
+    fits = abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= tol
+    if fits and (lean <= 0 or th @ _LEAN_BOTTOM <= -lean):
+        return list(range(n)), lean > 0
+    hyps = [np.linalg.solve(phi[list(t)], x[list(t)]) for t in combinations(range(n), 3)]
+    ok = [abs(h[2]) <= a_max for h in hyps]
+    screened = False
+    if lean > 0:
+        plausible = [o and h @ _LEAN_BOTTOM <= -lean for o, h in zip(ok, hyps)]
+        if any(plausible):
+            ok, screened = plausible, True
+        elif fits:
+            return list(range(n)), False
+    if not any(ok):
+        return list(range(n)), screened
+    best, best_score = None, -np.inf
+    for h, o in zip(hyps, ok):
+        if not o:
+            continue
+        res = np.abs(phi @ h - x)
+        inl = res <= tol
+        score = float(np.sum(w * inl) - 1e-3 * np.sum(res * inl))
+        if score > best_score:
+            best, best_score = np.nonzero(inl)[0].tolist(), score
+    return best, screened
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 12), st.integers(0, 2**31 - 1), st.sampled_from(["paper", "enhanced"]))
+def test_consensus_equals_the_plain_triple_by_triple_rule(n, seed, method):
+    """The vectorised consensus (divided differences, one residual matrix) returns the inlier set
+    and screen flag of the rule evaluated one triple at a time with numpy's solver."""
+    r = np.random.default_rng(seed)
+    rows = np.sort(r.choice(12, size=n, replace=False))
+    from forkpilot.vision.pipeline import ROW_CENTRES
+
+    y = ROW_CENTRES[rows]
+    x = 200.0 - 0.8 * (y - 180.0) + r.normal(0.0, 4.0, n)
+    out = r.random(n) < 0.3
+    x[out] += r.uniform(-80.0, 80.0, out.sum())  # outliers
+    w = np.maximum(r.random(n), 0.1)
+    tracker = VergeTracker("left", method)
+    t, m = tracker.config.tracker, tracker.method
+    keep, screened = tracker._consensus(y, x, w)
+    ref_keep, ref_screened = _consensus_reference(y, x, w, t.max_abs_curvature, m.min_lean, t.inlier_px)
+    assert keep.tolist() == ref_keep and screened == ref_screened

@@ -16,6 +16,16 @@ import numpy as np
 ROAD, NONROAD = 1, 0
 
 _EYES: dict[tuple[int, float], np.ndarray] = {}  # reg·I per (dimension, reg): built once, not per frame
+_ONES: dict[int, np.ndarray] = {}
+
+
+def _ones(n: int) -> np.ndarray:
+    """A cached vector of n ones (read only)."""
+    v = _ONES.get(n)
+    if v is None:
+        v = _ONES[n] = np.ones(n)
+        v.flags.writeable = False
+    return v
 
 
 def inverse(a: np.ndarray) -> np.ndarray:
@@ -62,7 +72,9 @@ class GaussianBayes:
 
     @staticmethod
     def class_stats(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        m = x.mean(axis=0)
+        # a column sum by a BLAS product: numpy's reduction along the long axis of an (N, 2..5)
+        # array costs several times more
+        m = _ones(len(x)) @ x / len(x)
         d = x - m
         return m, (d.T @ d) / max(len(x) - 1, 1)
 
@@ -74,12 +86,15 @@ class GaussianBayes:
         n = len(road)
         w1 = road.astype(x.dtype)
         s1 = w1 @ x
-        means = np.array([(x.sum(axis=0) - s1) / (n - n1), s1 / n1])
-        d = x - means[road.astype(np.intp)]  # each sample minus its own class mean
-        dw = d.T * w1
-        c1 = dw @ d
-        c0 = d.T @ d - c1
-        covs = np.array([c0 / max(n - n1 - 1, 1), c1 / max(n1 - 1, 1)])
+        means = np.empty((2, x.shape[1]))
+        np.divide(_ones(n) @ x - s1, n - n1, out=means[0])
+        np.divide(s1, n1, out=means[1])
+        d = x - means.take(road.astype(np.intp), axis=0)  # each sample minus its own class mean
+        c1 = (d.T * w1) @ d
+        covs = np.empty((2,) + c1.shape)
+        np.subtract(d.T @ d, c1, out=covs[0])
+        covs[0] /= max(n - n1 - 1, 1)
+        np.divide(c1, max(n1 - 1, 1), out=covs[1])
         return means, covs
 
     def fit(self, x: np.ndarray, road: np.ndarray, min_samples: int = 2, rate: float = 1.0) -> bool:
@@ -93,11 +108,23 @@ class GaussianBayes:
         means, covs = self.two_class_stats(x, road, n1)
         priors = np.array([n0 / len(road), n1 / len(road)])
         if self.fitted and rate < 1.0:
-            means = (1 - rate) * self.means + rate * means
-            covs = (1 - rate) * self.covs + rate * covs
-            priors = (1 - rate) * self.priors + rate * priors
+            # (1 − rate)·old + rate·new, in place on the new arrays
+            means *= rate
+            means += (1 - rate) * self.means
+            covs *= rate
+            covs += (1 - rate) * self.covs
+            priors *= rate
+            priors += (1 - rate) * self.priors
         self.set_stats(means, covs, priors)
         return True
+
+    def successor(self) -> "GaussianBayes":
+        """A classifier that starts from this one's statistics without copying them: every update
+        (:meth:`fit`, :meth:`set_stats`) replaces the arrays rather than writing into them."""
+        other = GaussianBayes(self.kind, self.reg)
+        if self.fitted:
+            other.set_stats(self.means, self.covs, self.priors)
+        return other
 
     def blended(self, other: "GaussianBayes", rate: float) -> "GaussianBayes":
         """Statistics (1 − rate)·self + rate·other, as a new classifier."""

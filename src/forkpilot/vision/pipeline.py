@@ -39,6 +39,7 @@ Bhattacharyya separation of the two classes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,12 +236,12 @@ def frame_problem(rgb: np.ndarray, zone_only: bool = False) -> str | None:
 
     zone = rgb if zone_only else rgb[ZONE_TOP:]
     mean_c, std_c = cv2.meanStdDev(zone)
-    mean = float(mean_c.mean())
+    mean = sum(mean_c.ravel().tolist()) / 3.0
     if mean < 4.0:
         return "frame is black (mean level below 4/255)"
     if mean > 251.0:
         return "frame is saturated (mean level above 251/255)"
-    if float(std_c.max()) < 1.0:
+    if max(std_c.ravel().tolist()) < 1.0:
         return "frame is uniform (no contrast in the active zone)"
     return None
 
@@ -275,6 +276,7 @@ def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.
 
 
 _TRIPLES: dict[int, np.ndarray] = {}
+_TRIPLE_COLS: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 _RIDGE3 = 1e-9 * np.eye(3)
 _PHI_CENTRES = regressor(ROW_CENTRES).T  # (12, 3): the regressor of the window-row centres, fixed
 _PHI_BOTTOM = regressor(np.array([float(BOTTOM_ROW)]))[:, 0]  # keeps the 3x3 normal equations solvable for degenerate point sets
@@ -292,20 +294,41 @@ def _triples(n: int) -> np.ndarray:
     return _TRIPLES[n]
 
 
-def _interpolants(s: np.ndarray, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """(γ, β, α) of the quadratic x = γ + β·s + α·s² through each index triple of the points
-    (s, x), (m, 3), from Newton's divided differences: the closed form of the 3x3 Vandermonde
-    solve, without a LAPACK call per triple. Repeated s give non-finite rows."""
-    si, sj, sk = s[idx[:, 0]], s[idx[:, 1]], s[idx[:, 2]]
-    xi, xj, xk = x[idx[:, 0]], x[idx[:, 1]], x[idx[:, 2]]
-    fij = (xj - xi) / (sj - si)
-    fjk = (xk - xj) / (sk - sj)
-    alpha = (fjk - fij) / (sk - si)
-    out = np.empty((len(idx), 3))
-    out[:, 2] = alpha
-    out[:, 1] = fij - alpha * (si + sj)
-    out[:, 0] = xi - fij * si + alpha * si * sj
+def _triple_cols(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three columns of :func:`_triples` as contiguous arrays (a gather from a strided column
+    costs more than the arithmetic it feeds)."""
+    if n not in _TRIPLE_COLS:
+        t = _triples(n)
+        _TRIPLE_COLS[n] = (t[:, 0].copy(), t[:, 1].copy(), t[:, 2].copy())
+    return _TRIPLE_COLS[n]
+
+
+def _hypotheses(s: np.ndarray, x: np.ndarray, i: np.ndarray, j: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """(γ, β, α) (3, m) of the quadratic x = γ + β·s + α·s² through the points i, j, k of (s, x),
+    from Newton's divided differences: the closed form of the 3x3 Vandermonde solve, without a
+    LAPACK call per triple. Repeated s give non-finite columns; a finite α implies finite γ, β."""
+    si, sj, sk = s[i], s[j], s[k]
+    xi = x[i]
+    fij = x[j] - xi
+    fij /= sj - si
+    fjk = x[k] - x[j]
+    fjk /= sk - sj
+    out = np.empty((3, len(i)))
+    alpha = np.subtract(fjk, fij, out=out[2])
+    alpha /= sk - si
+    beta = np.multiply(alpha, si + sj, out=out[1])
+    np.subtract(fij, beta, out=beta)
+    fij *= si
+    np.subtract(xi, fij, out=out[0])
+    si *= alpha
+    si *= sj
+    out[0] += si
     return out
+
+
+def _interpolants(s: np.ndarray, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """:func:`_hypotheses` of the index triples ``idx`` (m, 3), as (m, 3) rows (γ, β, α)."""
+    return _hypotheses(s, x, idx[:, 0], idx[:, 1], idx[:, 2]).T
 
 
 class VergeTracker:
@@ -329,6 +352,7 @@ class VergeTracker:
         others = np.nonzero(~prior.ravel())[0]
         k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
         self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
+        self._seed_labels = np.arange(len(self._seed[0]) + self._seed[2]) < len(self._seed[0])  # road, then non-road
         self.reset()
 
     def reset(self) -> None:
@@ -368,14 +392,13 @@ class VergeTracker:
         c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         x = feats.reshape(-1, feats.shape[-1])
         seed, others, k = self._seed
-        m, cov = GaussianBayes.class_stats(x[seed])
+        m, cov = GaussianBayes.class_stats(x.take(seed, axis=0))
         cov += self.config.classifier.regularisation * np.eye(len(m))
-        d = x[others] - m
-        maha = ((d @ inverse(cov)) * d).sum(axis=1)
+        d = x.take(others, axis=0)
+        d -= m
+        maha = ((d @ inverse(cov)) * d) @ np.ones(len(m))
         train = np.concatenate([seed, others[np.argpartition(-maha, k)[:k]]])
-        labels = np.zeros(len(train), dtype=bool)
-        labels[: len(seed)] = True
-        c.fit(x[train], labels, 2)
+        c.fit(x.take(train, axis=0), self._seed_labels, 2)
         return c
 
     def _frame_prior(self, feats: np.ndarray) -> GaussianBayes:
@@ -401,10 +424,12 @@ class VergeTracker:
             valid = steps.any(axis=1)
             j = steps.argmax(axis=1)
         else:
-            dist = np.abs(_X_STEP[None, :] - predicted[:, None])
-            dist[~steps | (dist > self.config.tracker.margin_px)] = np.inf
+            dist = _X_STEP[None, :] - predicted[:, None]
+            np.abs(dist, out=dist)
+            steps &= dist <= self.config.tracker.margin_px  # a NaN prediction finds no step
+            dist[~steps] = np.inf
             j = dist.argmin(axis=1)
-            valid = dist[_GRID_ROW_INDEX, j] < np.inf
+            valid = steps.any(axis=1)
         rows = np.nonzero(valid)[0]
         jj = j[rows] + 1  # window column where the road starts
         x = WIN * jj - 0.5
@@ -418,9 +443,10 @@ class VergeTracker:
             x = self._edge_snap(rows, x)
         # weight: the posterior contrast across the step (sigmoid of the two windows' scores)
         # |σ(a) − σ(b)| = |tanh(a/2) − tanh(b/2)| / 2, bounded for any score
-        w = 0.5 * np.abs(np.tanh(0.5 * score[rows, jj]) - np.tanh(0.5 * score[rows, jj - 1]))
-        w[~(w >= 0.1)] = 0.1  # also a NaN contrast
-        return ROW_CENTRES[rows], x, w
+        w = np.tanh(0.5 * score[rows, jj]) - np.tanh(0.5 * score[rows, jj - 1])
+        np.abs(w, out=w)
+        w *= 0.5
+        return ROW_CENTRES[rows], x, np.where(w >= 0.1, w, 0.1)  # also for a NaN contrast
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
         """Indices of the points that agree with the best quadratic through any three of them
@@ -438,16 +464,17 @@ class VergeTracker:
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         lean = self.method.min_lean
+        tol = self.config.tracker.inlier_px
         # shortcut: when the weighted least-squares fit of all points already has every point
         # within the inlier tolerance (and passes the same screens), all points are the consensus
         with np.errstate(all="ignore"):
             solved, th = cv2.solve(pw @ phi + _RIDGE3, (pw @ x)[:, None], flags=cv2.DECOMP_CHOLESKY)  # weighted normal equations
             th = th[:, 0]
-            fits = solved and np.isfinite(th).all() and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= self.config.tracker.inlier_px
-            if fits and (lean <= 0 or bool(self._lean_ok(th[None])[0])):
+            fits = solved and abs(th[2]) <= a_max and np.abs(phi @ th - x).max() <= tol  # NaN fails both
+            if fits and (lean <= 0 or bool(self._lean_ok(th))):
                 return np.arange(n), lean > 0
-            theta = _interpolants(phi[:, 1], x, _triples(n))  # (m, 3)
-        ok = np.isfinite(theta).all(axis=1) & (np.abs(theta[:, 2]) <= a_max)
+            theta = _hypotheses(phi[:, 1], x, *_triple_cols(n))  # (3, m)
+        ok = np.abs(theta[2]) <= a_max  # also drops the non-finite hypotheses
         screened = False
         if lean > 0:
             plausible = ok & self._lean_ok(theta)
@@ -457,14 +484,16 @@ class VergeTracker:
                 return np.arange(n), False  # nothing plausible: the unscreened shortcut
         if not ok.any():
             return np.arange(n), screened
-        theta = theta[ok]
-        res = np.abs(phi @ theta.T - x[:, None])  # (n, m)
-        inl = res <= self.config.tracker.inlier_px
-        score = (w[:, None] * inl).sum(axis=0) - 1e-3 * np.where(inl, res, 0.0).sum(axis=0)
+        res = phi @ theta[:, ok]  # (n, m)
+        res -= x[:, None]
+        np.abs(res, out=res)
+        inl = res <= tol
+        res *= inl
+        score = w @ inl - 1e-3 * res.sum(axis=0)
         return np.nonzero(inl[:, int(score.argmax())])[0], screened
 
     def _lean_ok(self, theta: np.ndarray) -> np.ndarray:
-        """Whether each state (m, 3) leans towards the road by at least ``min_lean`` at the bottom
+        """Whether each state (3,) or (3, m) leans towards the road by at least ``min_lean`` at the bottom
         row: dx/dy ≤ −min_lean in the tracker's left-verge frame.
 
         Interpretation (geometry): the truck drives on the road, so the verge passes beside it,
@@ -477,15 +506,16 @@ class VergeTracker:
         this mount a line at d = 0.55 m converging at 10° (20°) leans 0.25 (0.20), so a verge
         that close and that steep is screened out too. The bottom row is the nearest to the
         truck, where a bend changes the direction least."""
-        return theta @ _LEAN_BOTTOM <= -self.method.min_lean
+        return _LEAN_BOTTOM @ theta <= -self.method.min_lean
 
     def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:
         t = self.config.tracker
         if len(y) < t.min_points:
             return f"too few verge points ({len(y)} < {t.min_points})", float("nan")
         r = self.rls.predict(y) - x
-        rms = float(np.sqrt(np.sum(w * r * r) / np.sum(w)))
-        a, _, _ = self.rls.coeffs()
+        r *= r
+        rms = math.sqrt(float(w @ r) / float(w.sum()))  # NaN stays NaN
+        a = float(self.rls.theta[2]) / 3600.0  # the pixel-row a of theta_to_coeffs, (1/60)² α
         if not np.isfinite(rms) or rms > t.max_rms_px:
             return f"verge residual RMS {rms:.1f} px above {t.max_rms_px:g} px", rms
         if abs(a) > t.max_abs_curvature:
@@ -553,16 +583,15 @@ class VergeTracker:
     def process_zone(self, zone: np.ndarray) -> FrameResult:
         """Track the verge in the active zone (120, 320, 3) of a 320x240 RGB frame, uint8 or
         float32 levels in [0, 255]."""
-        empty = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
         problem = frame_problem(zone, zone_only=True)
         if problem is None and zone.shape[:2] != (HEIGHT - ZONE_TOP, WIDTH):
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
-            return FrameResult(None, empty, problem)
+            return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
         zf = ZoneFeatures(zone, self.method.features)
         feats = zf.windows
-        if not np.isfinite(feats).all():  # defence in depth: features are finite by construction
-            return FrameResult(None, empty, "non-finite window features")
+        if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
+            return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")
         mirrored = self.side == "right"
         if mirrored:
             feats = np.ascontiguousarray(feats[:, ::-1])  # one copy instead of one per reshape below
@@ -574,7 +603,7 @@ class VergeTracker:
         result = None
         self._prior_cache = None
         was_tracking = self.tracking and self.classifier.fitted
-        saved = (self.rls.theta.copy(), self.rls.P.copy(), self.rls.updates)
+        saved = (self.rls.theta, self.rls.P, self.rls.updates)  # VergeRLS replaces its arrays, never writes into them
         if was_tracking:
             clf = self.classifier
             if self.method.prior_weight > 0:
@@ -620,17 +649,20 @@ class VergeTracker:
         self.tracking = True
         self.classifier = self._adapted(classifier, feats, comp)
         coeffs = self.rls.coeffs()
-        pts_xy = np.stack([x, y], axis=1)
+        pts_xy = np.empty((len(y), 2))
+        pts_xy[:, 1] = y
         if mirrored:
             a, b, c = coeffs
             coeffs = (-a, -b, (WIDTH - 1) - c)
-            pts_xy[:, 0] = (WIDTH - 1) - pts_xy[:, 0]
+            np.subtract(WIDTH - 1, x, out=pts_xy[:, 0])
+        else:
+            pts_xy[:, 0] = x
         sep = classifier.separation() if classifier.fitted else 0.0
         t = self.config.tracker
-        confidence = (len(y) / GRID_ROWS) * float(np.exp(-((rms / t.max_rms_px) ** 2))) * (1.0 - float(np.exp(-max(sep, 0.0))))
-        i = ((y - ZONE_TOP) // WIN).astype(int)
-        rows = (int(ZONE_TOP + WIN * i.min()), int(ZONE_TOP + WIN * i.max() + WIN - 1))
-        verge = Verge(tuple(float(v) for v in coeffs), rows, pts_xy, float(np.clip(confidence, 0.0, 1.0)), rms)
+        confidence = (len(y) / GRID_ROWS) * math.exp(-((rms / t.max_rms_px) ** 2)) * (1.0 - math.exp(-max(sep, 0.0)))
+        y_lo, y_hi = float(y.min()), float(y.max())
+        rows = (int(ZONE_TOP + WIN * ((y_lo - ZONE_TOP) // WIN)), int(ZONE_TOP + WIN * ((y_hi - ZONE_TOP) // WIN) + WIN - 1))
+        verge = Verge(coeffs, rows, pts_xy, min(max(confidence, 0.0), 1.0), rms)
         self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
 
@@ -701,7 +733,7 @@ class VergeTracker:
             m, cov = classifier.means[1], classifier.covs[1] + self.config.classifier.regularisation * np.eye(x.shape[1])
             d = x - m
             road &= ((d @ inverse(cov)) * d).sum(axis=1) <= gate * x.shape[1]
-        c = classifier.copy()
+        c = classifier.successor()
         cc = self.config.classifier
         c.fit(x, road, cc.min_samples, cc.adapt_rate)
         return c

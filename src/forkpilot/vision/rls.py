@@ -38,7 +38,7 @@ def regressor(y: np.ndarray) -> np.ndarray:
 
 def theta_to_coeffs(theta: np.ndarray) -> tuple[float, float, float]:
     """Normalised state (γ, β, α) -> pixel-row coefficients (a, b, c) of x = a·y² + b·y + c."""
-    g, bt, al = (float(v) for v in theta)
+    g, bt, al = np.asarray(theta, dtype=float).tolist()
     y0, k = ROW_CENTRE, ROW_SCALE
     a = al / (k * k)
     b = bt / k - 2.0 * y0 * al / (k * k)
@@ -82,30 +82,49 @@ class VergeRLS:
         forgetting erases after a few frames, this prior is renewed in every frame. It penalises
         a bend as one point would whose residual is the bend's sagitta over the zone, |α| px."""
         y = np.asarray(y, dtype=float)
-        x = np.asarray(x, dtype=float)
         n = len(y)
         if n == 0:
             return
-        w = np.ones(n) if w is None else np.clip(np.asarray(w, dtype=float), 1e-6, None)
         lam = self.forgetting if forgetting is None else float(forgetting)
-        phi = regressor(y)
-        if straight_weight > 0:
-            phi = np.concatenate([phi, _STRAIGHT_ROW], axis=1)
-            x = np.append(x, 0.0)
-            w = np.append(w, float(straight_weight))
+        m = n + 1 if straight_weight > 0 else n
+        # the block's regressor, targets and weights, the pseudo-measurement last
+        phi = np.empty((3, m))
+        np.subtract(y, ROW_CENTRE, out=phi[1, :n])
+        phi[1, :n] /= ROW_SCALE
+        phi[0, :n] = 1.0
+        np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
+        xb = np.empty(m)
+        xb[:n] = x
+        wb = np.empty(m)
+        if w is None:
+            wb[:n] = 1.0
+        else:
+            np.maximum(w, 1e-6, out=wb[:n])
+        if m > n:
+            phi[:, n] = _STRAIGHT_ROW[:, 0]
+            xb[n] = 0.0
+            wb[n] = float(straight_weight)
+        P = self.P
         x_hat = phi.T @ self.theta  # (a)
-        pphi = self.P @ phi
+        pphi = P @ phi
         s = phi.T @ pphi
-        s.flat[:: len(w) + 1] += lam / w  # λ W⁻¹ + φᵀ P φ without building the diagonal matrix
+        pphi_t = np.ascontiguousarray(pphi.T)
+        s.flat[:: m + 1] += lam / wb  # λ W⁻¹ + φᵀ P φ without building the diagonal matrix
         # P φ S⁻¹ (S symmetric positive definite); OpenCV's Cholesky solve has a fraction of
         # np.linalg.solve's per-call cost on these 4x4 to 13x13 blocks
         import cv2
 
-        ok, sol = cv2.solve(s, np.ascontiguousarray(pphi.T), flags=cv2.DECOMP_CHOLESKY)
-        gain = (sol if ok else np.linalg.lstsq(s, pphi.T, rcond=None)[0]).T
-        self.P = (self.P - gain @ pphi.T) / lam  # (b)
-        self.P = 0.5 * (self.P + self.P.T)
-        self.theta = self.theta + self.P @ (phi @ (w * (x - x_hat)))  # (c)
+        ok, sol = cv2.solve(s, pphi_t, flags=cv2.DECOMP_CHOLESKY)
+        if not ok:
+            sol = np.linalg.lstsq(s, pphi_t, rcond=None)[0]
+        P = P - sol.T @ pphi_t  # (b)
+        P /= lam
+        P += P.T  # numpy buffers the overlapping transpose
+        P *= 0.5
+        self.P = P
+        xb -= x_hat
+        xb *= wb
+        self.theta = self.theta + P @ (phi @ xb)  # (c)
         self.updates += 1
 
     def constrain(self, g: np.ndarray, upper: float) -> bool:

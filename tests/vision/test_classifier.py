@@ -95,3 +95,38 @@ def test_small_matrix_inverse_and_log_det_equal_numpy(d, seed):
     assert np.allclose(inverse(spd) @ spd, np.eye(d), atol=1e-8)
     assert np.allclose(inverse(spd), np.linalg.inv(spd), rtol=1e-8, atol=1e-8)
     assert np.isclose(log_det(spd), np.linalg.slogdet(spd)[1], rtol=1e-10, atol=1e-10)
+
+
+def test_adaptation_blend_is_the_weighted_mean_of_old_and_new_statistics(rng):
+    """fit(rate) gives (1 − rate)·old + rate·new for means, covariances and priors."""
+    x = rng.normal(size=(384, 2))
+    road = rng.random(384) < 0.4
+    old = GaussianBayes("linear", 1e-4)
+    old.fit(x[::-1] * 2.0 + 1.0, road, 2)
+    new = old.successor()
+    assert new.fit(x, road, 2, rate=0.7)
+    m, c = GaussianBayes.two_class_stats(x, road, int(road.sum()))
+    assert np.allclose(new.means, 0.3 * old.means + 0.7 * m, atol=1e-13)
+    assert np.allclose(new.covs, 0.3 * old.covs + 0.7 * c, atol=1e-13)
+    assert np.allclose(new.priors, 0.3 * old.priors + 0.7 * np.array([1 - road.mean(), road.mean()]), atol=1e-13)
+    assert not np.allclose(old.means, new.means)  # the successor did not write into its parent
+
+
+def test_road_prior_classifier_is_fitted_on_the_seed_and_its_farthest_windows(rng):
+    """The road prior's statistics equal numpy's mean and np.cov of the bottom-centre seed (road)
+    and of the nonroad_fraction of other windows farthest from it in Mahalanobis distance."""
+    from forkpilot.vision.pipeline import VergeTracker
+
+    tracker = VergeTracker("left", "paper")
+    feats = rng.normal(size=(12, 32, 2)) * [0.1, 0.2] + [0.4, 0.9]
+    c = tracker._prior_classifier(feats)
+    x = feats.reshape(-1, 2)
+    seed = tracker.prior.ravel()
+    m, cov = x[seed].mean(axis=0), np.cov(x[seed], rowvar=False)
+    d = x[~seed] - m
+    maha = np.einsum("ni,ij,nj->n", d, np.linalg.inv(cov + tracker.config.classifier.regularisation * np.eye(2)), d)
+    k = int(round(tracker.config.prior.nonroad_fraction * (~seed).sum()))
+    far = x[~seed][np.argsort(-maha)[:k]]
+    assert np.allclose(c.means, [far.mean(axis=0), m], atol=1e-12)
+    assert np.allclose(c.covs, [np.cov(far, rowvar=False), cov], atol=1e-12)
+    assert np.allclose(c.priors, [k / (k + seed.sum()), seed.sum() / (k + seed.sum())])

@@ -54,25 +54,60 @@ def _interleaved(ours, base, rounds: int, repeat: int) -> tuple[list[float], lis
     return a, b
 
 
-def _cpu_per_call(fn, calls: int, rounds: int) -> float:
-    """Median over rounds of the process CPU time per call [s]: on a loaded shared machine the
-    wall-clock medians above include time spent waiting for a core; CPU time does not."""
+def _cpu_per_call(fn, calls: int, rounds: int) -> tuple[float, float, float]:
+    """CPU time per call [s] over rounds of ``calls`` calls: the median of the process CPU time
+    (which adds up OpenCV's worker threads) and the minimum and median of the calling thread's
+    CPU time. On a loaded shared machine the wall-clock medians include time spent waiting for a
+    core; CPU time does not."""
     import time
 
     fn()
-    out = []
+    proc, thread = [], []
     for _ in range(rounds):
-        t0 = time.process_time()
+        t0, c0 = time.process_time_ns(), time.thread_time_ns()
         for _ in range(calls):
             fn()
-        out.append((time.process_time() - t0) / calls)
-    return median(out)
+        c1, t1 = time.thread_time_ns(), time.process_time_ns()
+        proc.append((t1 - t0) * 1e-9 / calls)
+        thread.append((c1 - c0) * 1e-9 / calls)
+    return median(proc), min(thread), median(thread)
 
 
 def _extra(ours, base, quick: bool) -> dict:
-    calls, rounds = (20, 3) if quick else (40, 7)
-    a, b = _cpu_per_call(ours, calls, rounds), _cpu_per_call(base, calls, rounds)
-    return {"cpu_ms": round(a * 1e3, 4), "baseline_cpu_ms": round(b * 1e3, 4), "cpu_speedup": round(b / a, 3) if a > 0 else None}
+    calls, rounds = (20, 3) if quick else (40, 9)
+    a, a_min, a_med = _cpu_per_call(ours, calls, rounds)
+    b, b_min, b_med = _cpu_per_call(base, calls, rounds)
+    return {
+        "cpu_ms": round(a * 1e3, 4), "baseline_cpu_ms": round(b * 1e3, 4), "cpu_speedup": round(b / a, 3) if a > 0 else None,
+        "thread_cpu_ms_min": round(a_min * 1e3, 4), "thread_cpu_ms_median": round(a_med * 1e3, 4),
+        "baseline_thread_cpu_ms_median": round(b_med * 1e3, 4),
+    }
+
+
+def _one_thread(ours, base, rounds: int, repeat: int) -> dict:
+    """The same interleaved wall-clock medians with OpenCV limited to one thread (both sides):
+    its parallel loops wake a worker thread even for a 12x32 output, which costs wall time when
+    the machine is loaded. The thread count is restored afterwards."""
+    import cv2
+
+    n = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        a, b = _interleaved(ours, base, rounds, repeat)
+    finally:
+        cv2.setNumThreads(n)
+    return {"cv_threads": n, "one_thread_median_ms": round(median(a) * 1e3, 4), "one_thread_baseline_median_ms": round(median(b) * 1e3, 4)}
+
+
+def _reinit_fraction(method: str, frames: list[np.ndarray]) -> float:
+    """Share of the cycled frames on which the tracker re-initialises (a second attempt): the
+    bench's frames lie far apart in time, so about half of them do."""
+    from forkpilot.vision.pipeline import VergeTracker
+
+    tracker = VergeTracker("right", method)
+    for f in frames:
+        tracker.process(f)
+    return round(sum(tracker.process(f).reinitialised for f in frames) / len(frames), 3)
 
 
 def run(quick: bool) -> list[BenchRow]:
@@ -90,7 +125,7 @@ def run(quick: bool) -> list[BenchRow]:
         fo, fb = _cycle(tracker.process, frames), _cycle(lambda f: hough_verge(f, "right"), frames)
         ours, base = _interleaved(fo, fb, rounds, repeat)
         t, tb = median(ours), median(base)
-        extra = _extra(fo, fb, quick)
+        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat), "reinitialised_fraction": _reinit_fraction(method, frames)}
         rows.append(BenchRow(
             stage="vision", case=f"320x240 frame -> verge ({method}, {origin})", median_s=t, p99_s=percentile(ours, 99),
             baseline="OpenCV Canny+Hough", baseline_median_s=tb,
@@ -103,7 +138,7 @@ def run(quick: bool) -> list[BenchRow]:
         fo, fb = _cycle(tracker.process_scaled, big), _cycle(lambda f: hough_verge(to_working(f), "right"), big)
         ours, base = _interleaved(fo, fb, rounds, repeat)
         t, tb = median(ours), median(base)
-        extra = _extra(fo, fb, quick)
+        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat)}
         rows.append(BenchRow(
             stage="vision", case=f"480x360 frame incl. scaling -> verge ({method}, {origin})", median_s=t,
             p99_s=percentile(ours, 99), baseline="OpenCV Canny+Hough (same scaling)", baseline_median_s=tb,

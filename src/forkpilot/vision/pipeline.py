@@ -352,7 +352,6 @@ class VergeTracker:
         others = np.nonzero(~prior.ravel())[0]
         k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
         self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
-        self._seed_labels = np.arange(len(self._seed[0]) + self._seed[2]) < len(self._seed[0])  # road, then non-road
         self.reset()
 
     def reset(self) -> None:
@@ -392,13 +391,14 @@ class VergeTracker:
         c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         x = feats.reshape(-1, feats.shape[-1])
         seed, others, k = self._seed
-        m, cov = GaussianBayes.class_stats(x.take(seed, axis=0))
-        cov += self.config.classifier.regularisation * np.eye(len(m))
+        m1, c1 = GaussianBayes.class_stats(x.take(seed, axis=0))
         d = x.take(others, axis=0)
-        d -= m
-        maha = ((d @ inverse(cov)) * d) @ np.ones(len(m))
-        train = np.concatenate([seed, others[np.argpartition(-maha, k)[:k]]])
-        c.fit(x.take(train, axis=0), self._seed_labels, 2)
+        d -= m1
+        maha = ((d @ inverse(c1 + self.config.classifier.regularisation * np.eye(len(m1)))) * d) @ np.ones(len(m1))
+        m0, c0 = GaussianBayes.class_stats(x.take(others[np.argpartition(-maha, k)[:k]], axis=0))
+        n1 = len(seed)
+        # what fit() would give on the seed (road) and the k farthest windows (non-road)
+        c.set_stats(np.array([m0, m1]), np.array([c0, c1]), np.array([k / (k + n1), n1 / (k + n1)]))
         return c
 
     def _frame_prior(self, feats: np.ndarray) -> GaussianBayes:
@@ -546,7 +546,8 @@ class VergeTracker:
             predicted = _PHI_CENTRES @ self.rls.theta
             y, x, w = self._candidates(comp, score, band_score, predicted)
             keep, screened = self._consensus(y, x, w)
-            y, x, w = y[keep], x[keep], w[keep]
+            if len(keep) < len(y):
+                y, x, w = y[keep], x[keep], w[keep]
             if len(y) >= t.min_points:
                 self.rls.update(y, x, w, straight_weight=m.straight_weight)
                 if screened:
@@ -555,7 +556,8 @@ class VergeTracker:
             y, x, w = self._candidates(comp, score, band_score, None)
             if len(y) >= t.min_points:
                 keep, screened = self._consensus(y, x, w)
-                y, x, w = y[keep], x[keep], w[keep]
+                if len(keep) < len(y):
+                    y, x, w = y[keep], x[keep], w[keep]
                 self.rls.reset()
                 self.rls.update(y, x, w, forgetting=1.0, straight_weight=m.straight_weight)
                 if screened:

@@ -247,13 +247,14 @@ def frame_problem(rgb: np.ndarray, zone_only: bool = False) -> str | None:
 
 
 def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.ndarray:
-    """The road component seeded by the prior region (or the largest touching the bottom rows)."""
+    """The road component seeded by the prior region (a mask, or its flat window indices), or the
+    largest touching the bottom rows."""
     import cv2
 
-    n, labels = cv2.connectedComponents(road.astype(np.uint8), connectivity=4)
+    n, labels = cv2.connectedComponents(road.view(np.uint8), connectivity=4)  # a bool array is 0/1 bytes
     if n <= 1:
         return np.zeros_like(road)
-    counts = np.bincount(labels[prior], minlength=n)
+    counts = np.bincount(labels[prior] if prior.dtype == bool else labels.ravel().take(prior), minlength=n)
     counts[0] = 0
     best = int(counts.argmax())
     if counts[best] == 0:
@@ -411,7 +412,7 @@ class VergeTracker:
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
         score = classifier.score(feats)
         road = score > 0
-        comp = _ego_component(road, self.prior, self.method.fill_holes)
+        comp = _ego_component(road, self._seed[0], self.method.fill_holes)
         return comp, score
 
     # -------------------------------------------------------------- verge points
@@ -448,7 +449,7 @@ class VergeTracker:
         w *= 0.5
         return ROW_CENTRES[rows], x, np.where(w >= 0.1, w, 0.1)  # also for a NaN contrast
 
-    def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray, phi: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Indices of the points that agree with the best quadratic through any three of them
         (exhaustive RANSAC: at most C(12, 3) = 220 hypotheses, solved at once); hypotheses with an
         implausible curvature are not considered. With ``min_lean`` > 0 neither are hypotheses
@@ -460,7 +461,7 @@ class VergeTracker:
         n = len(y)
         if n <= 3:
             return np.arange(n), False
-        phi = regressor(y).T  # (n, 3)
+        phi = regressor(y).T if phi is None else phi  # (n, 3)
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         lean = self.method.min_lean
@@ -508,11 +509,11 @@ class VergeTracker:
         truck, where a bend changes the direction least."""
         return _LEAN_BOTTOM @ theta <= -self.method.min_lean
 
-    def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray) -> tuple[str | None, float]:
+    def _check(self, y: np.ndarray, x: np.ndarray, w: np.ndarray, phi: np.ndarray | None = None) -> tuple[str | None, float]:
         t = self.config.tracker
         if len(y) < t.min_points:
             return f"too few verge points ({len(y)} < {t.min_points})", float("nan")
-        r = self.rls.predict(y) - x
+        r = (self.rls.predict(y) if phi is None else phi.T @ self.rls.theta) - x
         r *= r
         rms = math.sqrt(float(w @ r) / float(w.sum()))  # NaN stays NaN
         a = float(self.rls.theta[2]) / 3600.0  # the pixel-row a of theta_to_coeffs, (1/60)² α
@@ -542,27 +543,31 @@ class VergeTracker:
             return comp, score, None, "no road region found", float("nan"), classifier
         band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols))) if band is not None else None
         t = self.config.tracker
+        # the regressor of the points, computed once for the consensus, the update and the check
         if tracking:
             predicted = _PHI_CENTRES @ self.rls.theta
             y, x, w = self._candidates(comp, score, band_score, predicted)
-            keep, screened = self._consensus(y, x, w)
+            phi = regressor(y)
+            keep, screened = self._consensus(y, x, w, phi.T)
             if len(keep) < len(y):
-                y, x, w = y[keep], x[keep], w[keep]
+                y, x, w, phi = y[keep], x[keep], w[keep], phi[:, keep]
             if len(y) >= t.min_points:
-                self.rls.update(y, x, w, straight_weight=m.straight_weight)
+                self.rls.update(y, x, w, straight_weight=m.straight_weight, phi=phi)
                 if screened:
                     self.rls.constrain(_LEAN_BOTTOM, -m.min_lean)
         else:
             y, x, w = self._candidates(comp, score, band_score, None)
+            phi = None
             if len(y) >= t.min_points:
-                keep, screened = self._consensus(y, x, w)
+                phi = regressor(y)
+                keep, screened = self._consensus(y, x, w, phi.T)
                 if len(keep) < len(y):
-                    y, x, w = y[keep], x[keep], w[keep]
+                    y, x, w, phi = y[keep], x[keep], w[keep], phi[:, keep]
                 self.rls.reset()
-                self.rls.update(y, x, w, forgetting=1.0, straight_weight=m.straight_weight)
+                self.rls.update(y, x, w, forgetting=1.0, straight_weight=m.straight_weight, phi=phi)
                 if screened:
                     self.rls.constrain(_LEAN_BOTTOM, -m.min_lean)
-        problem, rms = self._check(y, x, w)
+        problem, rms = self._check(y, x, w, phi)
         if problem is None:
             sep = classifier.separation()
             if sep < t.min_contrast:

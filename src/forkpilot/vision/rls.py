@@ -73,14 +73,16 @@ class VergeRLS:
         """Equation (a): x predicted at rows y [px]."""
         return regressor(y).T @ self.theta
 
-    def update(self, y: np.ndarray, x: np.ndarray, w: np.ndarray | None = None, forgetting: float | None = None, straight_weight: float = 0.0) -> None:
+    def update(self, y: np.ndarray, x: np.ndarray, w: np.ndarray | None = None, forgetting: float | None = None, straight_weight: float = 0.0, phi: np.ndarray | None = None) -> None:
         """One frame's block of points (rows y, columns x [px], weights w > 0): equations (a)-(c).
 
         ``straight_weight`` > 0 adds the pseudo-measurement α = 0 (regressor row (0, 0, 1)) with
         that weight to the block. Interpretation: a straight verge on flat ground projects to a
         straight image line, so a bend must be supported by the points; unlike the P0 prior, which
         forgetting erases after a few frames, this prior is renewed in every frame. It penalises
-        a bend as one point would whose residual is the bend's sagitta over the zone, |α| px."""
+        a bend as one point would whose residual is the bend's sagitta over the zone, |α| px.
+
+        ``phi``, when given, is :func:`regressor` of ``y`` already computed by the caller."""
         y = np.asarray(y, dtype=float)
         n = len(y)
         if n == 0:
@@ -88,11 +90,15 @@ class VergeRLS:
         lam = self.forgetting if forgetting is None else float(forgetting)
         m = n + 1 if straight_weight > 0 else n
         # the block's regressor, targets and weights, the pseudo-measurement last
+        given = phi
         phi = np.empty((3, m))
-        np.subtract(y, ROW_CENTRE, out=phi[1, :n])
-        phi[1, :n] /= ROW_SCALE
-        phi[0, :n] = 1.0
-        np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
+        if given is not None:
+            phi[:, :n] = given
+        else:
+            np.subtract(y, ROW_CENTRE, out=phi[1, :n])
+            phi[1, :n] /= ROW_SCALE
+            phi[0, :n] = 1.0
+            np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
         xb = np.empty(m)
         xb[:n] = x
         wb = np.empty(m)

@@ -53,6 +53,26 @@ def test_window_features_equal_reshape_means(rng):
     assert np.allclose(b[0, :, 0], z[30:40, [7, 8, 200], 0].mean(axis=0) / 255, atol=1e-5)
 
 
+@pytest.mark.parametrize("features", [("r", "p"), ("p",), ("p", "b"), ("b", "r", "p")])
+def test_single_resize_paper_features_equal_the_separate_planes(features, rng):
+    """Without band profiles, R and P come from one area resize of the planes R, B/S, B: the same
+    window means, bit for bit, as the separate RGB and B/S resizes, for 8-bit and float zones
+    (black pixels included), and within float32 rounding of the float64 window means."""
+    zone = rng.integers(0, 256, (120, 320, 3)).astype(np.uint8)
+    zone[:10, :40] = 0
+    for z in (zone, zone.astype(np.float32) * 0.9 + 0.3):
+        ref = ZoneFeatures(z, features).windows
+        one = ZoneFeatures(z, features, bands=False)
+        assert np.array_equal(one.windows, ref)
+        with pytest.raises(RuntimeError):
+            one.band(np.array([0]), np.array([[0]]))
+    f64 = zone.astype(float)
+    s = np.maximum(f64.sum(axis=2), 1.0)
+    win = lambda a: a.reshape(12, 10, 32, 10).mean(axis=(1, 3))  # noqa: E731
+    plain = {"r": win(f64[..., 0] / 255), "b": win(f64[..., 2] / 255), "p": win(f64[..., 2] / 255 + f64[..., 2] / s)}
+    assert np.allclose(ZoneFeatures(zone, features, bands=False).windows, np.stack([plain[k] for k in features], axis=-1), atol=1e-5)
+
+
 @pytest.mark.parametrize("method", ["paper", "enhanced"])
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_tracks_a_synthetic_verge(method, side, rng):

@@ -160,6 +160,22 @@ def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarr
     return f, out, names
 
 
+def _rb_ratio_planes(zone: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32 planes R, B/S, B of the zone (S = max(R+G+B, 1)): the B/S plane of
+    :func:`_ratio_planes` written over G, so that one area resize gives every mean that R and P
+    need. Area means are computed per channel, so each mean equals that of the separate planes
+    (a test compares them)."""
+    import cv2
+
+    f = zone.astype(np.float32)  # always a copy: G is overwritten below
+    s = cv2.transform(f, np.ones((1, 3), np.float32))
+    cv2.max(s, 1.0, dst=s)
+    b = cv2.extractChannel(f, 2)
+    np.divide(b, s, out=b)
+    cv2.insertChannel(b, f, 1)
+    return f
+
+
 def _assemble(rgb_mean: np.ndarray, ratio_mean: np.ndarray, names: list[str], features: tuple[str, ...]) -> np.ndarray:
     """Window features (..., D) from area means of R, G, B [0, 255] and of the ratio planes.
 
@@ -199,14 +215,24 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 class ZoneFeatures:
     """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...]) -> None:
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True) -> None:
+        """``bands`` = False: the band profiles will not be asked for, which lets the paper's
+        features (R and P, which need neither G nor a band) come from a single area resize."""
         self.features = features
-        self._f, self._ratio, self._names = _ratio_planes(zone, features)
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
+        if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
+            self._f = None
+            self._names = ["b/s"]
+            m = _area_mean(_rb_ratio_planes(zone), (GRID_COLS, GRID_ROWS))  # R, B/S, B
+            self.windows = _assemble(m, m[..., 1:2], self._names, features)
+            return
+        self._f, self._ratio, self._names = _ratio_planes(zone, features)
         self.windows = _assemble(_area_mean(self._f, (GRID_COLS, GRID_ROWS)), _area_mean(self._ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
 
     def _bands(self) -> tuple[np.ndarray, np.ndarray]:
         """Band means (12, 320, ·) of the RGB and ratio planes, computed once per frame."""
+        if self._f is None:
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
         if self._band_cache is None:
             self._band_cache = (_area_mean(self._f, (WIDTH, GRID_ROWS)), _area_mean(self._ratio, (WIDTH, GRID_ROWS)))
         return self._band_cache
@@ -595,7 +621,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features)
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow)
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")

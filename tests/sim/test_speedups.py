@@ -253,3 +253,114 @@ def test_camera_scratch_buffers_give_the_frames_of_fresh_buffers():
         assert np.array_equal(img_a, img_b), i
         drawn += int((lay["solid"] >= 0).sum() > 0)
     assert drawn > 10
+
+
+def test_lazy_shadow_window_gives_the_frames_of_an_eager_one():
+    # the truck-frame shadow window is drawn only when a camera sees as far as its outlines reach;
+    # colour and IR frames past a walking person (a moving shadow) and with the truck's own shadow
+    # must be the bytes of a window drawn at every pose
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.camera import ColourCamera, _ShadowWindow
+    from forkpilot.sim.ir import IrCamera
+
+    class Eager(_ShadowWindow):
+        def prepare(self, *args, **kw):
+            super().prepare(*args, **kw)
+            self.buffer()
+
+    lazy_w, eager_w = World(load_scenario("obstacles")), World(load_scenario("obstacles"))
+    eager_w._renderers[("shadow-window",)] = Eager()
+    cams = [(ColourCamera(w), IrCamera(w), np.random.default_rng(5)) for w in (lazy_w, eager_w)]
+    win = lazy_w.renderer(("shadow-window",), _ShadowWindow)
+    skipped = used = 0
+    for i, pose in enumerate(_poses(lazy_w, 30)):
+        frames = []
+        for cam, ir, rng in cams:
+            frames.append((cam.render(pose, 0.4 * i, rng), ir.render(pose, 0.4 * i + 0.03, rng)))
+        assert np.array_equal(frames[0][0], frames[1][0]) and np.array_equal(frames[0][1], frames[1][1]), i
+        skipped += int(win.max_x_m < cams[0][0].geom.nearest_ground_x_m)
+        used += int(win.max_x_m >= cams[0][1].bg_geom.nearest_ground_x_m)
+    assert skipped > 5 and used > 5
+
+
+def test_light_from_three_one_channel_lookups_equals_the_three_channel_table(rng):
+    # the camera's ground light: three one-channel lookups of the lit code, merged, against the
+    # lookup of a three-channel table in the lit code made RGB
+    import cv2
+
+    lit = rng.integers(0, 256, (97, 131)).astype(np.uint8)
+    lut = rng.random((256, 3)).astype(np.float32)
+    merged = cv2.merge([cv2.LUT(lit, np.ascontiguousarray(lut[:, c]).reshape(1, 256)) for c in range(3)])
+    ref = cv2.LUT(cv2.cvtColor(lit, cv2.COLOR_GRAY2RGB), lut.reshape(1, 256, 3))
+    assert merged.dtype == ref.dtype and np.array_equal(merged.view(np.uint32), ref.view(np.uint32))
+
+
+def _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov):
+    """solid_rects as it was before the early cull of solids nearer than nothing in the frame."""
+    from forkpilot.sim.camera import _RECT_MARGIN_PX, solid_table
+
+    if not solids:
+        return []
+    tab = solid_table(world, solids)
+    dx, dy = tab.x - cam_w[0], tab.y - cam_w[1]
+    dxy = np.hypot(dx, dy)
+    keep = dxy - tab.bound <= max_view
+    far = dxy > tab.bound + 0.5
+    bearing = np.abs(np.remainder(np.arctan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad + math.pi, 2 * math.pi) - math.pi)
+    cone = np.arcsin(np.minimum(1.0, tab.bound / np.maximum(dxy, 1e-12)))
+    keep &= ~far | (bearing - cone <= half_fov)
+    cand = np.flatnonzero(keep)
+    if not len(cand):
+        return []
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    n = len(cand)
+    status = np.zeros(n, np.int64)
+    rect = np.zeros((4, n), np.int64)
+    sph = tab.sphere[cand]
+    if sph.any():
+        i = cand[sph]
+        ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
+        ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
+        st_, *rr = sphere_rects(g, ctr, tab.radius[i], margin_px=_RECT_MARGIN_PX)
+        status[sph] = st_
+        rect[:, sph] = rr
+    use_corners = ~sph | (status == -1)
+    if use_corners.any():
+        i = cand[use_corners]
+        cw = tab.corners[i]
+        ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
+        ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
+        st_, *rr = box_rects(g, ct, margin_px=_RECT_MARGIN_PX)
+        for j in np.flatnonzero(st_ == -1):
+            r = g.rect_of(ct[j], margin_px=_RECT_MARGIN_PX)
+            st_[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
+        status[use_corners] = st_
+        rect[:, use_corners] = rr
+    dz = tab.zc[cand] - cam_w[2]
+    near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
+    rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")
+    rect[1] = np.minimum(rect[1], rows_kept)
+    ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))
+    return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
+
+
+def test_solid_bounds_with_the_early_cull_equal_the_reference():
+    # the colour camera (sky in view: no early cull) and the IR camera's background (ground only:
+    # solids nearer than nothing in its frame dropped before their bounds), along two scenarios
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.camera import ColourCamera, solid_rects, truck_to_world
+    from forkpilot.sim.ir import IrCamera
+
+    seen = {"camera": 0, "ir": 0}
+    for name in ("obstacles", "shadows"):
+        world = World(load_scenario(name))
+        for label, g in (("camera", ColourCamera(world).geom), ("ir", IrCamera(world).bg_geom)):
+            max_view = min(world.config.world.max_view_m, g.max_ground_xy_m)
+            half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
+            for i, pose in enumerate(_poses(world, 40)):
+                solids = world.solids_at(0.5 * i)
+                cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
+                got = solid_rects(world, g, pose, solids, cam_w, max_view, half_fov)
+                assert got == _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov), (name, label, i)
+                seen[label] += len(got)
+    assert seen["camera"] > 50 and seen["ir"] > 0

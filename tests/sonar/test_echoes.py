@@ -158,3 +158,50 @@ def test_float16_sweeps_widen_exactly():
         assert np.array_equal(as_float32(view), view.astype(np.float32), equal_nan=True)
     f = want[:2]
     assert as_float32(f) is f  # float32 passes through untouched
+
+
+def _peak_candidates_whole_mask(pw, floor, start, last_lag):
+    """The reference peak_candidates replaces: every test on the whole (rows, lags) mask."""
+    n = pw.shape[1]
+    idx = np.arange(n)
+    peak = np.zeros(pw.shape, dtype=bool)
+    peak[:, 1:-1] = (pw[:, 1:-1] >= pw[:, :-2]) & (pw[:, 1:-1] > pw[:, 2:])
+    peak &= pw > floor[:, None]
+    peak &= idx[None, :] >= start[:, None]
+    peak[:, max(0, last_lag) :] = False
+    return np.divmod(np.flatnonzero(peak), n)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), rows=st.integers(1, 6), n=st.integers(1, 300), quantised=st.booleans())
+def test_peak_candidates_equal_the_whole_mask_form(seed, rows, n, quantised):
+    from forkpilot.sonar.echoes import peak_candidates
+
+    rng = np.random.default_rng(seed)
+    pw = rng.exponential(1.0, (rows, n)).astype(np.float32)
+    if quantised:  # plateaus and ties between neighbours
+        pw = np.round(pw * 2).astype(np.float32)
+    floor = rng.uniform(0.0, 3.0, rows).astype(np.float32)
+    start = rng.integers(0, n + 2, rows)
+    last_lag = int(rng.integers(-2, n + 3))
+    r, m = peak_candidates(pw, floor, start, last_lag)
+    r_ref, m_ref = _peak_candidates_whole_mask(pw, floor, start, last_lag)
+    assert np.array_equal(r, r_ref) and np.array_equal(m, m_ref)
+
+
+def test_peak_candidates_on_a_sweep_equal_the_whole_mask_form(rng):
+    """On the filter outputs of a simulated sweep (echoes, ringing, noise): the same pairs."""
+    proc = _proc()
+    x = sg.synthesize_sweep([sg.EchoArrival(channel=0, tof_s=0.006, amplitude=1.0), sg.EchoArrival(channel=1, tof_s=0.011, amplitude=0.3)], 4, 0.03, rng, SIG)
+    band = proc.spectra(x)
+    y = proc.filter_rows(band, np.arange(4), np.zeros(4, int))
+    pw = (y.real**2 + y.imag**2).astype(np.float32)
+    noise = np.median(pw, axis=1) / math.log(2.0)
+    floor = (noise * 0.5 * 10.0 ** (CFG.processing.min_snr_db / 10.0)).astype(np.float32)
+    start = np.full(4, 20)
+    from forkpilot.sonar.echoes import peak_candidates
+
+    r, m = peak_candidates(pw, floor, start, proc.last_lag)
+    r_ref, m_ref = _peak_candidates_whole_mask(pw, floor, start, proc.last_lag)
+    assert len(r) > 0
+    assert np.array_equal(r, r_ref) and np.array_equal(m, m_ref)

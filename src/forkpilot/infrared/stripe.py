@@ -200,7 +200,8 @@ def extract_stripe(
     cols = cols[keep]
     ridx = ridx[keep]
     w = cfg.max_width_px + 2
-    ok, win, centre, contrast, floor = _judge(lines, cols, ridx, w, cfg, min_contrast)
+    padded = _padded_lines(lines, w)
+    ok, win, centre, contrast, floor = _judge(lines, cols, ridx, w, cfg, min_contrast, padded)
     parts = [(cols[ok], ridx[ok], win[ok], centre[ok], contrast[ok], floor[ok])]
     # a rejected candidate (the edge of a wide bright blob often out-responds the beam) hides the
     # stripe in its column: mask it and look again, a few times, in those columns only
@@ -215,7 +216,7 @@ def extract_stripe(
             if not strong.any():
                 break
             sub, retry_cols, r2 = sub[strong], retry_cols[strong], r2[strong]
-            ok2, win2, c2, con2, fl2 = _judge(lines, retry_cols, r2, w, cfg, min_contrast)
+            ok2, win2, c2, con2, fl2 = _judge(lines, retry_cols, r2, w, cfg, min_contrast, padded)
             parts.append((retry_cols[ok2], r2[ok2], win2[ok2], c2[ok2], con2[ok2], fl2[ok2]))
             sub, retry_cols, retry_r = sub[~ok2], retry_cols[~ok2], r2[~ok2]
             if not retry_cols.size:
@@ -254,8 +255,9 @@ def extract_stripe(
         if k <= w - 1:
             # the peak is within one sample of the window's middle, so the 2k + 1 samples around
             # it never leave the window: one gather from the three possible sub-windows
-            subs = np.lib.stride_tricks.sliding_window_view(win[:, w - 1 - k : w + 2 + k], 2 * k + 1, axis=1)
-            vals = subs[idx, centre - (w - 1)].astype(np.float64)
+            wc = np.ascontiguousarray(win)
+            first = idx * wc.shape[1] + centre - k
+            vals = wc.reshape(-1).take(first[:, None] + np.arange(2 * k + 1)[None, :]).astype(np.float64)
         else:
             pos = np.minimum(np.maximum(centre[:, None] + np.arange(-k, k + 1)[None, :], 0), 2 * w)
             vals = np.take_along_axis(win, pos, axis=1).astype(np.float64)
@@ -269,7 +271,9 @@ def extract_stripe(
     # there the centre is the midpoint of the two half-height crossings, interpolated linearly
     top = win[idx, centre]
     near = win[:, max(w - 3, 0) : w + 4]
-    level = np.sum(near >= top[:, None] - 0.5, axis=1)
+    # samples within half a grey level of the top, counted by a product with ones (exact small
+    # integers; numpy's sum over a short inner axis of booleans costs several times more)
+    level = (near >= top[:, None] - 0.5).astype(np.float32) @ np.ones(near.shape[1], np.float32)
     flat = (level >= 3) | ((level >= 2) & (top >= 254.5))
     if flat.any():
         across[flat] = ridx[flat] - w + _half_height_midpoint(win[flat], centre[flat], floor[flat])
@@ -286,6 +290,15 @@ def noise_sigma(image: np.ndarray) -> float:
     and the frame budget is tight)."""
     a = image[::16]
     n = (a.shape[1] // 2) * 2
+    if a.dtype == np.uint8:
+        # 8-bit samples: the differences are integers 0..255, so their k-th smallest comes from a
+        # histogram (the value np.partition gives on the float differences, at a third of the cost)
+        d = np.abs(a[:, 1:n:4].astype(np.int16) - a[:, 0 : n - 1 : 4]).ravel()
+        if d.size == 0:
+            return 0.0
+        k = d.size // 2
+        kth = int(np.searchsorted(np.cumsum(np.bincount(d, minlength=256)), k, side="right"))
+        return float(1.4826 * np.float32(kth) / np.sqrt(2.0))
     d = np.abs(a[:, 1:n:4].astype(np.float32) - a[:, 0 : n - 1 : 4]).ravel()
     if d.size == 0:
         return 0.0
@@ -294,20 +307,38 @@ def noise_sigma(image: np.ndarray) -> float:
     return float(1.4826 * np.partition(d, k)[k] / np.sqrt(2.0))
 
 
-def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig, min_contrast: float):
+def _padded_lines(lines: np.ndarray, w: int) -> np.ndarray:
+    """``lines`` with ``w`` samples replicated at both ends of every line: a window gathered from
+    it needs no clamping (the replicated samples are the clamped ones)."""
+    import cv2
+
+    if lines.dtype in (np.uint8, np.float32) and lines.shape[1] >= 2:
+        return cv2.copyMakeBorder(lines, 0, 0, w, w, cv2.BORDER_REPLICATE)
+    return np.pad(lines, ((0, 0), (w, w)), mode="edge")
+
+
+def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig, min_contrast: float, padded: np.ndarray | None = None):
     """Is the candidate at (cols, ridx) a narrow bright beam? Returns the mask and, for every
     candidate, its window of 2W + 1 samples across the line, the peak's index in it, its contrast
-    and the window floor."""
+    and the window floor. ``padded``: :func:`_padded_lines` of ``lines`` with this ``w``."""
     n_along, n_across = lines.shape
+    if padded is None:
+        padded = _padded_lines(lines, w)
     # windows gathered sample-major, (2W + 1, candidates): every reduction below then runs along
     # the long axis, several times faster than along rows of 2W + 1 samples; ``win`` is its
-    # (candidates, 2W + 1) view, the same values
-    offs = np.arange(-w, w + 1)
-    rows = np.minimum(np.maximum(ridx[None, :] + offs[:, None], 0), n_across - 1)
-    wt = lines.ravel()[cols[None, :] * n_across + rows].astype(np.float32)
+    # (candidates, 2W + 1) view, the same values. In the padded lines the window of the sample at
+    # ridx starts at ridx (the clamped window of the lines themselves)
+    n_pad = padded.shape[1]
+    start = cols * n_pad + ridx
+    wt = padded.reshape(-1).take(start[None, :] + np.arange(2 * w + 1)[:, None]).astype(np.float32)
     win = wt.T
-    # the intensity peak next to the ridge peak (they coincide for a symmetric stripe)
-    centre = w + np.argmax(wt[w - 1 : w + 2], axis=0) - 1
+    # the intensity peak next to the ridge peak (they coincide for a symmetric stripe): the first
+    # of the largest of three, as argmax over them gives (8-bit samples hold no NaN)
+    if lines.dtype == np.uint8:
+        a, b, c = wt[w - 1], wt[w], wt[w + 1]
+        centre = np.where((a >= b) & (a >= c), w - 1, np.where(b >= c, w, w + 1))
+    else:
+        centre = w + np.argmax(wt[w - 1 : w + 2], axis=0) - 1
     idx = np.arange(len(cols))
     floor = wt.min(axis=0)
     contrast = wt[centre, idx] - floor

@@ -227,20 +227,25 @@ def ground_layers_image(world: World, geom: ImagingGeometry, pose: Pose2D, movin
 
 class _ShadowWindow:
     """The truck-frame window where the truck's own shadow and those of moving things are drawn
-    each frame. The buffer persists; only the rectangles drawn last time are reset."""
+    each frame. The buffer persists; only the rectangles drawn last time are reset.
+
+    The outlines of a pose are computed first (:meth:`prepare`, which also gives ``max_x_m``) and
+    drawn only when a camera that sees that far asks for the buffer (:meth:`buffer`): the colour
+    camera's ground starts beyond the truck's own shadow on most headings, so its frames skip the
+    fill and the reset. The buffer a camera gets is the same either way (every drawn rectangle is
+    reset before the next drawing)."""
 
     def __init__(self):
         self.buf = np.ones((_DYN_H, _DYN_W), np.float32)
         self.dirty: list[tuple[int, int, int, int]] = []
         self.key = None
-        self.max_x_m = -np.inf  # farthest reach (truck frame) of what was drawn
+        self.max_x_m = -np.inf  # farthest reach (truck frame) of what is to be drawn
+        self._pending: list[tuple[np.ndarray, tuple[int, int, int, int]]] = []
+        self._drawn = True
 
-    def draw(self, world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, key=None) -> np.ndarray | None:
+    def prepare(self, world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, key=None) -> None:
         if key is not None and key == self.key:
-            return self.buf if self.dirty else None
-        for r0, r1, c0, c1 in self.dirty:
-            self.buf[r0:r1, c0:c1] = 1.0
-        self.dirty = []
+            return
         self.key = key
         self.max_x_m = -np.inf
         polys = []
@@ -248,6 +253,7 @@ class _ShadowWindow:
             polys.append(truck_solid(spec, pose).shadow_polygon(world.sun_dir))
         for s in solids:
             polys.append(s.shadow_polygon(world.sun_dir))
+        pending = []
         for p in polys:
             q = (world_to_truck(pose, p) - (_DYN_X0, _DYN_Y0)) / _DYN_RES
             c0, r0 = np.floor(q.min(axis=0)).astype(int) - 1
@@ -255,10 +261,26 @@ class _ShadowWindow:
             c0, r0, c1, r1 = max(c0, 0), max(r0, 0), min(c1, _DYN_W), min(r1, _DYN_H)
             if c0 >= c1 or r0 >= r1:
                 continue
-            cv2.fillConvexPoly(self.buf, np.round(q * 16).astype(np.int32), 0.0, lineType=cv2.LINE_AA, shift=4)
-            self.dirty.append((r0, r1, c0, c1))
+            pending.append((np.round(q * 16).astype(np.int32), (r0, r1, c0, c1)))
             self.max_x_m = max(self.max_x_m, float(q[:, 0].max()) * _DYN_RES + _DYN_X0)
+        self._pending = pending
+        self._drawn = False
+
+    def buffer(self) -> np.ndarray | None:
+        """The window with the prepared outlines drawn (None when none falls in it)."""
+        if not self._drawn:
+            for r0, r1, c0, c1 in self.dirty:
+                self.buf[r0:r1, c0:c1] = 1.0
+            self.dirty = []
+            for pts, rect in self._pending:
+                cv2.fillConvexPoly(self.buf, pts, 0.0, lineType=cv2.LINE_AA, shift=4)
+                self.dirty.append(rect)
+            self._drawn = True
         return self.buf if self.dirty else None
+
+    def draw(self, world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, key=None) -> np.ndarray | None:
+        self.prepare(world, pose, solids, spec, key)
+        return self.buffer()
 
 
 def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool) -> np.ndarray:
@@ -278,9 +300,7 @@ def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list
     alb = bufs.get(infrared)
     if alb is None:
         alb = bufs[infrared] = np.zeros((h, w, src.shape[2]), np.uint8)
-    dyn = dynamic_shadow_window(world, pose, moving, spec, t_s)
-    if dyn is not None and world.renderer(("shadow-window",), _ShadowWindow).max_x_m < geom.nearest_ground_x_m:
-        dyn = None  # the moving shadows all fall short of what this camera sees
+    dyn = dynamic_shadow_window(world, pose, moving, spec, t_s, geom.nearest_ground_x_m)
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
     for r0, r1, a_src, a_res in ((geom.first_ground_row, geom.split_row, csrc, c_res), (geom.split_row, h, src, res)):
         if r1 <= r0:
@@ -296,12 +316,16 @@ def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list
     return alb
 
 
-def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None) -> np.ndarray | None:
+def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None, nearest_x_m: float = -np.inf) -> np.ndarray | None:
     """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids
-    (None when nothing falls in it). Shared by the cameras of a world: one drawing per pose."""
+    (None when nothing falls in it, or when it all falls short of ``nearest_x_m``, the nearest
+    ground a camera sees, truck x). Shared by the cameras of a world: one drawing per pose."""
     win = world.renderer(("shadow-window",), _ShadowWindow)
     key = None if t_s is None else (pose.x_m, pose.y_m, pose.theta_rad, t_s, id(spec))
-    return win.draw(world, pose, solids, spec, key)
+    win.prepare(world, pose, solids, spec, key)
+    if win.max_x_m < nearest_x_m:
+        return None  # the moving shadows all fall short of what this camera sees
+    return win.buffer()
 
 
 class ColourCamera:
@@ -401,8 +425,11 @@ class ColourCamera:
         if fg < h:
             alb = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)[fg:]
             k = 1.0 / world.ALBEDO_SCALE
-            lut = ((np.arange(256) / 255.0)[:, None] * (sun * world.sun_dir[2])[None, :] + sky[None, :]) * k
-            light = cv2.LUT(cv2.cvtColor(cv2.extractChannel(alb, 3), cv2.COLOR_GRAY2RGB), lut.astype(np.float32).reshape(1, 256, 3))
+            lut = (((np.arange(256) / 255.0)[:, None] * (sun * world.sun_dir[2])[None, :] + sky[None, :]) * k).astype(np.float32)
+            # three one-channel lookups of the lit code, merged: the same values as one lookup of
+            # a three-channel table in the lit code made RGB, at two thirds of the cost
+            lit = cv2.extractChannel(alb, 3)
+            light = cv2.merge([cv2.LUT(lit, np.ascontiguousarray(lut[:, c]).reshape(1, 256)) for c in range(3)])
             cv2.multiply(cv2.cvtColor(alb, cv2.COLOR_RGBA2RGB), light, dst=out[fg:], dtype=cv2.CV_32F)
             idx, val = self._mixed_sky
             if len(idx):
@@ -604,6 +631,18 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     cand = np.flatnonzero(keep)
     if not len(cand):
         return []
+    # exact cull: the rows at the bottom whose every ground point is nearer than the nearest
+    # point of the solid's bounding sphere (or of its footprint's circle) are dropped; a solid
+    # nearer than nothing in the whole frame (a camera that sees only ground) loses every row,
+    # so it is dropped before its bounds are computed
+    dz = tab.zc[cand] - cam_w[2]
+    near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
+    if g.row_far_m[0] < np.inf:
+        seen = near <= g.row_far_m[0]
+        if not seen.all():
+            cand, near = cand[seen], near[seen]
+            if not len(cand):
+                return []
     c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
     n = len(cand)
     status = np.zeros(n, np.int64)
@@ -628,10 +667,6 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
             st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
         status[use_corners] = st
         rect[:, use_corners] = rr
-    # exact cull: the rows at the bottom whose every ground point is nearer than the nearest
-    # point of the solid's bounding sphere (or of its footprint's circle) are dropped
-    dz = tab.zc[cand] - cam_w[2]
-    near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
     rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")
     rect[1] = np.minimum(rect[1], rows_kept)
     ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))
@@ -707,12 +742,24 @@ def _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, m
     rad = np.array([q.radius_m for q in sols])
     cc = qx * qx + qy * qy + qz * qz - rad * rad
 
-    def rep(a, seg=slice(None)):
-        return np.repeat(np.asarray(a, np.float32), counts)[seg]
+    # the solids of each kind are contiguous in the batch (sorted by kind), so a per-solid term
+    # needed over one kind's pairs repeats that kind's solids only: the values np.repeat over
+    # every pair would give on that run, without the others
+    ks = np.cumsum([0] + [int((shape == k).sum()) for k in (SPHERE, CYLINDER, BOX)])
+    sol_of = {(seg_s.start, seg_s.stop): slice(int(ks[0]), int(ks[1])), (seg_c.start, seg_c.stop): slice(int(ks[1]), int(ks[2]))}
+    sol_of[(seg_b.start, seg_b.stop)] = slice(int(ks[2]), int(ks[3]))
+    sol_of[(seg_s.start, seg_c.stop)] = slice(int(ks[0]), int(ks[2]))
+
+    def rep(a, seg=None):
+        a = np.asarray(a, np.float32)
+        if seg is None:
+            return np.repeat(a, counts)
+        k = sol_of[(seg.start, seg.stop)]
+        return np.repeat(a[k], counts[k])
 
     ray = g.ray_planes_flat
-    rx, ry, rz = ray[0].take(idx), ray[1].take(idx), ray[2].take(idx)
-    fx, fy, fz = rep(qx), rep(qy), rep(qz)
+    rx, ry, rz = ray[:3].take(idx, axis=1)
+    fx, fy, fz = np.repeat(np.array([qx, qy, qz], np.float32), counts, axis=1)
     t = np.full(n, np.nan, np.float32)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         if seg_s.stop > seg_s.start or seg_c.stop > seg_c.start:

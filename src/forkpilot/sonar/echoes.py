@@ -256,17 +256,9 @@ class EchoProcessor:
             np.maximum.at(blind, rows // n_codes, self.blind_rows(pw / noise[:, None]))
         blind[~finite] = self.n_out
         floor = noise * 0.5 * 10.0 ** (self.processing.min_snr_db / 10.0)
-        idx = np.arange(n)
-        peak = np.zeros(pw.shape, dtype=bool)
-        peak[:, 1:-1] = (pw[:, 1:-1] >= pw[:, :-2]) & (pw[:, 1:-1] > pw[:, 2:])
-        peak &= pw > floor[:, None]
         # blind zone (ringing, saturation) and the minimum time of flight counted from each code's firing
         start = np.maximum(blind[rows // n_codes], np.ceil((min_tof_s + self.delay_s[rows % n_codes]) / self.dt_s).astype(int))
-        peak &= idx[None, :] >= start[:, None]
-        peak[:, max(0, self.last_lag) :] = False  # the template must fit inside the record
-        # flatnonzero + divmod: the same (row, lag) pairs in the same order, ~20x faster than the
-        # two-dimensional np.nonzero on this mostly-False mask
-        r_idx, m_idx = np.divmod(np.flatnonzero(peak), n)
+        r_idx, m_idx = peak_candidates(pw, floor, start, self.last_lag)
         if r_idx.size:
             # SO-CFAR at the candidates only: the smaller of the mean powers of the leading and the
             # lagging reference window beyond the guard cells, so that another echo in one window
@@ -367,6 +359,27 @@ class EchoProcessor:
         half_cycle = 0.5 / self.signal.carrier_hz / self.dt_s
         t = np.where(np.abs(t - t_env) <= half_cycle, t, t_env)
         return t * self.dt_s, np.abs(self._interp(y, rows, t))
+
+
+def peak_candidates(pw: np.ndarray, floor: np.ndarray, start: np.ndarray, last_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """(row, lag) of every local maximum of the power rows ``pw`` (>= the previous lag, > the
+    next) above the row's ``floor``, at a lag >= the row's ``start`` and < ``last_lag`` (the
+    template must fit inside the record), in row-major order.
+
+    The floor test runs on every lag and leaves a few per cent of them (exponential noise power
+    exceeds 5x its mean at e^-5 of the lags); the other tests run on those only, which gives the
+    pairs, in the same order, of the same tests on the whole (rows, lags) mask at a third of its
+    cost (``tests/sonar/test_echoes.py`` holds the whole-mask form as the reference)."""
+    pw = np.ascontiguousarray(pw)
+    n = pw.shape[1]
+    flat = np.flatnonzero(pw > floor[:, None])
+    r_idx, m_idx = np.divmod(flat, n)
+    inside = (m_idx >= np.maximum(start.take(r_idx), 1)) & (m_idx <= n - 2) & (m_idx < max(0, last_lag))
+    flat, r_idx, m_idx = flat[inside], r_idx[inside], m_idx[inside]
+    pf = pw.reshape(-1)
+    v = pf.take(flat)
+    is_max = (v >= pf.take(flat - 1)) & (v > pf.take(flat + 1))
+    return r_idx[is_max], m_idx[is_max]
 
 
 def as_float32(x: np.ndarray) -> np.ndarray:

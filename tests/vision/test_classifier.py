@@ -130,3 +130,27 @@ def test_road_prior_classifier_is_fitted_on_the_seed_and_its_farthest_windows(rn
     assert np.allclose(c.means, [far.mean(axis=0), m], atol=1e-12)
     assert np.allclose(c.covs, [np.cov(far, rowvar=False), cov], atol=1e-12)
     assert np.allclose(c.priors, [k / (k + seed.sum()), seed.sum() / (k + seed.sum())])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_two_feature_closed_forms_equal_the_matrix_forms(seed):
+    """The 2-feature linear discriminant and Bhattacharyya distance (closed forms on floats)
+    against the same quantities from numpy's inverse and log-determinant."""
+    r = np.random.default_rng(seed)
+    c = GaussianBayes("linear", 1e-4)
+    a = r.normal(size=(2, 2, 2)) * r.uniform(0.01, 0.5)
+    covs = a @ a.transpose(0, 2, 1)
+    means = r.normal(size=(2, 2))
+    p1 = r.uniform(0.1, 0.9)
+    c.set_stats(means, covs, np.array([1 - p1, p1]))
+    pooled = (1 - p1) * covs[0] + p1 * covs[1] + 1e-4 * np.eye(2)
+    w = np.linalg.inv(pooled) @ (means[1] - means[0])
+    k = -0.5 * (means[1] @ np.linalg.inv(pooled) @ means[1] - means[0] @ np.linalg.inv(pooled) @ means[0])
+    x = r.normal(size=(7, 2))
+    assert np.allclose(c.score(x), x @ w + k, rtol=1e-8, atol=1e-8)
+    c0, c1 = covs[0] + 1e-4 * np.eye(2), covs[1] + 1e-4 * np.eye(2)
+    cm = 0.5 * (c0 + c1)
+    dm = means[1] - means[0]
+    ref = 0.125 * dm @ np.linalg.inv(cm) @ dm + 0.5 * (np.linalg.slogdet(cm)[1] - 0.5 * (np.linalg.slogdet(c0)[1] + np.linalg.slogdet(c1)[1]))
+    assert np.isclose(c.separation(), ref, rtol=1e-9, atol=1e-9)

@@ -11,6 +11,8 @@ states, assumes equiprobable classes, so the quadratic term cancels and g_1 − 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 ROAD, NONROAD = 1, 0
@@ -139,8 +141,28 @@ class GaussianBayes:
             eye = _EYES[(d, self.reg)] = self.reg * np.eye(d)
         return eye
 
+    def _linear2(self) -> tuple | None:
+        """The linear discriminant of two features in closed form on Python floats (the paper's R
+        and P): the 2x2 inverse that OpenCV's LU call computes for a 2x2, without a dozen numpy
+        calls on 2-element arrays. None when the pooled matrix is singular."""
+        (p0, p1), ((a0, b0), (e0, d0)), ((a1, b1), (e1, d1)) = self.priors.tolist(), *self.covs.tolist()
+        (m00, m01), (m10, m11) = self.means.tolist()
+        a, b, e, d = p0 * a0 + p1 * a1 + self.reg, p0 * b0 + p1 * b1, p0 * e0 + p1 * e1, p0 * d0 + p1 * d1 + self.reg
+        det = a * d - b * e
+        if not (det > 0.0 and math.isfinite(det)):
+            return None
+        det = 1.0 / det
+        dm0, dm1 = m10 - m00, m11 - m01
+        w0 = d * det * dm0 - b * det * dm1
+        w1 = -e * det * dm0 + a * det * dm1
+        return "linear", np.array([w0, w1]), -0.5 * (w0 * (m10 + m00) + w1 * (m11 + m01))
+
     def _prepared(self) -> tuple:
         if self._cache is None:
+            if self.kind == "linear" and self.means.shape[1] == 2:
+                self._cache = self._linear2()
+                if self._cache is not None:
+                    return self._cache
             eye = self._eye()
             if self.kind == "linear":
                 pooled = self.priors[0] * self.covs[0] + self.priors[1] * self.covs[1] + eye
@@ -177,6 +199,18 @@ class GaussianBayes:
         return self._separation
 
     def _bhattacharyya(self) -> float:
+        if self.means.shape[1] == 2:
+            # two features: the 2x2 determinants and the quadratic form in closed form
+            r = self.reg
+            ((a0, b0), (e0, d0)), ((a1, b1), (e1, d1)) = self.covs.tolist()
+            (m00, m01), (m10, m11) = self.means.tolist()
+            a0, d0, a1, d1 = a0 + r, d0 + r, a1 + r, d1 + r
+            a, b, e, d = 0.5 * (a0 + a1), 0.5 * (b0 + b1), 0.5 * (e0 + e1), 0.5 * (d0 + d1)
+            det, det0, det1 = a * d - b * e, a0 * d0 - b0 * e0, a1 * d1 - b1 * e1
+            if det > 0.0 and det0 > 0.0 and det1 > 0.0:
+                dm0, dm1 = m10 - m00, m11 - m01
+                quad = (d * dm0 * dm0 - (b + e) * dm0 * dm1 + a * dm1 * dm1) / det
+                return 0.125 * quad + 0.5 * (math.log(det) - 0.5 * (math.log(det0) + math.log(det1)))
         eye = self._eye()
         c0, c1 = self.covs[0] + eye, self.covs[1] + eye
         c = 0.5 * (c0 + c1)

@@ -90,32 +90,36 @@ class VergeRLS:
         lam = self.forgetting if forgetting is None else float(forgetting)
         m = n + 1 if straight_weight > 0 else n
         # the block's regressor, targets and weights, the pseudo-measurement last
-        given = phi
-        phi = np.empty((3, m))
-        if given is not None:
-            phi[:, :n] = given
+        if m == n and phi is not None:
+            xb = np.array(x, dtype=float)  # a copy: it becomes the weighted residual below
+            wb = np.ones(n) if w is None else np.maximum(w, 1e-6)
         else:
-            np.subtract(y, ROW_CENTRE, out=phi[1, :n])
-            phi[1, :n] /= ROW_SCALE
-            phi[0, :n] = 1.0
-            np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
-        xb = np.empty(m)
-        xb[:n] = x
-        wb = np.empty(m)
-        if w is None:
-            wb[:n] = 1.0
-        else:
-            np.maximum(w, 1e-6, out=wb[:n])
-        if m > n:
-            phi[:, n] = _STRAIGHT_ROW[:, 0]
-            xb[n] = 0.0
-            wb[n] = float(straight_weight)
+            given = phi
+            phi = np.empty((3, m))
+            if given is not None:
+                phi[:, :n] = given
+            else:
+                np.subtract(y, ROW_CENTRE, out=phi[1, :n])
+                phi[1, :n] /= ROW_SCALE
+                phi[0, :n] = 1.0
+                np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
+            xb = np.empty(m)
+            xb[:n] = x
+            wb = np.empty(m)
+            if w is None:
+                wb[:n] = 1.0
+            else:
+                np.maximum(w, 1e-6, out=wb[:n])
+            if m > n:
+                phi[:, n] = _STRAIGHT_ROW[:, 0]
+                xb[n] = 0.0
+                wb[n] = float(straight_weight)
         P = self.P
         x_hat = phi.T @ self.theta  # (a)
         pphi = P @ phi
         s = phi.T @ pphi
         pphi_t = np.ascontiguousarray(pphi.T)
-        s.flat[:: m + 1] += lam / wb  # λ W⁻¹ + φᵀ P φ without building the diagonal matrix
+        s.ravel()[:: m + 1] += lam / wb  # λ W⁻¹ + φᵀ P φ without building the diagonal matrix (s is contiguous: a view)
         # P φ S⁻¹ (S symmetric positive definite); OpenCV's Cholesky solve has a fraction of
         # np.linalg.solve's per-call cost on these 4x4 to 13x13 blocks
         import cv2

@@ -26,7 +26,7 @@ from forkpilot.bus.node import Inputs, NodeCore, Outputs
 from forkpilot.bus.schema import Array, CommandProposal, LaserImage, Odometry, Points3D, Polygon, Preeminence, VirtualObstacles
 from forkpilot.infrared.config import InfraredConfig, default_config
 from forkpilot.infrared.stripe import extract_stripe
-from forkpilot.infrared.triangulate import CameraModel, camera_to_truck, check_plane, plane_camera_from_spec, triangulate
+from forkpilot.infrared.triangulate import CameraModel, check_plane, plane_camera_from_spec, triangulate_checked
 from forkpilot.infrared.virtual_space import build_virtual_space
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -75,11 +75,15 @@ class InfraredNode(NodeCore):
             camera = load_camera(camera_file)
         self.mount = self.spec.sensors.ir_camera
         self.camera = camera or CameraModel.from_mount(self.mount)
-        self.plane = check_plane(plane) if plane is not None else plane_camera_from_spec(self.spec)
+        self.plane = check_plane(plane if plane is not None else plane_camera_from_spec(self.spec))
         self.period_s = self.config.node.period_s
         self.inputs = {"sensors/laser": self.config.node.laser_mode, "vehicle/odometry": "latest"}
         self.footprint = np.array(self.spec.geometry.footprint, dtype=np.float64)
         self.camera_origin = np.array([self.mount.x_m, self.mount.y_m, self.mount.z_m])
+        from forkpilot.vehicle.mounts import transform_camera2truck
+
+        # the mount is fixed: its camera -> truck transform once (camera_to_truck's arithmetic)
+        self._c2t = transform_camera2truck(self.mount)
         self._laser_off: np.ndarray | None = None
         self._memory: list[tuple[int, np.ndarray]] = []  # (t_ns, obstacle xy in the world frame)
 
@@ -160,8 +164,9 @@ class InfraredNode(NodeCore):
         stripe = extract_stripe(img, self.config.stripe, laser_off=off)
         if len(stripe) < self.config.stripe.min_segment_px:
             return self._invalid(t_ns, f"no usable laser stripe: {stripe.reason or 'too few points'}")
-        pts_cam = triangulate(self.camera, self.plane, stripe.uv)
-        pts = camera_to_truck(self.mount, pts_cam)
+        pts_cam = triangulate_checked(self.camera, self.plane, stripe.uv)
+        t = self._c2t
+        pts = np.asarray(pts_cam, dtype=np.float64).reshape(-1, 3) @ t[:3, :3].T + t[:3, 3]
         finite = np.all(np.isfinite(pts), axis=1)
         if finite.sum() < self.config.stripe.min_segment_px:
             return self._invalid(t_ns, "no usable laser stripe: its rays miss the laser plane")

@@ -74,7 +74,12 @@ def check_plane(plane: np.ndarray) -> np.ndarray:
 def triangulate(camera: CameraModel, plane: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Camera-frame points (N, 3) [m] where the rays of pixels ``uv`` meet the laser plane
     ``[A, B, C]``; rows are NaN where the ray is parallel to the plane or meets it behind the camera."""
-    abc = check_plane(plane)
+    return triangulate_checked(camera, check_plane(plane), uv)
+
+
+def triangulate_checked(camera: CameraModel, abc: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """:func:`triangulate` with a plane already through :func:`check_plane` (a node checks its
+    plane once, not every frame)."""
     xy = normalized_coords(camera, uv)
     den = abc[0] * xy[:, 0] + abc[1] * xy[:, 1] + abc[2]
     with np.errstate(divide="ignore", invalid="ignore"):

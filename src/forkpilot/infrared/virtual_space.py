@@ -245,6 +245,24 @@ def _candidate_arcs(max_curvature_1pm: float, arc_count: int, safety_m: float, a
     return ks, s, poses
 
 
+_FOOTPRINT_FRAMES: dict = {}
+
+
+def _footprint_frames(footprint: np.ndarray, pad_m: float) -> tuple[np.ndarray, tuple, tuple]:
+    """The padded footprint, its bounding rectangle and the raw footprint's, (xmin, ymin, xmax,
+    ymax); built once per footprint and pad (a node's footprint never changes)."""
+    key = (footprint.shape, footprint.tobytes(), float(pad_m))
+    hit = _FOOTPRINT_FRAMES.get(key)
+    if hit is None:
+        fp = _padded(tuple(map(tuple, footprint)), pad_m)
+        rect = (float(fp[:, 0].min()), float(fp[:, 1].min()), float(fp[:, 0].max()), float(fp[:, 1].max()))
+        raw_rect = (float(np.min(footprint[:, 0])), float(np.min(footprint[:, 1])), float(np.max(footprint[:, 0])), float(np.max(footprint[:, 1])))
+        if len(_FOOTPRINT_FRAMES) > 64:
+            _FOOTPRINT_FRAMES.clear()
+        hit = _FOOTPRINT_FRAMES[key] = (fp, rect, raw_rect)
+    return hit
+
+
 @lru_cache(maxsize=16)
 def _padded(footprint: tuple, pad_m: float) -> np.ndarray:
     out = pad_footprint(np.array(footprint), pad_m)
@@ -369,9 +387,7 @@ def build_virtual_space(
     """The whole §6.2 pipeline on one frame of stripe points (truck frame), plus remembered obstacle
     points ``extra_obstacle_xy`` (truck frame, e.g. moved from earlier frames by odometry)."""
     safety = cfg.safety_distance_m if safety_distance_m is None else safety_distance_m
-    fp = _padded(tuple(map(tuple, np.asarray(footprint, dtype=np.float64))), cfg.footprint_pad_m)
-    rect = (float(fp[:, 0].min()), float(fp[:, 1].min()), float(fp[:, 0].max()), float(fp[:, 1].max()))
-    raw_rect = (float(np.min(footprint[:, 0])), float(np.min(footprint[:, 1])), float(np.max(footprint[:, 0])), float(np.max(footprint[:, 1])))
+    fp, rect, raw_rect = _footprint_frames(np.asarray(footprint, dtype=np.float64), cfg.footprint_pad_m)
 
     pts, obst, oxy = classify(points_truck, cfg, camera_origin)
     if extra_obstacle_xy is not None and len(extra_obstacle_xy):
@@ -411,8 +427,8 @@ def build_virtual_space(
     cand_ks, s, cand_poses = _candidate_arcs(cfg.max_curvature_1pm, cfg.arc_count, float(safety), cfg.arc_step_m)
     pref = float(np.clip(preferred_curvature_1pm, -10.0, 10.0))
     ks = np.append(cand_ks, pref)
-    poses = np.concatenate([cand_poses, _arc_rows(np.array([pref]), s)])
     if hulls:
+        poses = np.concatenate([cand_poses, _arc_rows(np.array([pref]), s)])
         gap = np.min(np.stack([separation(poses, rect, h) for h in hulls]), axis=0).reshape(len(ks), -1)
     else:
         gap = np.full((len(ks), len(s)), np.inf)

@@ -310,6 +310,7 @@ _PHI_BOTTOM = regressor(np.array([float(BOTTOM_ROW)]))[:, 0]  # keeps the 3x3 no
 _LEAN_BOTTOM = np.diff(regressor(np.array([BOTTOM_ROW - 0.5, BOTTOM_ROW + 0.5])), axis=1)[:, 0]  # dx/dy at the bottom row = this · θ (exact: φ is quadratic)
 _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column j = 1..31
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
+_STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
 
 
 def _triples(n: int) -> np.ndarray:
@@ -470,7 +471,10 @@ class VergeTracker:
             x = self._edge_snap(rows, x)
         # weight: the posterior contrast across the step (sigmoid of the two windows' scores)
         # |σ(a) − σ(b)| = |tanh(a/2) − tanh(b/2)| / 2, bounded for any score
-        w = np.tanh(0.5 * score[rows, jj]) - np.tanh(0.5 * score[rows, jj - 1])
+        t = score.ravel().take(GRID_COLS * rows + jj - _STEP_PAIR)  # (2, K): the road window, then its left neighbour
+        t *= 0.5
+        np.tanh(t, out=t)
+        w = t[0] - t[1]
         np.abs(w, out=w)
         w *= 0.5
         return ROW_CENTRES[rows], x, np.where(w >= 0.1, w, 0.1)  # also for a NaN contrast

@@ -581,14 +581,15 @@ def sphere_rects(g: "ImagingGeometry", centres_truck: np.ndarray, radius: np.nda
 
 
 def _rect_arrays(g, bad, u0, u1, v0, v1, margin_px):
+    # the four bounds as the rows of one array: the operations of the per-bound form, a few
+    # calls instead of twenty on arrays of a few solids
     h, w = g.shape
-    fin = ~bad
-    u0, u1, v0, v1 = (np.where(fin, a, 0.0) for a in (u0, u1, v0, v1))
-    c0 = np.maximum(0, np.floor(u0).astype(np.int64) - margin_px)
-    c1 = np.minimum(w, np.ceil(u1).astype(np.int64) + margin_px + 1)
-    r0 = np.maximum(0, np.floor(v0).astype(np.int64) - margin_px)
-    r1 = np.minimum(h, np.ceil(v1).astype(np.int64) + margin_px + 1)
-    status = np.where(bad, -1, np.where((c0 >= c1) | (r0 >= r1), 0, 1))
+    b = np.where(bad, 0.0, np.array([u0, v0, u1, v1], dtype=np.float64))
+    lo = np.maximum(0, np.floor(b[:2]).astype(np.int64) - margin_px)
+    hi = np.minimum(np.array([[w], [h]]), np.ceil(b[2:]).astype(np.int64) + margin_px + 1)
+    c0, r0 = lo
+    c1, r1 = hi
+    status = np.where(bad, -1, np.where((lo >= hi).any(axis=0), 0, 1))
     return status, r0, r1, c0, c1
 
 

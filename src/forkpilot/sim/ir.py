@@ -226,7 +226,18 @@ class IrCamera:
             tg = np.where(fo[:, 2] < -1e-9, -self.laser_origin[2] / fo[:, 2], np.inf)
         ends = self.laser_origin[:2] + np.minimum(tg, self.cfg.max_range_m)[:, None] * fo[:, :2]
         fan_xy = np.concatenate([ends, self.laser_origin[None, :2]])
-        return {"stripe": st, "k": st["peak"], "ground": gi, "lerp": (ia, ib, f), "pts_xy": st["points_truck"][:, :2].copy(), "fan_xy": fan_xy}
+        pts_t = st["points_truck"]
+        return {
+            "stripe": st,
+            "k": st["peak"],
+            "ground": gi,
+            "lerp": (ia, ib, f),
+            "pts_x": np.ascontiguousarray(pts_t[:, 0]),
+            "pts_y": np.ascontiguousarray(pts_t[:, 1]),
+            "fan_x": np.ascontiguousarray(fan_xy[:, 0]),
+            "fan_y": np.ascontiguousarray(fan_xy[:, 1]),
+            "z_max": float(pts_t[:, 2].max()),
+        }
 
     def _flat_stripe(self, pose: Pose2D, solids) -> dict | None:
         """The stripe from the flat-ground table when no solid can meet a laser ray or hide a
@@ -236,25 +247,34 @@ class IrCamera:
         if fl is None:
             return None
         world = self.world
-        pts_w = truck_to_world(pose, fl["pts_xy"])
+        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        # truck_to_world's arithmetic on the table's x and y columns (contiguous copies made once):
+        # the same world coordinates, reduced as 1-D arrays
+        px, py = fl["pts_x"], fl["pts_y"]
+        wx = pose.x_m + c * px - s * py
+        wy = pose.y_m + s * px + c * py
         if solids:
             from forkpilot.sim.camera import solid_table, solids_in_box
 
             tab = solid_table(world, solids)
-            fan = truck_to_world(pose, fl["fan_xy"])
-            if solids_in_box(tab, fan.min(axis=0), fan.max(axis=0), self.fan_top_m).any():
+            fx, fy = fl["fan_x"], fl["fan_y"]
+            fan_x = pose.x_m + c * fx - s * fy
+            fan_y = pose.y_m + s * fx + c * fy
+            if solids_in_box(tab, (fan_x.min(), fan_y.min()), (fan_x.max(), fan_y.max()), self.fan_top_m).any():
                 return None
             cam = truck_to_world(pose, self.cam_origin[:2])
-            z_hi = max(float(fl["stripe"]["points_truck"][:, 2].max()), float(self.cam_origin[2]))
-            if solids_in_box(tab, np.minimum(pts_w.min(axis=0), cam), np.maximum(pts_w.max(axis=0), cam), z_hi).any():
+            z_hi = max(fl["z_max"], float(self.cam_origin[2]))
+            lo = (min(wx.min(), cam[0]), min(wy.min(), cam[1]))
+            hi = (max(wx.max(), cam[0]), max(wy.max(), cam[1]))
+            if solids_in_box(tab, lo, hi, z_hi).any():
                 return None
         _, ir_map, res, _, far_ir = world.albedo_maps
         ox, oy = world.raster_origin
         gi = fl["ground"]
         albedo = np.zeros(len(fl["k"]))
         if len(gi):
-            mx = ((pts_w[gi, 0] - ox) / res).astype(np.float32)
-            my = ((pts_w[gi, 1] - oy) / res).astype(np.float32)
+            mx = ((wx.take(gi) - ox) / res).astype(np.float32)
+            my = ((wy.take(gi) - oy) / res).astype(np.float32)
             albedo[gi] = remap_flat(ir_map, mx, my, cv2.INTER_LINEAR, cv2.BORDER_CONSTANT, far_ir)[:, 0].astype(float) / world.ALBEDO_SCALE
         peak = fl["k"] * albedo
         ia, ib, f = fl["lerp"]

@@ -364,3 +364,12 @@ def test_solid_bounds_with_the_early_cull_equal_the_reference():
                 assert got == _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov), (name, label, i)
                 seen[label] += len(got)
     assert seen["camera"] > 50 and seen["ir"] > 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 16), scale=st.floats(-3.0, 3.0), x0=st.floats(-1e4, 1e4), y0=st.floats(-1e4, 1e4))
+def test_footprint_centre_is_numpy_mean_bit_for_bit(seed, n, scale, x0, y0):
+    from forkpilot.sim.truck import footprint_centre
+
+    f = np.random.default_rng(seed).normal(0.0, 10.0**scale, (n, 2)) + (x0, y0)
+    assert np.array_equal(footprint_centre(f), f.mean(axis=0))

@@ -118,6 +118,21 @@ class TruckModel:
         return out
 
 
+def footprint_centre(footprint: np.ndarray) -> np.ndarray:
+    """``footprint.mean(axis=0)`` of an (n, 2) outline, bit for bit: numpy reduces over the rows
+    one after the other and divides by n, which the scalar loop repeats without numpy's call
+    overhead (the collision check asks for it every 10 ms)."""
+    if footprint.ndim != 2 or footprint.shape[1] != 2 or not 0 < len(footprint) <= 16:
+        return footprint.mean(axis=0)
+    xs, ys = footprint[:, 0].tolist(), footprint[:, 1].tolist()
+    sx, sy = xs[0], ys[0]
+    for x, y in zip(xs[1:], ys[1:]):
+        sx += x
+        sy += y
+    n = len(xs)
+    return np.array([sx / n, sy / n])
+
+
 class CollisionChecker:
     """Footprint vs obstacle outlines. Static outlines are indexed once (STRtree); moving ones are
     rebuilt at each query time."""
@@ -143,7 +158,7 @@ class CollisionChecker:
         Outlines whose bounding circle is farther than ``search_m`` are skipped without polygon
         tests. Queries after one that found nothing within reach return at once while the
         footprint's centre and the fastest moving obstacle cannot have used up its margin."""
-        c = footprint.mean(axis=0)
+        c = footprint_centre(footprint)
         if self._free is not None:
             fx, fy, ft, slack = self._free
             if math.hypot(c[0] - fx, c[1] - fy) + self.max_mover_speed_mps * abs(t_s - ft) < slack:

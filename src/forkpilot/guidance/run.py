@@ -204,7 +204,13 @@ def build_graph_text(opts: RunOptions, mission: Mission) -> str:
     required = ["vehicle/odometry"] + (["sonar/echoes"] if "sonar" in opts.sensors else []) + (["ir/obstacles"] if "ir" in opts.sensors else [])
     over["safety"] = {"required_inputs": required}
     proposals = ["guidance/proposal"] + (["ir/proposal"] if "ir" in opts.sensors else []) + (["sonar/proposal"] if "sonar" in opts.sensors else []) + ["vision/proposal"]
-    over["central"] = {"proposal_topics": proposals}
+    # A sensor left out takes its proposal with it: the central unit's slow-down watch must not name
+    # a topic that no node of this graph publishes (the config refuses that).
+    from forkpilot.guidance.config import resolve
+
+    watched = {"vehicle/odometry", "safety/demand", *proposals}
+    central_slow = {t: n for t, n in resolve(opts.config).central.slow_after_periods.items() if t in watched}
+    over["central"] = {"proposal_topics": proposals, "slow_after_periods": central_slow}
     for name in ("path_generation", "path_tracking", "safety", "central_unit"):
         p = {"overrides": over}
         if opts.spec:

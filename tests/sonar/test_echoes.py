@@ -205,3 +205,56 @@ def test_peak_candidates_on_a_sweep_equal_the_whole_mask_form(rng):
     r_ref, m_ref = _peak_candidates_whole_mask(pw, floor, start, proc.last_lag)
     assert len(r) > 0
     assert np.array_equal(r, r_ref) and np.array_equal(m, m_ref)
+
+
+def test_packed_dft_band_equals_scipy_rfft_to_float32_rounding(rng):
+    """The band from OpenCV's packed real DFT against scipy's rfft: within 1e-6 of the largest
+    bin, and a channel with a NaN or an infinite sample non-finite in every bin either way."""
+    proc = _proc()
+    assert proc._ccs_band
+    x = sg.synthesize_sweep([sg.EchoArrival(channel=c, tof_s=0.004 + 0.002 * c, amplitude=1.0 / (1 + c)) for c in range(4)], 6, 0.03, rng, SIG)
+    x = x + np.float32(0.3)  # a DC offset: the mean's rectangle removed in the band
+    got, ref = proc.spectra(x), proc.spectra_rfft(x)
+    assert got.dtype == ref.dtype == np.complex64 and got.shape == ref.shape
+    assert np.abs(got - ref).max() <= 1e-6 * np.abs(ref).max()
+    bad = x.copy()
+    bad[1, 100], bad[2, 5000] = np.nan, np.inf
+    assert np.array_equal(np.isfinite(proc.spectra(bad)).all(axis=1), [True, False, False, True, True, True])
+    assert not np.isfinite(proc.spectra(bad)[1:3]).any()
+
+
+def test_echoes_from_the_packed_dft_equal_those_from_scipy(rng):
+    """Detection on both spectra of simulated sweeps (walls, people, crosstalk, noise): the same
+    echoes, times of flight within 1e-9 s, amplitudes within 1e-4."""
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.sim.ultrasonic import SweepSynthesizer, sonar_arrivals
+    from forkpilot.sim.world import World
+    from forkpilot.sonar.echoes import EchoProcessor
+    from forkpilot.vehicle.spec import default_spec
+
+    world = World(load_scenario("obstacles"))
+    spec = default_spec()
+    syn = SweepSynthesizer(20, 0.032)
+    proc = processor_for(SIG, CFG.processing, syn.n)
+    n_echo = 0
+    for s in np.linspace(20.0, 120.0, 12):
+        x, y, h = world.lane.pose_at(np.array([s]))
+        wf = syn.synthesize(sonar_arrivals(world, s_pose(x, y, h), float(s), spec, syn.cfg), rng)
+        a = proc.process(wf, min_tof_s=0.0006)
+        orig = EchoProcessor.spectra
+        try:
+            EchoProcessor.spectra = EchoProcessor.spectra_rfft
+            b = proc.process(wf, min_tof_s=0.0006)
+        finally:
+            EchoProcessor.spectra = orig
+        assert np.array_equal(a.channel, b.channel) and np.array_equal(a.code, b.code)
+        assert np.abs(a.tof_s - b.tof_s).max(initial=0.0) < 1e-9
+        assert np.all(np.abs(a.amplitude - b.amplitude) <= 1e-4 * np.abs(b.amplitude))
+        n_echo += len(a.tof_s)
+    assert n_echo > 20
+
+
+def s_pose(x, y, h):
+    from forkpilot.bus.schema import Pose2D
+
+    return Pose2D(float(x[0]), float(y[0]), float(h[0]))

@@ -6,8 +6,6 @@ is refused with a :class:`~forkpilot.errors.ConfigError` naming the key and its 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -85,18 +83,9 @@ class DeployConfig(BaseModel):
 LOADER = ConfigLoader(DeployConfig, "forkpilot.deploy", "deploy.yaml", "deploy config", "pass a YAML file like the shipped deploy.yaml")
 
 
-def config_from_dict(data: object, source: str = "deploy config") -> DeployConfig:
-    return LOADER.from_dict(data, source)
-
-
-def default_config_text() -> str:
-    return LOADER.default_text()
-
-
-def default_config() -> DeployConfig:
-    return LOADER.default()
-
-
-def load_config(path: str | Path | None = None) -> DeployConfig:
-    """Load and validate a deploy YAML file; ``None`` gives the shipped defaults."""
-    return LOADER.load(path)
+# The room's loaders are the shared loader's own (``ConfigLoader`` is generic, so each returns a
+# ``DeployConfig``): a mapping, the shipped text, the shipped defaults, a user's file (None: shipped).
+config_from_dict = LOADER.from_dict
+default_config_text = LOADER.default_text
+default_config = LOADER.default
+load_config = LOADER.load

@@ -120,9 +120,6 @@ class EchoProcessor:
         w = np.exp(-2j * np.pi * kb / self.nfft)
         self.rect_band = ((1 - w**self.n_samples) / (1 - w)).astype(np.complex64)
         self.profile = self._explain_profile(spectra)
-        # the band's bins are pairs (Re, Im) of OpenCV's packed real DFT when no padding is needed
-        # and the band stays clear of DC and of the Nyquist bin (stored without its Im)
-        self._ccs_band = self.nfft == self.n_samples and k_lo >= 1 and k_lo + self.n_bins - 1 <= (self.nfft - 1) // 2
         self.last_lag = int((self.n_samples - self.template_len) / (self.dt_s * fs))
         # pulse compression: envelope of each code's autocorrelation at ±side lags (2 chips) relative
         # to its peak; a coded echo shows that narrow peak, an uncoded burst of another carrier not
@@ -164,21 +161,6 @@ class EchoProcessor:
         n_bins). A DC offset (ADC counts) would otherwise leave, through the record's edges, the
         spectrum of a rectangle in the band; it is subtracted there (mean = DC bin / n), which
         costs no pass over the samples. A channel with NaN or inf samples is non-finite in every bin."""
-        x = as_float32(x)
-        if self._ccs_band and x.ndim == 2 and x.shape[1] == self.nfft:
-            # OpenCV's real DFT of the rows, packed (Re0, Re1, Im1, Re2, Im2, ...): the band's
-            # (Re, Im) pairs are contiguous and read as complex64 in place. ~30 % faster than
-            # scipy's rfft here; the two agree to float32 rounding (< 1e-6 of the largest bin,
-            # echo times within 1e-9 s, tests/sonar/test_echoes.py)
-            import cv2
-
-            C = cv2.dft(np.ascontiguousarray(x), flags=cv2.DFT_ROWS)
-            band = C[:, 2 * self.k0 - 1 : 2 * (self.k0 + self.n_bins) - 1].view(np.complex64)
-            return band - (C[:, :1] * np.float32(1.0 / self.n_samples)) * self.rect_band
-        return self.spectra_rfft(x)
-
-    def spectra_rfft(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`spectra` by scipy's rfft (the reference of the packed OpenCV form)."""
         X = sfft.rfft(as_float32(x), self.nfft, axis=-1)
         mean = X[:, :1].real * np.float32(1.0 / self.n_samples)
         return X[:, self.k0 : self.k0 + self.n_bins] - mean * self.rect_band

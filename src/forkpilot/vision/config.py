@@ -36,6 +36,8 @@ class MethodConfig(BaseModel):
     straight_weight: float = Field(default=0.0, ge=0.0, le=1e6)
     rival_prior: bool = False
     min_lean: float = Field(default=0.0, ge=0.0, le=20.0)
+    beyond_border: bool = False
+    adapt_clear_px: float = Field(default=0.0, ge=0.0, le=320.0)
 
     @field_validator("features")
     @classmethod
@@ -75,6 +77,8 @@ class TrackerConfig(BaseModel):
     max_outside_px: float = Field(ge=0.0, le=2000.0)
     min_contrast: float = Field(ge=0.0, le=100.0)
     coast_frames: int = Field(ge=0, le=100)
+    beyond_border_rows: int = Field(default=3, ge=1, le=12)
+    beyond_border_frames: int = Field(default=600, ge=0, le=100000)
 
     @field_validator("initial_variance")
     @classmethod

@@ -388,6 +388,7 @@ class VergeTracker:
         self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         self._supervised: np.ndarray | None = None
         self._coasted = 0
+        self._beyond = 0
         self._last: Verge | None = None
 
     def supervise(self, road_mask: np.ndarray) -> None:
@@ -447,6 +448,10 @@ class VergeTracker:
     def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None):
         """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
+        if self.method.beyond_border:
+            # a row whose ego road reaches the border on the verge's side has its verge at or
+            # beyond that border: a step inside it is the edge of a hole in the road, not the verge
+            steps &= ~comp[:, :1]
         if predicted is None:
             # outermost step of each row (the ego road's edge)
             valid = steps.any(axis=1)
@@ -653,6 +658,9 @@ class VergeTracker:
             result = self._attempt(feats, band, clf, tracking=True)
             if result[3] is not None:
                 self.rls.theta, self.rls.P, self.rls.updates = saved
+                held = self._beyond_border(feats, result, windows_of=lambda c: c[:, ::-1] if mirrored else c)
+                if held is not None:
+                    return held
                 result = None
             elif self.method.rival_prior:
                 result = self._rival(feats, band, result, saved)
@@ -681,6 +689,7 @@ class VergeTracker:
             self._last = None
             return FrameResult(None, windows.copy(), problem, reinit)
         self._coasted = 0
+        self._beyond = 0
 
         y, x, w = pts
         self.tracking = True
@@ -702,6 +711,65 @@ class VergeTracker:
         verge = Verge(coeffs, rows, pts_xy, min(max(confidence, 0.0), 1.0), rms)
         self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
+
+    def _beyond_border(self, feats: np.ndarray, result, windows_of) -> FrameResult | None:
+        """The predicted verge kept when the image agrees that it lies beyond the image border.
+
+        Interpretation: in a tight bend towards the verge's side the verge leaves the camera's
+        view: with the vehicle's camera (60° wide, 1.8 m up, 15° down) and the truck 1.5 m from the
+        inner verge of an R 12 m road bend (verge radius about 9 m), no part of that verge is in the
+        image for most of the bend. The tracked quadratic then predicts the verge beyond the border.
+        A window row counts as support when the prediction lies beyond the border on the verge's
+        side and the ego road reaches the border in that row: the image shows road where the
+        prediction says road, up to the edge of the view. When at least ``beyond_border_rows``
+        rows support the prediction, more than contradict it (prediction beyond the border but
+        non-road at the border), and the classes are separated, the prediction is reported as the
+        frame's verge and the state is kept (no RLS update, so no row outside the image is
+        penalised); the classifier adapts as usual. On a circular bend driven at a constant
+        offset the verge is fixed in the truck frame, so the held prediction stays right through
+        the bend. Confidence: (supporting rows + in-image points within ``inlier_px`` of the
+        prediction)/12 · (1 − exp(−B)). At most ``beyond_border_frames`` consecutive frames are
+        held this way; then the track is lost as before."""
+        t = self.config.tracker
+        if not self.method.beyond_border or self._beyond >= t.beyond_border_frames or self._last is None:
+            return None
+        comp, _, pts, _, _, classifier = result
+        if not comp.any() or not classifier.fitted:
+            return None
+        x_pred = _PHI_CENTRES @ self.rls.theta
+        beyond = x_pred < WIN - 0.5  # tracker frame: the verge side is the left border; in its window or beyond
+        support = beyond & comp[:, 0]
+        n_support, n_against = int(support.sum()), int((beyond & ~comp[:, 0]).sum())
+        if n_support < t.beyond_border_rows or n_against >= n_support:
+            return None
+        sep = classifier.separation()
+        if not sep >= t.min_contrast:
+            return None
+        if pts is not None and len(pts[0]):
+            y, x = pts[0], pts[1]
+            agree = np.abs(self.rls.predict(y) - x) <= t.inlier_px
+            y, x = y[agree], x[agree]
+        else:
+            y = x = np.zeros(0)
+        self._beyond += 1
+        self._coasted = 0
+        self.tracking = True
+        self.classifier = self._adapted(classifier, feats, comp)
+        coeffs = self.rls.coeffs()
+        pts_xy = np.stack([x, y], axis=1) if len(y) else np.zeros((0, 2))
+        if self._mirrored:
+            a, b, c = coeffs
+            coeffs = (-a, -b, (WIDTH - 1) - c)
+            pts_xy[:, 0] = (WIDTH - 1) - pts_xy[:, 0]
+        used = np.nonzero(support)[0]
+        if len(y):
+            used = np.union1d(used, ((y - ZONE_TOP) // WIN).astype(int))
+        rows = (int(ZONE_TOP + WIN * used.min()), int(ZONE_TOP + WIN * used.max() + WIN - 1))
+        confidence = min((n_support + len(y)) / GRID_ROWS, 1.0) * (1.0 - math.exp(-max(sep, 0.0)))
+        verge = Verge(coeffs, rows, pts_xy, confidence, 0.0)
+        self._last = verge
+        reason = f"verge beyond the image border: prediction held on {n_support} border rows, {len(y)} points"
+        return FrameResult(verge, windows_of(comp).copy(), reason, False)
 
     def _rival(self, feats, band, tracked, saved):
         """The tracked classifier against this frame's road-prior classifier, both searched within
@@ -772,5 +840,10 @@ class VergeTracker:
             road &= ((d @ inverse(cov)) * d).sum(axis=1) <= gate * x.shape[1]
         c = classifier.successor()
         cc = self.config.classifier
+        # windows that the verge crosses are mixed; when the verge runs along the image border they
+        # would be nearly all the non-road sample and drag it onto the road
+        if m_clear := self.method.adapt_clear_px:
+            clear = (np.abs(COL_CENTRES[None, :] - x_verge[:, None]) >= m_clear).ravel()
+            x, road = x[clear], road[clear]
         c.fit(x, road, cc.min_samples, cc.adapt_rate)
         return c

@@ -15,6 +15,8 @@ methods:
     straight_weight: 0.0      # no straightness prior beyond P0 (paper)
     rival_prior: false        # only the classifier adapted from the previous verge (paper)
     min_lean: 0.0             # no plausibility screen of the verge's direction (paper)
+    beyond_border: true       # rows whose road reaches the verge-side border give no point; the prediction is held while the verge is beyond the border (tracker.beyond_border_*)
+    adapt_clear_px: 10.0      # windows whose centre is nearer than this to the fitted verge do not adapt the classifier (mixed windows; 0 = off)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, p, rn, grad]   # the paper's R and P, red chromaticity R/(R+G+B), texture energy mean |dI/dx| + |dI/dy|
     classifier: linear        # the quadratic form over-fits the tight road seed (docs/vision.md)
@@ -29,6 +31,8 @@ methods:
     rival_prior: true         # this frame's road-prior classifier competes with the tracked one around the same prediction (more points wins)
     min_lean: 0.295           # the verge passes beside the truck: at the bottom row it leans at least this much towards the road [px/px] (0 = off);
                               # = image slope of a ground line parallel to the truck axis at half the truck width (0.55 m) through the camera mount (1.8 m, 15°)
+    beyond_border: false      # off: on camvid-dev it costs 0.1 px and 0.4 % more lost frames here (docs/vision.md)
+    adapt_clear_px: 0.0       # off: 14.1 -> 14.6 px on camvid-dev alone (docs/vision.md)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
   adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics
@@ -48,6 +52,9 @@ tracker:
   max_abs_curvature: 0.02     # |a| [1/px] above this is implausible -> lost
   max_outside_px: 320.0       # verge farther than this outside the image at the bottom row -> lost
   coast_frames: 2             # frames without support that report the prediction before the track is lost
+  beyond_border_rows: 3       # with methods.*.beyond_border: window rows where the verge is predicted beyond the image border and the road
+                              # reaches that border; this many keep the prediction instead of losing the track (docs/vision.md)
+  beyond_border_frames: 600   # at most this many consecutive frames (60 s at 10 Hz) on such border support alone
   min_contrast: 0.2           # class separation (Bhattacharyya) below this: no road in view -> lost (real frames >= 0.5)
 node:
   side: right                 # the paper follows the right verge; left for left-hand traffic

@@ -590,6 +590,8 @@ class VergeTracker:
                 self.rls.update(y, x, w, straight_weight=m.straight_weight, phi=phi)
                 if screened:
                     self.rls.constrain(_LEAN_BOTTOM, -m.min_lean)
+                if m.beyond_border:
+                    self._hold_beyond(comp, y)
         else:
             y, x, w = self._candidates(comp, score, band_score, None)
             phi = None
@@ -711,6 +713,23 @@ class VergeTracker:
         verge = Verge(coeffs, rows, pts_xy, min(max(confidence, 0.0), 1.0), rms)
         self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
+
+    def _hold_beyond(self, comp: np.ndarray, y: np.ndarray) -> None:
+        """Hold the fitted verge at or beyond the verge-side border in the rows nearer than every
+        point whose ego road reaches that border: x ≤ −0.5 there (tracker frame), each row an
+        inequality of :meth:`VergeRLS.constrain` (two passes of the row projections).
+
+        Interpretation: such a row shows road up to the edge of the view, so its verge is beyond
+        the edge; a fit that puts it inside the image there contradicts the frame. Entering a
+        bend towards the verge the lower rows lose it first, and without this the quadratic of
+        the upper rows, extrapolated down, swings back into the image."""
+        rows = comp[:, 0].copy()
+        if len(y):
+            rows[: int((y.max() - ZONE_TOP) // WIN) + 1] = False  # only the rows nearer than every point
+        idx = np.nonzero(rows)[0]
+        for _ in range(2):
+            for r in idx:
+                self.rls.constrain(_PHI_CENTRES[r], -0.5)
 
     def _beyond_border(self, feats: np.ndarray, result, windows_of) -> FrameResult | None:
         """The predicted verge kept when the image agrees that it lies beyond the image border.

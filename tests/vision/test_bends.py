@@ -34,6 +34,10 @@ BEND = {
 
 
 def _drive(offset_m: float = 1.5, s0: float = 20.0, s1: float = 60.0, step_m: float = 0.1):
+    return _drive_with(default_config(), offset_m, s0, s1, step_m)
+
+
+def _drive_with(config, offset_m: float = 1.5, s0: float = 20.0, s1: float = 60.0, step_m: float = 0.1):
     """Frames every ``step_m`` (1 m/s at the camera's 10 Hz) along the line ``offset_m`` inside the
     right verge, heading along the road; per frame: valid, |error| of the verge at 4 and 6 m."""
     from forkpilot.sim.camera import render_camera, world_to_truck
@@ -42,7 +46,7 @@ def _drive(offset_m: float = 1.5, s0: float = 20.0, s1: float = 60.0, step_m: fl
 
     world = World(scenario_from_dict(BEND, "bend12"))
     mount = default_spec().sensors.camera
-    tracker = VergeTracker("right", "paper", default_config())
+    tracker = VergeTracker("right", "paper", config)
     rng = np.random.default_rng(5)
     lat = -world.half_width_m + offset_m
     out = []
@@ -90,3 +94,28 @@ def test_straight_after_bend_measured_again(bend_run):
     tail = bend_run[-50:]
     assert tail[:, 0].all()
     assert np.nanmax(tail[:, 1:]) <= 0.2
+
+
+def test_without_the_border_rule_the_bend_is_lost(bend_run):
+    """Second run with ``beyond_border`` off (the paper method as it was): the same frames give a
+    verge that leaves the true one by several metres, so the bound above is not trivially met."""
+    base = default_config()
+    paper = base.methods["paper"].model_copy(update={"beyond_border": False, "adapt_clear_px": 0.0})
+    run_off = _drive_with(base.model_copy(update={"methods": {**base.methods, "paper": paper}}))
+    e = run_off[run_off[:, 0].astype(bool)][:, 1:]
+    assert np.nanmax(e) > 2.0
+    assert np.nanmax(bend_run[bend_run[:, 0].astype(bool)][:, 1:]) < np.nanmax(e)
+
+
+def test_border_config_is_validated():
+    from forkpilot.errors import ConfigError
+    from forkpilot.vision.config import parse_config
+
+    data = default_config().model_dump(mode="json")
+    data["tracker"]["beyond_border_rows"] = 0
+    with pytest.raises(ConfigError, match="tracker.beyond_border_rows"):
+        parse_config(data)
+    data = default_config().model_dump(mode="json")
+    data["methods"]["paper"]["adapt_clear_px"] = -1.0
+    with pytest.raises(ConfigError, match="methods.paper.adapt_clear_px"):
+        parse_config(data)

@@ -119,3 +119,27 @@ def test_border_config_is_validated():
     data["methods"]["paper"]["adapt_clear_px"] = -1.0
     with pytest.raises(ConfigError, match="methods.paper.adapt_clear_px"):
         parse_config(data)
+
+
+def test_standing_still_after_a_loss_reacquires():
+    """A truck stopped on the straight after the bend, facing the road, with a track that was
+    lost (fresh tracker): the prior re-initialisation finds the verge in the first frame, and the
+    repeated frames of the standing truck keep it within 0.2 m of the true verge at 4 m."""
+    from forkpilot.sim.camera import render_camera, world_to_truck
+    from forkpilot.sim.scenario import scenario_from_dict
+    from forkpilot.sim.world import World
+
+    world = World(scenario_from_dict(BEND, "bend12"))
+    mount = default_spec().sensors.camera
+    tracker = VergeTracker("right", "paper", default_config())
+    rng = np.random.default_rng(9)
+    s = 55.0
+    lat = -world.half_width_m + 1.5
+    x, y, h = (v[0] for v in world.road.pose_at(np.array([s])))
+    pose = Pose2D(x - lat * math.sin(h), y + lat * math.cos(h), h)
+    truth = world_to_truck(pose, np.array([[x + world.half_width_m * math.sin(h) + 4.0 * math.cos(h), y - world.half_width_m * math.cos(h) + 4.0 * math.sin(h)]]))[0]
+    for k in range(5):
+        res = tracker.process(render_camera(world, pose, t_s=0.1 * k, rng=rng, settle=(k == 0)))
+        assert res.verge is not None, res.reason
+        (est,), _ = lateral_heading(res.verge.coeffs, mount, (float(truth[0]),))
+        assert abs(est - truth[1]) <= 0.2

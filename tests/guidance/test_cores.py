@@ -154,6 +154,18 @@ def test_tracker_node_refuses_stale_path():
     assert out.valid and out.stop and out.speed_mps == 0.0
 
 
+def test_tracker_stops_when_path_generation_has_no_road():
+    """An invalid path (path generation alive, no road: verge lost or refused) is a stop request
+    that beats the vision node's own verge-pursuit proposal; before, it handed the truck to it."""
+    node = PathTrackingNode(SPEC, CFG)
+    t = 100 * MS
+    bad = s.PathMsg(t_ns=t, valid=False, xs=(), ys=(), reason="no verge in memory")
+    out = node.update(t, {"guidance/path": bad, "vehicle/odometry": odom(t)})["guidance/proposal"]
+    assert out.valid and out.stop and out.speed_mps == 0.0 and "no verge in memory" in out.reason
+    vision = proposal(t, s.Preeminence.VISION, v=1.0)
+    assert pick_proposal(t, [("guidance/proposal", out), ("vision/proposal", vision)], int(0.5e9))[0] == "guidance/proposal"
+
+
 # ---------------------------------------------------------------- central unit
 
 

@@ -453,7 +453,8 @@ def test_shift_is_held_while_something_alongside_is_closer_than_the_clearance():
     """Shifted 1 m left of the road path, a box 0.3 m beside the truck's rear right (inside the
     0.4 m clearance): ramping back would be "free" at the reduced clearance asked of a truck already
     too close (the ramp starts flat), but it turns the truck towards the box; the shift under way is
-    held instead. With the box 0.5 m away (outside the clearance) the truck ramps back to the road."""
+    held instead. With the box 1.6 m away (beyond clearance + slow band: nothing alongside) the
+    truck ramps back to the road."""
     g = SPEC.geometry
 
     def status(gap_m):
@@ -471,7 +472,7 @@ def test_shift_is_held_while_something_alongside_is_closer_than_the_clearance():
         return gen.last_status
 
     assert status(0.3) == "skirting (shift +1.0 m)"
-    assert status(0.5) == "skirting (shift +0.0 m)"  # ramping back to the road path
+    assert status(1.6) == "skirting (shift +0.0 m)"  # ramping back to the road path
 
 
 def test_a_walking_person_is_tracked_and_predicted_a_jittering_box_is_not(rng):
@@ -565,3 +566,93 @@ def test_a_person_walking_in_from_the_side_heard_by_the_sonar_shifts_or_stops_th
         assert y_path is None or y_path - g.width_m / 2 >= turn_y + 0.3, k
     assert all(c[2] is not None and c[2] == pytest.approx(-0.5, abs=0.05) for c in control[flagged[0]:36])
     assert not set(steps[-1][1]) & {3, 4}
+
+
+def test_verge_near_the_truck_is_the_tangent_at_the_first_lookahead():
+    """Followed back from the 4 m look-ahead along its heading: exact on a straight verge at any
+    angle; on verge circles (R 9 m left, R 10 m right: the narrow lane's bends) it is the circle's
+    tangent at 4 m (closed form), outside the verge in a left bend, < 0.4 m inside in a right one."""
+    from forkpilot.guidance.path import verge_lateral_near
+
+    front = SPEC.geometry.front_m
+    line = np.stack([np.arange(-5.0, 20.0, 0.1), -1.2 + 0.2 * np.arange(-5.0, 20.0, 0.1)], axis=1)
+    v = verge_estimate(0, (0.0, 0.0, 0.0), line)
+    np.testing.assert_allclose(verge_lateral_near(v, np.array([0.0, front])), -1.2 + 0.2 * np.array([0.0, front]), atol=1e-3)
+    for r, sign in ((9.0, 1.0), (10.0, -1.0)):
+        y0 = -1.0
+        centre_y = y0 + sign * r
+        if sign > 0:
+            verge = circle_verge(r, centre=(0.0, centre_y), start=-math.pi / 2, arc=math.pi / 2, step_m=0.02)
+        else:
+            verge = circle_verge(r, centre=(0.0, centre_y), start=0.0, arc=math.pi / 2, step_m=0.02)[::-1]
+        v = verge_estimate(0, (0.0, 0.0, 0.0), verge)
+        x1 = v.lookahead_m[0]
+        # the tangent of the circle at x1, evaluated at the front edge (closed form)
+        y1 = centre_y - sign * math.sqrt(r * r - x1 * x1)
+        slope = sign * x1 / math.sqrt(r * r - x1 * x1)
+        est = float(verge_lateral_near(v, np.array([front]))[0])
+        assert est == pytest.approx(y1 + slope * (front - x1), abs=0.02)
+        exact = centre_y - sign * math.sqrt(r * r - front * front)
+        if sign > 0:  # bending away from a right verge: the tangent puts it further out (safe side)
+            assert est < exact
+        else:  # bending towards it: nearer the truck, by about (4 − x)²/2R
+            assert 0.0 < est - exact < 0.4
+
+
+def test_a_verge_under_the_truck_is_never_used_even_when_memory_runs_out():
+    """The tracker jumps to an edge under the truck's centre line (y = +0.3 m, the footprint's side
+    is at −0.55 m). Such a frame is not used: the path stays on the remembered road, and when
+    that runs out the truck is stopped (no path) instead of the memory giving way to the wrong
+    edge (`random:9`: the path was moved 4 m and the truck left the road). A wrong edge outside
+    the footprint (−1.0 m) is still taken after ``reacquire_s`` (the gate's own rule)."""
+    def drive(bad_y, frames=120):
+        gen = PathGenerationNode(SPEC, CFG)
+        good, bad = straight_verge(-2.0), straight_verge(bad_y)
+        outs = []
+        for k in range(20 + frames):
+            t = k * 100 * MS
+            pose = (0.1 * k, 0.0, 0.0)
+            v = verge_estimate(t, pose, good if k < 20 else bad)
+            outs.append(gen.update(t, {"vision/verge": v, "vehicle/odometry": [odo(t, *pose, dist=pose[0])], "ir/obstacles": None, "sonar/grid": None})["guidance/path"])
+        return gen, outs
+
+    gen, outs = drive(0.3)
+    assert gen.implausible_frames == 120 and gen.reacquisitions == 0
+    ys = np.concatenate([np.asarray(o.ys) for o in outs if o.ys])
+    assert ys.max() < -0.5 + 0.05  # never moved towards the wrong edge
+    assert not outs[-1].xs  # memory ran out: no path, the truck stops
+    # the truck stands at the end: the stale-verge cap is 0 by then
+    assert max(outs[-1].speeds_mps, default=0.0) == 0.0
+    gen, outs = drive(-1.0)
+    assert gen.implausible_frames == 0 and gen.reacquisitions == 1
+    assert np.asarray(outs[-1].ys)[-1] == pytest.approx(-1.0 + CFG.path.verge_offset_m, abs=1e-6)
+
+
+def test_shift_is_held_while_something_is_beside_the_front_on_the_road_side():
+    """Shifted 1 m left, a box beside the truck's front right, 0.5 m from its side (outside the
+    0.4 m clearance, so a ramp back is "free" on paper): ramping back would turn the front into
+    it, so the shift is held and no candidate moving right is taken. With the box 1.6 m away
+    (beyond clearance + slow band) or behind the rear edge, the truck ramps back to the road."""
+    g = SPEC.geometry
+
+    def status(gap_m, x0, x1):
+        gen = PathGenerationNode(SPEC, CFG)
+        y_truck = -0.5 + 1.0
+        side = y_truck - g.width_m / 2
+        box = s.Polygon(xs=(x0, x1, x1, x0), ys=(side - gap_m - 0.3 - y_truck,) * 2 + (side - gap_m - y_truck,) * 2)
+        for k in range(6):
+            t = k * 100 * MS
+            pose = (0.0, y_truck, 0.0)
+            if k == 5:
+                gen._target, gen._ramp, gen._ramp_start_m, gen._ramp_from, gen._offset_now = 1.0, CFG.path.ramp_m, -10.0, 1.0, 1.0
+            ir = s.VirtualObstacles(t_ns=t, obstacles=(box,) if k == 5 else ())
+            out = gen.update(t, {"vision/verge": verge_estimate(t, pose, straight_verge(-2.0)), "vehicle/odometry": [odo(t, *pose)], "ir/obstacles": ir, "sonar/grid": None})["guidance/path"]
+        return gen.last_status, out
+
+    front = g.length_m - g.rear_overhang_m
+    st, out = status(0.52, front - 0.4, front - 0.1)
+    assert st == "skirting (shift +1.0 m)"
+    np.testing.assert_allclose(out.ys, 0.5, atol=1e-6)  # the path stays on the shifted line
+    assert status(1.6, front - 0.4, front - 0.1)[0] == "skirting (shift +0.0 m)"
+    assert status(0.52, -0.6, -0.3)[0] == "skirting (shift +0.0 m)"  # passed (behind the rear edge): ramp back
+    assert status(0.52, -0.15, 0.1)[0] == "skirting (shift +1.0 m)"  # beside P: still held

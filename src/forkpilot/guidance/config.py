@@ -102,6 +102,7 @@ class PathConfig(BaseModel):
     verge_stop_s: float = Field(gt=0.0, le=60.0)
     verge_blind_m: float = Field(gt=0.0, le=50.0)
     skirt_blind_m: float = Field(gt=0.0, le=50.0)
+    verge_inside_max_m: float = Field(ge=0.0, le=5.0)
     tight_speed_mps: float = Field(ge=0.0, le=5.0)
     tight_ramp_m: float = Field(gt=0.1, le=50.0)
     skirt_speed_mps: float = Field(gt=0.0, le=10.0)

@@ -59,6 +59,7 @@ path:
   verge_stale_periods: 2        # no usable verge for more than this many vision/verge periods (checked every period_s: slowing by 0.3 s) ...
   verge_stop_s: 3.0             # ... linearly to a stop at this age of the last usable verge
   verge_blind_m: 3.0            # ... and stand at the latest this far past it (sqrt(2 a d) cap)
+  verge_inside_max_m: 0.3       # a verge frame placing the verge this far inside the truck's footprint (P to the front edge) is not used: the truck is on the road
   skirt_blind_m: 12.0           # skirting (verge not used, may be out of view): drive on the remembered road and odometry this far past the last verge used
   tight_speed_mps: 0.35         # below this speed the tight ramp is offered too (0: never)
   tight_ramp_m: 1.0             # ramp length of a tight skirt (planned slow or standing)

@@ -86,6 +86,35 @@ def path_points_from_verge(verge: s.VergeEstimate, offset_m: float) -> np.ndarra
     return pts[np.isfinite(pts).all(axis=1)]
 
 
+def verge_lateral_near(verge: s.VergeEstimate, x_m: np.ndarray) -> np.ndarray:
+    """The verge's lateral offset [m] at truck-frame x nearer than its look-ahead distances: the
+    tangent at the nearest reported point followed back (exact on a straight; in a bend of
+    radius R off by (x₁ − x)²/2R, towards the truck in a bend away from the verge's side)."""
+    n = min(len(verge.lookahead_m), len(verge.lateral_m), len(verge.heading_rad))
+    p = np.stack([np.asarray(verge.lookahead_m[:n], dtype=float), np.asarray(verge.lateral_m[:n], dtype=float), np.asarray(verge.heading_rad[:n], dtype=float)], axis=1)
+    p = p[np.isfinite(p).all(axis=1) & (np.abs(p[:, 2]) < 1.4)] if n else np.zeros((0, 3))
+    xq = np.asarray(x_m, dtype=float)
+    if len(p) == 0:
+        return np.full(xq.shape, np.nan)
+    x1, y1, h1 = p[np.argmin(p[:, 0])]
+    return y1 + math.tan(h1) * (xq - x1)
+
+
+def verge_inside_footprint_m(verge: s.VergeEstimate, half_width_m: float, front_m: float) -> float:
+    """How far [m] the verge reaches inside the truck's side line (y = ∓half width on the verge's
+    side) at the front edge; negative when it stays outside, −inf when it cannot be told.
+
+    Interpretation: judged at the front edge, not at P: the tangent followed back from the first
+    look-ahead (4 m) errs by (4 − x)²/2R, 0.3 m at the front edge of the narrow lane's R 10 m
+    bend against 0.8 m at P; the curvature of the heading change between look-aheads, followed
+    back, was worse (a bend starting between 4 and 6 m made the straight behind look bent: 29
+    good frames of `obstacles` refused at its bend entries)."""
+    y = float(verge_lateral_near(verge, np.array([front_m]))[0])
+    if not math.isfinite(y):
+        return -math.inf
+    return y + half_width_m if verge.side == "right" else half_width_m - y
+
+
 def local_quadratic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, stations: np.ndarray, bandwidth_m: float, ridge: float) -> tuple[np.ndarray, np.ndarray]:
     """Kernel-weighted local quadratic regression (LOESS) of y(x), evaluated at ``stations``.
 
@@ -157,6 +186,7 @@ class PathGenerationNode(NodeCore):
         self._verge_seen: tuple[int, float] | None = None  # (t, odometry distance) of the last usable verge
         self._rejecting_since: int | None = None
         self.rejected_frames = 0
+        self.implausible_frames = 0
         self.reacquisitions = 0
         self._last_ir_ns: int | None = None
         # world 0.1 m cells, one memory per sensor, each cleared only by the sensor that put it there:
@@ -215,7 +245,14 @@ class PathGenerationNode(NodeCore):
         skirting = self._skirting()
         if verge is not None and verge.t_ns != self._last_verge_ns and not skirting:
             self._last_verge_ns = verge.t_ns
-            if verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side:
+            usable = verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side
+            if usable and verge_inside_footprint_m(verge, self._half_width, self.spec.geometry.front_m) > self.cfg.verge_inside_max_m:
+                # Interpretation: the truck stands on the road (it got there on the road path), so a
+                # verge under its own footprint is a wrong edge, not the road's: `random:9` cleared its
+                # memory for such a verge (4 m off, the truck's centre line on it) and left the road
+                usable = False
+                self.implausible_frames += 1
+            if usable:
                 self._verge_seen = (t_ns, self._poses[-1][4] if self._poses else 0.0)
                 pose = self._pose_at(verge.t_ns)
                 pts = path_points_from_verge(verge, self.cfg.verge_offset_m)
@@ -792,6 +829,7 @@ class PathGenerationNode(NodeCore):
         now = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), obst[real])[0]) if real.any() else math.inf
         # (only when clearly inside it: a truck that stopped short at the clearance must not creep on)
         need = cfg.clearance_m if now >= cfg.clearance_m - 0.05 else max(0.1 * cfg.clearance_m, now - 0.02)
+        alongside = self.alongside_side(x, yroad, obst[real]) if real.any() and self._skirting() else 0.0
         side_in = 1.0 if self.verge_side == "right" else -1.0  # +: the road's interior is to the left
         shifts = np.arange(-cfg.max_shift_right_m, cfg.max_shift_left_m + 1e-9, cfg.shift_step_m)
         shifts = shifts[np.argsort(np.abs(shifts) - 1e-6 * side_in * shifts)]  # nearest first, interior first
@@ -808,12 +846,15 @@ class PathGenerationNode(NodeCore):
             # and keep a shift already further away
             away = (-escape * cfg.escape_shift_m, cfg.ramp_m)
             first = [(self._target, self._ramp), (0.0, cfg.ramp_m)] if -escape * self._target >= cfg.escape_shift_m - 1e-6 else [away, (self._target, self._ramp)]
-        elif now < cfg.clearance_m:
+        elif now < cfg.clearance_m or alongside:
             # something alongside already closer than wanted: hold the shift under way rather than
             # ramp back towards it (random:4 ramped back past a person 0.27 m away and the truck,
             # turning hard at a crawl, came within 0.03 m of them)
             first.reverse()
         order = first + [(float(d), r) for r in ramps for d in shifts]
+        if alongside:
+            # nothing that turns the truck's front towards what is beside it
+            order = [(d, r) for d, r in order if alongside * (d - self._offset_now) <= 0.05]
         clr = None
         for d, ramp in order[:2]:  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
@@ -863,6 +904,28 @@ class PathGenerationNode(NodeCore):
         self.last_status = status
         world = world_from_truck(pose, xy)
         return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds), reason=status)
+
+    def alongside_side(self, x: np.ndarray, yroad: np.ndarray, obst: np.ndarray) -> float:
+        """The side (+1 left, −1 right, 0 none) of an obstacle beside a shifted truck or
+        diagonally ahead of its front, on the side where the road path lies, within
+        ``clearance_m + slow_band_m`` of the footprint's side and of its front edge: ramping back
+        towards it would move the truck's side into it.
+
+        Interpretation: "return to the road path once the obstacle is passed" — passed meaning
+        behind the rear edge. The candidate check places the footprint exactly on the planned
+        path, but a steep ramp back at a crawl is not driven exactly (`random:1`: a ramp back from
+        +1.6 m started beside a person 0.43 m from the front right corner, "free" at 0.43 m on
+        paper, and the truck came within 0.18 m of them, an unanswered hazard; held only while
+        they were ahead of P, it ramped back with them beside P and came within 0.30 m)."""
+        if not len(obst):
+            return 0.0
+        cfg, g = self.cfg, self.spec.geometry
+        y0 = float(np.interp(0.0, x, yroad))
+        sigma = 1.0 if y0 > 0 else -1.0
+        band = g.width_m / 2.0 + cfg.clearance_m + cfg.slow_band_m
+        reach = g.front_m + cfg.clearance_m + cfg.slow_band_m
+        hit = (obst[:, 0] >= -g.rear_overhang_m) & (obst[:, 0] <= reach) & (sigma * obst[:, 1] > 0) & (np.abs(obst[:, 1]) <= band)
+        return sigma if hit.any() else 0.0
 
     def stale_speed_cap(self, t_ns: int, dist_m: float) -> tuple[float, bool]:
         """Speed cap while no usable verge arrives (vision node dead, its output dropped or invalid).

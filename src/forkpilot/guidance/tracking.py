@@ -108,9 +108,10 @@ class PathTrackingNode(NodeCore):
 
     Interpretation: the proposal's pre-eminence is ``tracking.preeminence``. Following the path that
     path generation made from the tracked verge *is* road following, so by default it ranks as
-    vision; the central unit lists ``guidance/proposal`` before ``vision/proposal``, which makes the
-    vision node's own verge-pursuit proposal the fallback when path generation has no path. ``mission``
-    ranks it below vision, for graphs where the vision node's proposal should lead.
+    vision; the central unit lists ``guidance/proposal`` before ``vision/proposal``, so the vision
+    node's own verge-pursuit proposal drives only when path tracking proposes nothing valid (no
+    odometry, no path yet); an invalid path (no road) is a stop request. ``mission`` ranks it below
+    vision, for graphs where the vision node's proposal should lead.
 
     Interpretation (skirting): while path generation is moving the path round an obstacle it saw
     in the infrared virtual obstacles (or the sonar grid), or stopping short of one (``PathMsg.reason``
@@ -162,7 +163,14 @@ class PathTrackingNode(NodeCore):
                 curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason=f"path stale ({(t_ns - path.t_ns) * 1e-6:.0f} ms): stopped",
             )
         if not path.valid:
-            return self._invalid(t_ns, "path generation has no path")
+            # path generation alive but without a road (verge lost, implausible, not yet seen): a
+            # stop request at the rank it last drove at. Interpretation: the vision node's own
+            # verge pursuit has no gate, no memory and no obstacles; as the fallback here it drove
+            # `random:9` 8 m off the road on a wrong edge that path generation had refused
+            return s.CommandProposal(
+                t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self._last_pre,
+                curvature_1pm=0.0, speed_mps=0.0, expiry_ns=expiry, stop=True, reason=f"path generation has no road ({path.reason or 'invalid'}): stopped",
+            )
         if len(path.xs) < 2:
             # a valid but empty path is path generation saying "no way through": a stop request,
             # ranked as obstacle avoidance so that no reactive arc of equal rank drives on

@@ -27,6 +27,13 @@ curve leaves the image by more than ``max_outside_px`` at the bottom row, or whe
 not separated (Bhattacharyya distance below ``min_contrast``: a frame with no road in it). An
 unusable frame (black, saturated, uniform) is a dropout: it is reported lost and the state kept.
 
+Interpretation (verge beyond the image border; ``beyond_border``, the paper method): a row whose
+ego road reaches the verge-side border has its verge at or beyond the border, so it gives no
+point; the rows of that kind nearer than every point hold the fit beyond the border
+(:meth:`VergeTracker._hold_beyond`); and a tracked frame without enough points keeps its
+prediction when enough rows show road up to the border where the prediction lies beyond it
+(:meth:`VergeTracker._beyond_border`), as in a tight bend towards the tracked verge.
+
 Interpretation (coasting): a frame without enough support while tracking does not end the track at
 once: for up to ``coast_frames`` consecutive frames the tracker reports its predicted verge (no
 points, confidence halved per frame, ``reason`` "coasting: ...") and keeps its state, as a tracker's
@@ -738,8 +745,8 @@ class VergeTracker:
         view: with the vehicle's camera (60° wide, 1.8 m up, 15° down) and the truck 1.5 m from the
         inner verge of an R 12 m road bend (verge radius about 9 m), no part of that verge is in the
         image for most of the bend. The tracked quadratic then predicts the verge beyond the border.
-        A window row counts as support when the prediction lies beyond the border on the verge's
-        side and the ego road reaches the border in that row: the image shows road where the
+        A window row counts as support when the prediction lies in the verge-side border window
+        or beyond it and the ego road reaches the border in that row: the image shows road where the
         prediction says road, up to the edge of the view. When at least ``beyond_border_rows``
         rows support the prediction, more than contradict it (prediction beyond the border but
         non-road at the border), and the classes are separated, the prediction is reported as the

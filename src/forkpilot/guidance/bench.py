@@ -24,8 +24,10 @@ def _timed_nodes(nodes, clock: dict):
     return nodes
 
 
-def whole_stack(duration_s: float, scenario: str = "campus") -> tuple[float, dict]:
-    """Wall seconds per simulated second of the whole truck graph, and the share per node."""
+def whole_stack(duration_s: float, scenario: str = "campus") -> tuple[float, float, dict]:
+    """Wall and process-CPU seconds per simulated second of the whole truck graph, and the wall
+    share per node. CPU above wall means threads beside the bus loop (OpenCV's, BLAS's) took a
+    second core."""
     from forkpilot.bus.graph import build_nodes, graph_from_text
     from forkpilot.bus.local import LocalBus
     from forkpilot.guidance.run import RunOptions, build_graph_text, mission_for
@@ -39,10 +41,10 @@ def whole_stack(duration_s: float, scenario: str = "campus") -> tuple[float, dic
     bus = LocalBus(_timed_nodes(nodes, clock))
     bus.run(int(1e9))  # warm-up: first frames, caches
     clock.clear()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     bus.run(int((1.0 + duration_s) * 1e9))
-    wall = time.perf_counter() - t0
-    return wall / duration_s, {k: round(v / duration_s, 5) for k, v in sorted(clock.items(), key=lambda kv: -kv[1])}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return wall / duration_s, cpu / duration_s, {k: round(v / duration_s, 5) for k, v in sorted(clock.items(), key=lambda kv: -kv[1])}
 
 
 def simulator_alone(duration_s: float, scenario: str = "campus") -> float:
@@ -102,13 +104,22 @@ def _core_rows(quick: bool) -> list[BenchRow]:
 
 
 def run(quick: bool = False) -> list[BenchRow]:
+    import cv2
+
     duration = 5.0 if quick else 20.0
     repeats = 1 if quick else 3
-    whole, shares = [], {}
-    for _ in range(repeats):
-        w, shares = whole_stack(duration)
-        whole.append(w)
-    sim = [simulator_alone(duration) for _ in range(repeats)]
+    whole, cpu, shares = [], [], {}
+    # "On one core": OpenCV's own worker threads would add a second core to the figure.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        for _ in range(repeats):
+            w, c, shares = whole_stack(duration)
+            whole.append(w)
+            cpu.append(c)
+        sim = [simulator_alone(duration) for _ in range(repeats)]
+    finally:
+        cv2.setNumThreads(threads)
     ours = median(whole)
     rows = [
         BenchRow(
@@ -119,7 +130,7 @@ def run(quick: bool = False) -> list[BenchRow]:
             baseline_median_s=median(sim),
             goal=">= 10x faster than real time (<= 0.1 s per simulated s)",
             goal_met=ours <= 0.1,
-            extra={"real_time_factor": round(1.0 / ours, 2), "simulator_alone_real_time_factor": round(1.0 / median(sim), 2), "wall_s_per_sim_s_by_node": shares},
+            extra={"real_time_factor": round(1.0 / ours, 2), "cpu_s_per_sim_s": round(median(cpu), 4), "simulator_alone_real_time_factor": round(1.0 / median(sim), 2), "wall_s_per_sim_s_by_node": shares},
         )
     ]
     rows.extend(_core_rows(quick))

@@ -184,21 +184,12 @@ class GuidanceConfig(BaseModel):
 LOADER = ConfigLoader(GuidanceConfig, "forkpilot.guidance", "guidance.yaml", "guidance config", "start from the shipped guidance.yaml")
 
 
-def config_from_dict(data: object, source: str = "guidance config") -> GuidanceConfig:
-    return LOADER.from_dict(data, source)
-
-
-def default_config_text() -> str:
-    return LOADER.default_text()
-
-
-def default_config() -> GuidanceConfig:
-    return LOADER.default()
-
-
-def load_config(path: str | Path | None = None) -> GuidanceConfig:
-    """Load and validate a guidance YAML file; ``None`` gives the shipped defaults."""
-    return LOADER.load(path)
+# The room's loaders are the shared loader's own (``ConfigLoader`` is generic, so each returns a
+# ``GuidanceConfig``): a mapping, the shipped text, the shipped defaults, a user's file (None: shipped).
+config_from_dict = LOADER.from_dict
+default_config_text = LOADER.default_text
+default_config = LOADER.default
+load_config = LOADER.load
 
 
 def with_overrides(cfg: GuidanceConfig, **sections: dict) -> GuidanceConfig:

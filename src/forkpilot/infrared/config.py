@@ -4,7 +4,6 @@ naming the key and its allowed range."""
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -83,21 +82,12 @@ class InfraredConfig(BaseModel):
 LOADER = ConfigLoader(InfraredConfig, "forkpilot.infrared", "infrared.yaml", "infrared config", "copy the shipped infrared.yaml and edit it")
 
 
-def config_from_dict(data: object, source: str = "infrared config") -> InfraredConfig:
-    return LOADER.from_dict(data, source)
-
-
-def default_config_text() -> str:
-    return LOADER.default_text()
-
-
-def default_config() -> InfraredConfig:
-    return LOADER.default()
-
-
-def load_config(path: str | Path | None = None) -> InfraredConfig:
-    """Load and validate an infrared config YAML; ``None`` gives the shipped one."""
-    return LOADER.load(path)
+# The room's loaders are the shared loader's own (``ConfigLoader`` is generic, so each returns a
+# ``InfraredConfig``): a mapping, the shipped text, the shipped defaults, a user's file (None: shipped).
+config_from_dict = LOADER.from_dict
+default_config_text = LOADER.default_text
+default_config = LOADER.default
+load_config = LOADER.load
 
 
 def with_overrides(cfg: InfraredConfig, section: str, **values) -> InfraredConfig:

@@ -6,7 +6,6 @@ refused with a :class:`~forkpilot.errors.ConfigError` naming the key and the all
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -130,20 +129,12 @@ def _check_catalogues(cfg: SimConfig, source: str) -> None:
 LOADER = ConfigLoader(SimConfig, "forkpilot.sim", "sim.yaml", "sim config", "start from the shipped sim.yaml", check=_check_catalogues)
 
 
-def config_from_dict(data: object, source: str = "sim config") -> SimConfig:
-    return LOADER.from_dict(data, source)
-
-
-def default_config_text() -> str:
-    return LOADER.default_text()
-
-
-def default_config() -> SimConfig:
-    return LOADER.default()
-
-
-def load_config(path: str | Path | None = None) -> SimConfig:
-    return LOADER.load(path)
+# The room's loaders are the shared loader's own (``ConfigLoader`` is generic, so each returns a
+# ``SimConfig``): a mapping, the shipped text, the shipped defaults, a user's file (None: shipped).
+config_from_dict = LOADER.from_dict
+default_config_text = LOADER.default_text
+default_config = LOADER.default
+load_config = LOADER.load
 
 
 def with_overrides(cfg: SimConfig, **sections: dict) -> SimConfig:

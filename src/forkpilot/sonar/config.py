@@ -6,8 +6,6 @@ naming the key and the allowed range (same format as the vehicle spec).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from forkpilot.configkit import ConfigLoader
@@ -164,18 +162,9 @@ class SonarConfig(BaseModel):
 LOADER = ConfigLoader(SonarConfig, "forkpilot.sonar", "sonar.yaml", "sonar config", "pass a YAML file like the shipped sonar.yaml")
 
 
-def config_from_dict(data: object, source: str = "sonar config") -> SonarConfig:
-    return LOADER.from_dict(data, source)
-
-
-def default_config_text() -> str:
-    return LOADER.default_text()
-
-
-def default_config() -> SonarConfig:
-    return LOADER.default()
-
-
-def load_config(path: str | Path | None = None) -> SonarConfig:
-    """Load and validate a sonar YAML file; ``None`` gives the shipped ``sonar.yaml``."""
-    return LOADER.load(path)
+# The room's loaders are the shared loader's own (``ConfigLoader`` is generic, so each returns a
+# ``SonarConfig``): a mapping, the shipped text, the shipped defaults, a user's file (None: shipped).
+config_from_dict = LOADER.from_dict
+default_config_text = LOADER.default_text
+default_config = LOADER.default
+load_config = LOADER.load

@@ -297,7 +297,7 @@ def test_light_from_three_one_channel_lookups_equals_the_three_channel_table(rng
 
 def _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov):
     """solid_rects as it was before the early cull of solids nearer than nothing in the frame."""
-    from forkpilot.sim.camera import _RECT_MARGIN_PX, solid_table
+    from forkpilot.sim.camera import candidate_rects, solid_table
 
     if not solids:
         return []
@@ -312,30 +312,7 @@ def _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov):
     cand = np.flatnonzero(keep)
     if not len(cand):
         return []
-    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-    n = len(cand)
-    status = np.zeros(n, np.int64)
-    rect = np.zeros((4, n), np.int64)
-    sph = tab.sphere[cand]
-    if sph.any():
-        i = cand[sph]
-        ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
-        ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
-        st_, *rr = sphere_rects(g, ctr, tab.radius[i], margin_px=_RECT_MARGIN_PX)
-        status[sph] = st_
-        rect[:, sph] = rr
-    use_corners = ~sph | (status == -1)
-    if use_corners.any():
-        i = cand[use_corners]
-        cw = tab.corners[i]
-        ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
-        ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
-        st_, *rr = box_rects(g, ct, margin_px=_RECT_MARGIN_PX)
-        for j in np.flatnonzero(st_ == -1):
-            r = g.rect_of(ct[j], margin_px=_RECT_MARGIN_PX)
-            st_[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
-        status[use_corners] = st_
-        rect[:, use_corners] = rr
+    status, rect = candidate_rects(g, tab, cand, pose)
     dz = tab.zc[cand] - cam_w[2]
     near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
     rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")

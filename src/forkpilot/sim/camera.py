@@ -615,6 +615,36 @@ def box_rects(g: "ImagingGeometry", corners_truck: np.ndarray, margin_px: int = 
 _RECT_MARGIN_PX = 1
 
 
+def candidate_rects(g: "ImagingGeometry", tab, cand: np.ndarray, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+    """Status (1 seen, 0 not, -1 undecided) and pixel rectangle (4, n) of the solids ``cand`` of the
+    table ``tab``: spheres by their outline, the rest (and undecided spheres) by their corners."""
+    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    n = len(cand)
+    status = np.zeros(n, np.int64)
+    rect = np.zeros((4, n), np.int64)
+    sph = tab.sphere[cand]
+    if sph.any():
+        i = cand[sph]
+        ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
+        ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
+        st, *rr = sphere_rects(g, ctr, tab.radius[i], margin_px=_RECT_MARGIN_PX)
+        status[sph] = st
+        rect[:, sph] = rr
+    use_corners = ~sph | (status == -1)
+    if use_corners.any():
+        i = cand[use_corners]
+        cw = tab.corners[i]
+        ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
+        ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
+        st, *rr = box_rects(g, ct, margin_px=_RECT_MARGIN_PX)
+        for j in np.flatnonzero(st == -1):
+            r = g.rect_of(ct[j], margin_px=_RECT_MARGIN_PX)
+            st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
+        status[use_corners] = st
+        rect[:, use_corners] = rr
+    return status, rect
+
+
 def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
     """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
     beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
@@ -644,30 +674,7 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
             cand, near = cand[seen], near[seen]
             if not len(cand):
                 return []
-    c, s_ = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-    n = len(cand)
-    status = np.zeros(n, np.int64)
-    rect = np.zeros((4, n), np.int64)
-    sph = tab.sphere[cand]
-    if sph.any():
-        i = cand[sph]
-        ex, ey = tab.x[i] - pose.x_m, tab.y[i] - pose.y_m
-        ctr = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, tab.z0[i]], axis=1)
-        st, *rr = sphere_rects(g, ctr, tab.radius[i], margin_px=_RECT_MARGIN_PX)
-        status[sph] = st
-        rect[:, sph] = rr
-    use_corners = ~sph | (status == -1)
-    if use_corners.any():
-        i = cand[use_corners]
-        cw = tab.corners[i]
-        ex, ey = cw[..., 0] - pose.x_m, cw[..., 1] - pose.y_m
-        ct = np.stack([c * ex + s_ * ey, -s_ * ex + c * ey, cw[..., 2]], axis=-1)
-        st, *rr = box_rects(g, ct, margin_px=_RECT_MARGIN_PX)
-        for j in np.flatnonzero(st == -1):
-            r = g.rect_of(ct[j], margin_px=_RECT_MARGIN_PX)
-            st[j], rr[0][j], rr[1][j], rr[2][j], rr[3][j] = (0, 0, 0, 0, 0) if r is None else (1, *r)
-        status[use_corners] = st
-        rect[:, use_corners] = rr
+    status, rect = candidate_rects(g, tab, cand, pose)
     rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")
     rect[1] = np.minimum(rect[1], rows_kept)
     ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))

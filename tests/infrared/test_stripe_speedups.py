@@ -34,17 +34,7 @@ def _judge_reference(lines, cols, ridx, w, cfg, min_contrast):
     wt = lines.ravel()[cols[None, :] * n_across + rows].astype(np.float32)
     win = wt.T
     centre = w + np.argmax(wt[w - 1 : w + 2], axis=0) - 1
-    idx = np.arange(len(cols))
-    floor = wt.min(axis=0)
-    contrast = wt[centre, idx] - floor
-    above = wt > (floor + 0.5 * contrast)[None, :]
-    n_fwd = np.argmin(above[w:], axis=0)
-    n_back = np.argmin(above[w::-1], axis=0)
-    mid = above[w]
-    touches = mid & ((n_fwd == 0) | (n_back == 0))
-    width = np.where(mid, n_fwd + n_back - 1, 1)
-    ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
-    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
+    ok, contrast, floor = S.judge_windows(wt, centre, ridx, w, n_across, cfg, min_contrast)
     return ok, win, centre, contrast, floor
 
 

@@ -317,6 +317,29 @@ def _padded_lines(lines: np.ndarray, w: int) -> np.ndarray:
     return np.pad(lines, ((0, 0), (w, w)), mode="edge")
 
 
+def judge_windows(wt: np.ndarray, centre: np.ndarray, ridx: np.ndarray, w: int, n_across: int, cfg: StripeConfig, min_contrast: float):
+    """The beam test on gathered windows ``wt`` (2W + 1, candidates) with peak index ``centre``:
+    enough contrast over the window floor, a run above half height narrower than the beam's
+    maximum width that does not reach the window's ends, and a peak inside the line. Returns the
+    mask, the contrast and the floor of every candidate."""
+    idx = np.arange(wt.shape[1])
+    floor = wt.min(axis=0)
+    contrast = wt[centre, idx] - floor
+    above = wt > (floor + 0.5 * contrast)[None, :]
+    # run above half height through the window's middle (the ridge peak, next to the intensity
+    # peak): samples up to the first one below half on each side; a run reaching the window's end
+    # is wider than the window
+    n_fwd = np.argmin(above[w:], axis=0)
+    n_back = np.argmin(above[w::-1], axis=0)
+    # a side with no sample below half: argmin finds no False (0) while its first sample is above
+    mid = above[w]
+    touches = mid & ((n_fwd == 0) | (n_back == 0))
+    width = np.where(mid, n_fwd + n_back - 1, 1)
+    ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
+    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
+    return ok, contrast, floor
+
+
 def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: StripeConfig, min_contrast: float, padded: np.ndarray | None = None):
     """Is the candidate at (cols, ridx) a narrow bright beam? Returns the mask and, for every
     candidate, its window of 2W + 1 samples across the line, the peak's index in it, its contrast
@@ -339,21 +362,7 @@ def _judge(lines: np.ndarray, cols: np.ndarray, ridx: np.ndarray, w: int, cfg: S
         centre = np.where((a >= b) & (a >= c), w - 1, np.where(b >= c, w, w + 1))
     else:
         centre = w + np.argmax(wt[w - 1 : w + 2], axis=0) - 1
-    idx = np.arange(len(cols))
-    floor = wt.min(axis=0)
-    contrast = wt[centre, idx] - floor
-    above = wt > (floor + 0.5 * contrast)[None, :]
-    # run above half height through the window's middle (the ridge peak, next to the intensity
-    # peak): samples up to the first one below half on each side; a run reaching the window's end
-    # is wider than the window
-    n_fwd = np.argmin(above[w:], axis=0)
-    n_back = np.argmin(above[w::-1], axis=0)
-    # a side with no sample below half: argmin finds no False (0) while its first sample is above
-    mid = above[w]
-    touches = mid & ((n_fwd == 0) | (n_back == 0))
-    width = np.where(mid, n_fwd + n_back - 1, 1)
-    ok = (contrast >= min_contrast) & (width <= cfg.max_width_px) & ~touches
-    ok &= (ridx + centre - w >= 1) & (ridx + centre - w <= n_across - 2)
+    ok, contrast, floor = judge_windows(wt, centre, ridx, w, n_across, cfg, min_contrast)
     return ok, win, centre, contrast, floor
 
 

@@ -206,3 +206,32 @@ def test_unanswered_hazard_is_counted_and_a_stop_answers_it():
 
     assert drive("clear") == 1  # counted once, after the response time
     assert drive("stop") == 0
+
+
+def test_off_road_is_how_far_the_footprint_passed_the_road_edge():
+    from forkpilot.bus import schema as s
+    from forkpilot.guidance.run import Scorer
+
+    width, half_truck = 5.0, 0.6
+    # right-hand traffic: the lane centre 1.25 m right of the road's centre line
+    sc = Scorer(route_m=100.0, closed=False, lane_m=-width / 4, road_half_m=width / 2, truck_half_m=half_truck)
+    for k, xt in enumerate((0.0, 1.0, 3.0, 4.2, 2.0, -1.5)):  # left +; -1.5: 0.85 m past the right edge
+        g = s.GroundTruth(t_ns=k * 10_000_000, pose=s.Pose2D(0.0, 0.0, 0.0), speed_mps=1.0, cross_track_m=xt, route_s_m=float(k))
+        sc("sim/truth", g, g.t_ns)
+    # worst: 4.2 m left of the lane centre, the left side at -1.25 + 4.2 + 0.6 = 3.55 m, 1.05 m past the edge
+    assert sc.off_road_m == pytest.approx(-width / 4 + 4.2 + half_truck - width / 2)
+    on = Scorer(route_m=100.0, closed=False, lane_m=-width / 4, road_half_m=width / 2, truck_half_m=half_truck)
+    g = s.GroundTruth(t_ns=0, pose=s.Pose2D(0.0, 0.0, 0.0), speed_mps=1.0, cross_track_m=0.5, route_s_m=0.0)
+    on("sim/truth", g, 0)
+    assert on.off_road_m == 0.0  # stayed on the road
+
+
+def test_campaign_ranks_a_run_that_left_the_road_before_an_incomplete_one():
+    from forkpilot.guidance.cli import badness
+
+    runs = [
+        {"scenario": "random:1", "seed": 1, "completed": False, "collisions": 0, "emergency_stops": 0, "min_clearance_m": 0.32, "max_abs_cross_track_m": 1.5, "off_road_m": 0.0},
+        {"scenario": "random:31", "seed": 31, "completed": False, "collisions": 0, "emergency_stops": 0, "min_clearance_m": 3.2, "max_abs_cross_track_m": 81.9, "off_road_m": 79.4},
+        {"scenario": "random:2", "seed": 2, "completed": False, "collisions": 1, "emergency_stops": 0, "min_clearance_m": 0.0, "max_abs_cross_track_m": 0.4, "off_road_m": 0.0},
+    ]
+    assert [r["scenario"] for r in sorted(runs, key=badness)] == ["random:2", "random:31", "random:1"]

@@ -65,11 +65,13 @@ def _one_run(args: dict) -> dict:
 
 
 def badness(r: dict) -> tuple:
-    """Sort key, worst first: errors, collisions, not completed, emergency stops, clearance, cross-track."""
+    """Sort key, worst first: errors, collisions, left the road (furthest first), not completed,
+    emergency stops, clearance, cross-track."""
     clr = r.get("min_clearance_m")
     return (
         0 if "error" in r else 1,
         -(r.get("collisions") or 0),
+        -(r.get("off_road_m") or 0.0),
         1 if r.get("completed") else 0,
         -(r.get("emergency_stops") or 0),
         clr if clr is not None else math.inf,
@@ -184,7 +186,7 @@ def register(root: typer.Typer) -> None:
         order = {(j["scenario"], j["seed"]): i for i, j in enumerate(jobs)}
         results.sort(key=lambda r: order.get((r["scenario"], r["seed"]), 0))
         ranked = sorted(results, key=badness)[:worst]
-        worst_list = [{"command": reproduce_command(r), **{k: r.get(k) for k in ("scenario", "seed", "completed", "collisions", "min_clearance_m", "emergency_stops", "max_abs_cross_track_m", "error")}} for r in ranked]
+        worst_list = [{"command": reproduce_command(r), **{k: r.get(k) for k in ("scenario", "seed", "completed", "collisions", "min_clearance_m", "emergency_stops", "max_abs_cross_track_m", "off_road_m", "error")}} for r in ranked]
         ok = [r for r in results if "error" not in r]
         totals = {
             "runs": len(results),
@@ -195,6 +197,8 @@ def register(root: typer.Typer) -> None:
             "min_clearance_m": min((r["min_clearance_m"] for r in ok if r.get("min_clearance_m") is not None), default=None),
             "mean_abs_cross_track_m": (sum(r["mean_abs_cross_track_m"] for r in ok if r.get("mean_abs_cross_track_m") is not None) / max(1, sum(1 for r in ok if r.get("mean_abs_cross_track_m") is not None))) if ok else None,
             "max_abs_cross_track_m": max((r["max_abs_cross_track_m"] for r in ok if r.get("max_abs_cross_track_m") is not None), default=None),
+            "left_the_road": sum(1 for r in ok if (r.get("off_road_m") or 0.0) > 0.0),
+            "off_road_m": max((r.get("off_road_m") or 0.0 for r in ok), default=None),
         }
         if as_json:
             typer.echo(json.dumps({"runs": results, "totals": totals, "worst": worst_list}))
@@ -202,7 +206,7 @@ def register(root: typer.Typer) -> None:
         from rich.console import Console
         from rich.table import Table
 
-        cols = ("scenario", "seed", "completed", "distance_m", "mean_abs_cross_track_m", "max_abs_cross_track_m", "collisions", "min_clearance_m", "emergency_stops", "stops", "real_time_factor")
+        cols = ("scenario", "seed", "completed", "distance_m", "mean_abs_cross_track_m", "max_abs_cross_track_m", "off_road_m", "collisions", "min_clearance_m", "emergency_stops", "stops", "real_time_factor")
         table = Table(title=f"forkpilot campaign: {len(results)} runs")
         for c in cols:
             table.add_column(c.replace("_", " "))

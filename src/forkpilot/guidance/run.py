@@ -13,6 +13,9 @@ ground truth. Interpretation of the summary:
   simulator's reference path), averaged over time while the truck moves (speed > 0.05 m/s);
 - ``collisions``: separate contacts of the footprint with an obstacle (rising edges);
 - ``min_clearance_m``: least distance between the footprint and any obstacle over the run;
+- ``off_road_m``: how far the footprint's outer side went past the road's edge at the worst moment
+  (0 when the truck stayed on the road), from the cross-track, the lane's offset from the road's
+  centre line and the truck's half width;
 - ``emergency_stops``: latched emergency stops of the safety node;
 - ``unanswered_hazards``: times a true obstacle stood inside the stopping distance on the arc being
   driven (checked every 0.1 s from ground truth) and the safety node had not demanded a stop within
@@ -261,6 +264,10 @@ class Scorer:
     hazard_events: int = 0  # obstacle inside the stopping distance, not answered by a stop in time
     hazard_checks: int = 0
     response_s: float = 0.3
+    lane_m: float = 0.0  # the lane centre's offset from the road's centre line (left +)
+    road_half_m: float = math.inf  # half the road's width
+    truck_half_m: float = 0.0  # half the truck's width
+    off_road_m: float = 0.0
     _hazard_since: float | None = None
     _prev_th: float | None = None
     _in_collision: bool = False
@@ -306,6 +313,7 @@ class Scorer:
         self.y.append(g.pose.y_m)
         self.th.append(g.pose.theta_rad)
         self.cross.append(g.cross_track_m)
+        self.off_road_m = max(self.off_road_m, abs(self.lane_m + g.cross_track_m) + self.truck_half_m - self.road_half_m)
         self.speed.append(g.speed_mps)
         self.clearance.append(g.min_clearance_m)
         if self._last_s is not None:
@@ -387,7 +395,14 @@ def run(opts: RunOptions, progress=None) -> dict:
     text = build_graph_text(opts, mission)
     graph = graph_from_text(text, "truck graph (filled in by forkpilot run)")
     nodes = build_nodes(graph)
-    scorer = Scorer(route_m=mission.route_m, closed=mission.closed, response_s=spec.safety.response_time_s)
+    scorer = Scorer(
+        route_m=mission.route_m,
+        closed=mission.closed,
+        response_s=spec.safety.response_time_s,
+        lane_m=(-1.0 if mission.side == "right" else 1.0) * scenario.road.width_m / 4.0,
+        road_half_m=scenario.road.width_m / 2.0,
+        truck_half_m=spec.geometry.width_m / 2.0,
+    )
     sim_node = next((n for n in nodes if hasattr(n, "world")), None)
     if sim_node is not None:
         scorer.hazard = _hazard_probe(sim_node.world, spec, resolve(opts.config))
@@ -487,6 +502,7 @@ def summarise(opts: RunOptions, sc: Scorer, duration_s: float, wall_s: float) ->
         "max_abs_cross_track_m": round(float(sel.max()), 4) if len(sel) else None,
         "collisions": int(sc.collisions),
         "min_clearance_m": round(float(finite.min()), 3) if len(finite) else None,
+        "off_road_m": round(max(0.0, float(sc.off_road_m)), 3),
         "emergency_stops": int(sc.emergency_stops),
         "mean_speed_mps": round(distance / duration_s, 3) if duration_s > 0 else 0.0,
         "real_time_factor": round(duration_s / wall_s, 2) if wall_s > 0 else None,

@@ -33,8 +33,16 @@ BEND = {
 }
 
 
+def _border_config():
+    """The shipped configuration with the paper method's border rules on (they ship off: in the
+    random-road campaign they kept runs going that then left the road, see docs/vision.md)."""
+    base = default_config()
+    paper = base.methods["paper"].model_copy(update={"beyond_border": True})
+    return base.model_copy(update={"methods": {**base.methods, "paper": paper}})
+
+
 def _drive(offset_m: float = 1.5, s0: float = 20.0, s1: float = 60.0, step_m: float = 0.1):
-    return _drive_with(default_config(), offset_m, s0, s1, step_m)
+    return _drive_with(_border_config(), offset_m, s0, s1, step_m)
 
 
 def _drive_with(config, offset_m: float = 1.5, s0: float = 20.0, s1: float = 60.0, step_m: float = 0.1):
@@ -131,7 +139,7 @@ def test_standing_still_after_a_loss_reacquires():
 
     world = World(scenario_from_dict(BEND, "bend12"))
     mount = default_spec().sensors.camera
-    tracker = VergeTracker("right", "paper", default_config())
+    tracker = VergeTracker("right", "paper", _border_config())
     rng = np.random.default_rng(9)
     s = 55.0
     lat = -world.half_width_m + 1.5

@@ -15,7 +15,7 @@ methods:
     straight_weight: 0.0      # no straightness prior beyond P0 (paper)
     rival_prior: false        # only the classifier adapted from the previous verge (paper)
     min_lean: 0.0             # no plausibility screen of the verge's direction (paper)
-    beyond_border: true       # rows whose road reaches the verge-side border give no point; the prediction is held while the verge is beyond the border (tracker.beyond_border_*)
+    beyond_border: false      # true: rows whose road reaches the verge-side border give no point and the prediction is held while the verge is beyond the border (tracker.beyond_border_*); off: with it, 3 of 50 random roads drove off the road instead of stopping (docs/vision.md)
     adapt_clear_px: 10.0      # windows whose centre is nearer than this to the fitted verge do not adapt the classifier (mixed windows; 0 = off)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, p, rn, grad]   # the paper's R and P, red chromaticity R/(R+G+B), texture energy mean |dI/dx| + |dI/dy|

@@ -297,19 +297,12 @@ def test_light_from_three_one_channel_lookups_equals_the_three_channel_table(rng
 
 def _solid_rects_reference(world, g, pose, solids, cam_w, max_view, half_fov):
     """solid_rects as it was before the early cull of solids nearer than nothing in the frame."""
-    from forkpilot.sim.camera import candidate_rects, solid_table
+    from forkpilot.sim.camera import candidate_rects, cone_candidates, solid_table
 
     if not solids:
         return []
     tab = solid_table(world, solids)
-    dx, dy = tab.x - cam_w[0], tab.y - cam_w[1]
-    dxy = np.hypot(dx, dy)
-    keep = dxy - tab.bound <= max_view
-    far = dxy > tab.bound + 0.5
-    bearing = np.abs(np.remainder(np.arctan2(dy, dx) - pose.theta_rad - g.mount.yaw_rad + math.pi, 2 * math.pi) - math.pi)
-    cone = np.arcsin(np.minimum(1.0, tab.bound / np.maximum(dxy, 1e-12)))
-    keep &= ~far | (bearing - cone <= half_fov)
-    cand = np.flatnonzero(keep)
+    cand, dxy = cone_candidates(g, tab, pose, cam_w, max_view, half_fov)
     if not len(cand):
         return []
     status, rect = candidate_rects(g, tab, cand, pose)

@@ -645,13 +645,10 @@ def candidate_rects(g: "ImagingGeometry", tab, cand: np.ndarray, pose: Pose2D) -
     return status, rect
 
 
-def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
-    """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
-    beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
-    others get their exact sphere bounds or the projection of their bounding corners."""
-    if not solids:
-        return []
-    tab = solid_table(world, solids)
+def cone_candidates(g: "ImagingGeometry", tab, pose: Pose2D, cam_w: np.ndarray, max_view: float, half_fov: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into ``tab`` of the solids within ``max_view`` of the camera and inside a cone of
+    ``half_fov`` round its axis (a solid that reaches the camera is always kept), and every
+    solid's horizontal distance from the camera."""
     dx, dy = tab.x - cam_w[0], tab.y - cam_w[1]
     dxy = np.hypot(dx, dy)
     keep = dxy - tab.bound <= max_view
@@ -660,6 +657,17 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     cone = np.arcsin(np.minimum(1.0, tab.bound / np.maximum(dxy, 1e-12)))
     keep &= ~far | (bearing - cone <= half_fov)
     cand = np.flatnonzero(keep)
+    return cand, dxy
+
+
+def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
+    """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
+    beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
+    others get their exact sphere bounds or the projection of their bounding corners."""
+    if not solids:
+        return []
+    tab = solid_table(world, solids)
+    cand, dxy = cone_candidates(g, tab, pose, cam_w, max_view, half_fov)
     if not len(cand):
         return []
     # exact cull: the rows at the bottom whose every ground point is nearer than the nearest

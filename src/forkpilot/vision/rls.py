@@ -96,13 +96,7 @@ class VergeRLS:
         else:
             given = phi
             phi = np.empty((3, m))
-            if given is not None:
-                phi[:, :n] = given
-            else:
-                np.subtract(y, ROW_CENTRE, out=phi[1, :n])
-                phi[1, :n] /= ROW_SCALE
-                phi[0, :n] = 1.0
-                np.multiply(phi[1, :n], phi[1, :n], out=phi[2, :n])
+            phi[:, :n] = given if given is not None else regressor(y)
             xb = np.empty(m)
             xb[:n] = x
             wb = np.empty(m)

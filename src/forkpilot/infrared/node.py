@@ -26,7 +26,7 @@ from forkpilot.bus.node import Inputs, NodeCore, Outputs
 from forkpilot.bus.schema import Array, CommandProposal, LaserImage, Odometry, Points3D, Polygon, Preeminence, VirtualObstacles
 from forkpilot.infrared.config import InfraredConfig, default_config
 from forkpilot.infrared.stripe import extract_stripe
-from forkpilot.infrared.triangulate import CameraModel, check_plane, plane_camera_from_spec, triangulate_checked
+from forkpilot.infrared.triangulate import CameraModel, apply_transform, check_plane, plane_camera_from_spec, triangulate_checked
 from forkpilot.infrared.virtual_space import build_virtual_space
 from forkpilot.vehicle.spec import VehicleSpec, default_spec
 
@@ -82,7 +82,7 @@ class InfraredNode(NodeCore):
         self.camera_origin = np.array([self.mount.x_m, self.mount.y_m, self.mount.z_m])
         from forkpilot.vehicle.mounts import transform_camera2truck
 
-        # the mount is fixed: its camera -> truck transform once (camera_to_truck's arithmetic)
+        # the mount is fixed: its camera -> truck transform once (camera_to_truck builds it per call)
         self._c2t = transform_camera2truck(self.mount)
         self._laser_off: np.ndarray | None = None
         self._memory: list[tuple[int, np.ndarray]] = []  # (t_ns, obstacle xy in the world frame)
@@ -165,8 +165,7 @@ class InfraredNode(NodeCore):
         if len(stripe) < self.config.stripe.min_segment_px:
             return self._invalid(t_ns, f"no usable laser stripe: {stripe.reason or 'too few points'}")
         pts_cam = triangulate_checked(self.camera, self.plane, stripe.uv)
-        t = self._c2t
-        pts = np.asarray(pts_cam, dtype=np.float64).reshape(-1, 3) @ t[:3, :3].T + t[:3, 3]
+        pts = apply_transform(self._c2t, pts_cam)
         finite = np.all(np.isfinite(pts), axis=1)
         if finite.sum() < self.config.stripe.min_segment_px:
             return self._invalid(t_ns, "no usable laser stripe: its rays miss the laser plane")

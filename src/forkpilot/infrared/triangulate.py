@@ -118,6 +118,10 @@ def plane_camera_from_spec(spec: VehicleSpec) -> np.ndarray:
 
 def camera_to_truck(mount: CameraMount, points_camera: np.ndarray) -> np.ndarray:
     """(N, 3) camera-frame points to the truck frame by the mount extrinsics."""
-    t = transform_camera2truck(mount)
-    p = np.asarray(points_camera, dtype=np.float64).reshape(-1, 3)
+    return apply_transform(transform_camera2truck(mount), points_camera)
+
+
+def apply_transform(t: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N, 3) points through the 4x4 rigid transform ``t`` (a node with a fixed mount builds it once)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     return p @ t[:3, :3].T + t[:3, 3]

@@ -67,6 +67,13 @@ def scaled_mount(mount: CameraMount, scale: int) -> CameraMount:
     )
 
 
+def _columns_to_world(pose: Pose2D, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """truck_to_world's arithmetic on separate x and y columns (contiguous, made once per table):
+    the same world coordinates, as 1-D arrays that reduce faster than the columns of an (N, 2)."""
+    c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+    return pose.x_m + c * x - s * y, pose.y_m + s * x + c * y
+
+
 class IrCamera:
     """Renders laser-stripe frames for one world and truck."""
 
@@ -247,19 +254,12 @@ class IrCamera:
         if fl is None:
             return None
         world = self.world
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        # truck_to_world's arithmetic on the table's x and y columns (contiguous copies made once):
-        # the same world coordinates, reduced as 1-D arrays
-        px, py = fl["pts_x"], fl["pts_y"]
-        wx = pose.x_m + c * px - s * py
-        wy = pose.y_m + s * px + c * py
+        wx, wy = _columns_to_world(pose, fl["pts_x"], fl["pts_y"])
         if solids:
             from forkpilot.sim.camera import solid_table, solids_in_box
 
             tab = solid_table(world, solids)
-            fx, fy = fl["fan_x"], fl["fan_y"]
-            fan_x = pose.x_m + c * fx - s * fy
-            fan_y = pose.y_m + s * fx + c * fy
+            fan_x, fan_y = _columns_to_world(pose, fl["fan_x"], fl["fan_y"])
             if solids_in_box(tab, (fan_x.min(), fan_y.min()), (fan_x.max(), fan_y.max()), self.fan_top_m).any():
                 return None
             cam = truck_to_world(pose, self.cam_origin[:2])

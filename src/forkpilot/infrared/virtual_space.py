@@ -254,20 +254,14 @@ def _footprint_frames(footprint: np.ndarray, pad_m: float) -> tuple[np.ndarray, 
     key = (footprint.shape, footprint.tobytes(), float(pad_m))
     hit = _FOOTPRINT_FRAMES.get(key)
     if hit is None:
-        fp = _padded(tuple(map(tuple, footprint)), pad_m)
+        fp = np.array(pad_footprint(footprint, pad_m))  # a copy: unpadded, it would be the caller's array
+        fp.setflags(write=False)
         rect = (float(fp[:, 0].min()), float(fp[:, 1].min()), float(fp[:, 0].max()), float(fp[:, 1].max()))
         raw_rect = (float(np.min(footprint[:, 0])), float(np.min(footprint[:, 1])), float(np.max(footprint[:, 0])), float(np.max(footprint[:, 1])))
         if len(_FOOTPRINT_FRAMES) > 64:
             _FOOTPRINT_FRAMES.clear()
         hit = _FOOTPRINT_FRAMES[key] = (fp, rect, raw_rect)
     return hit
-
-
-@lru_cache(maxsize=16)
-def _padded(footprint: tuple, pad_m: float) -> np.ndarray:
-    out = pad_footprint(np.array(footprint), pad_m)
-    out.setflags(write=False)
-    return out
 
 
 # compare-exchange pairs of an optimal sorting network for five values (Knuth, 9 comparators)

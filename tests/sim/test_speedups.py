@@ -343,3 +343,38 @@ def test_footprint_centre_is_numpy_mean_bit_for_bit(seed, n, scale, x0, y0):
 
     f = np.random.default_rng(seed).normal(0.0, 10.0**scale, (n, 2)) + (x0, y0)
     assert np.array_equal(footprint_centre(f), f.mean(axis=0))
+
+
+def test_camera_rows_from_the_active_zone_are_the_bytes_of_the_whole_frame():
+    # render_from_row_fraction 0.5 renders only the road tracker's active zone (the lower half):
+    # past trees, a building, pallets and a walking person those rows must be the bytes of the
+    # whole frame's (same noise, same auto exposure), and the rows above hold only read noise
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.camera import ColourCamera
+    from forkpilot.sim.config import default_config, with_overrides
+
+    cfg = with_overrides(default_config(), camera={"render_from_row_fraction": 0.5})
+    whole_w, zone_w = World(load_scenario("obstacles")), World(load_scenario("obstacles"), cfg)
+    whole, zone = ColourCamera(whole_w), ColourCamera(zone_w)
+    assert zone.first_row == whole.geom.shape[0] // 2 and whole.first_row == 0
+    ra, rb = np.random.default_rng(7), np.random.default_rng(7)
+    solid_rows = 0
+    for i, pose in enumerate(_poses(whole_w, 40)):
+        a = whole.render(pose, 0.3 * i, ra)
+        b = zone.render(pose, 0.3 * i, rb)
+        r = zone.first_row
+        assert np.array_equal(a[r:], b[r:]), i
+        assert whole.gain == zone.gain
+        assert b[:r].mean() < 3.0 and a[:r].mean() > 20.0  # black with noise, against a lit scene
+        solid_rows += int((whole._scratch[1][r:] >= 0).any())
+    assert solid_rows >= 1  # solids were drawn inside the zone too (2 of these 40 frames)
+
+
+def test_camera_row_fraction_is_validated():
+    import pytest
+
+    from forkpilot.errors import ConfigError
+    from forkpilot.sim.config import default_config, with_overrides
+
+    with pytest.raises(ConfigError, match="render_from_row_fraction"):
+        with_overrides(default_config(), camera={"render_from_row_fraction": 0.95})

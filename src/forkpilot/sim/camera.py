@@ -283,13 +283,14 @@ class _ShadowWindow:
         return self.buffer()
 
 
-def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool) -> np.ndarray:
+def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list[Solid], spec: VehicleSpec | None, t_s: float | None, infrared: bool, first_row: int = 0) -> np.ndarray:
     """Baked ground albedo and light of one view: uint8 (H, W, 4) RGB + lit, or (H, W, 2) IR +
     lit for infrared; albedo x ``World.ALBEDO_SCALE``, the sun-lit fraction x 255 (static
     shadows, times the moving ones and the truck's). Rows above the first ground row are 0.
     One warp per band of rows: rows that see ground farther than ``FAR_GROUND_M`` read the
     1/8-resolution maps (each of their pixels covers decimetres to metres of ground), the nearer
-    rows the full-resolution ones. The array is the geometry's buffer, valid until its next call."""
+    rows the full-resolution ones. The array is the geometry's buffer, valid until its next call.
+    ``first_row``: rows above it are left as they are (not rendered)."""
     rgbl, irl, res, far_rgb, far_ir = world.albedo_maps
     c_rgbl, c_irl, c_res = world.albedo_maps_coarse
     h, w = geom.shape
@@ -302,7 +303,8 @@ def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list
         alb = bufs[infrared] = np.zeros((h, w, src.shape[2]), np.uint8)
     dyn = dynamic_shadow_window(world, pose, moving, spec, t_s, geom.nearest_ground_x_m)
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    for r0, r1, a_src, a_res in ((geom.first_ground_row, geom.split_row, csrc, c_res), (geom.split_row, h, src, res)):
+    fg, sp = max(geom.first_ground_row, first_row), max(geom.split_row, first_row)
+    for r0, r1, a_src, a_res in ((fg, sp, csrc, c_res), (sp, h, src, res)):
         if r1 <= r0:
             continue
         shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, float(r0)], [0.0, 0.0, 1.0]])
@@ -361,6 +363,12 @@ class ColourCamera:
         codes = np.arange(256, dtype=np.float64)
         self._sigma_lut = np.sqrt(cfg.noise_std**2 + cfg.shot_noise**2 * codes).astype(np.float32).reshape(1, 256)
         self._scratch: tuple | None = None
+        #: first row a running frame renders (``render_from_row_fraction``); with distortion every
+        #: row, because a distorted row mixes pinhole rows from above and below it
+        self.first_row = 0 if g.distorted else min(h, int(round(cfg.render_from_row_fraction * h)))
+        r = self.first_row
+        keep = sky_px + fg * w >= r * w
+        self._mixed_sky_from = (sky_px[keep] + fg * w, self._mixed_sky[1][keep]) if r > fg else self._mixed_sky
 
     def radiance(self, pose: Pose2D, t_s: float, layers: bool = True) -> tuple[np.ndarray, dict]:
         """Linear radiance (H, W, 3) float32 and layers (H, W): ``depth_m`` (along the ray, inf for
@@ -403,7 +411,7 @@ class ColourCamera:
                 layers[k] = cv2.remap(layers[k].astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).astype(np.int32)
         return out, layers
 
-    def _signal(self, pose: Pose2D, t_s: float, gain: float, scratch: bool = False) -> tuple[np.ndarray, dict]:
+    def _signal(self, pose: Pose2D, t_s: float, gain: float, scratch: bool = False, first_row: int = 0) -> tuple[np.ndarray, dict]:
         """Radiance x ``gain`` (H, W, 3) float32 — the exposed signal before noise, or the radiance
         itself with gain 1 — from the baked albedo + lit maps, and the layers (``depth_m``,
         ``solid``; ``lit`` 1 and ``material`` -1 everywhere). The light of a ground pixel is a
@@ -411,7 +419,8 @@ class ColourCamera:
         times the gain) and the ground costs one warp, one table lookup and one product; the
         gain is folded into the table, the sky and the solids' light instead of a pass of its own.
         With ``scratch`` the layers are the camera's buffers (valid until its next frame), reset
-        only where solids were drawn last time instead of copied whole."""
+        only where solids were drawn last time instead of copied whole. Rows above ``first_row``
+        are 0 (not rendered); the rows from it on are those of the whole frame, byte for byte."""
         world, g = self.world, self.geom
         h, w = g.shape
         solids = world.solids_at(t_s)
@@ -419,11 +428,13 @@ class ColourCamera:
         sun = world.sun_rgb_at(t_s) * gain
         sky = world.sky_rgb * gain
         out = np.empty((h, w, 3), np.float32)
-        fg = g.first_ground_row
-        if fg:
-            cv2.multiply(self.sky_image[:fg], (float(gain),) * 3, dst=out[:fg])
+        if first_row:
+            out[:first_row] = 0.0
+        fg = max(g.first_ground_row, first_row)
+        if fg > first_row:
+            cv2.multiply(self.sky_image[first_row:fg], (float(gain),) * 3, dst=out[first_row:fg])
         if fg < h:
-            alb = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False)[fg:]
+            alb = albedo_image(world, g, pose, moving, self.spec, t_s, infrared=False, first_row=first_row)[fg:]
             k = 1.0 / world.ALBEDO_SCALE
             lut = (((np.arange(256) / 255.0)[:, None] * (sun * world.sun_dir[2])[None, :] + sky[None, :]) * k).astype(np.float32)
             # three one-channel lookups of the lit code, merged: the same values as one lookup of
@@ -431,7 +442,10 @@ class ColourCamera:
             lit = cv2.extractChannel(alb, 3)
             light = cv2.merge([cv2.LUT(lit, np.ascontiguousarray(lut[:, c]).reshape(1, 256)) for c in range(3)])
             cv2.multiply(cv2.cvtColor(alb, cv2.COLOR_RGBA2RGB), light, dst=out[fg:], dtype=cv2.CV_32F)
-            idx, val = self._mixed_sky
+            idx, val = self._mixed_sky_from if first_row == self.first_row else self._mixed_sky
+            if first_row and first_row != self.first_row:
+                keep = idx >= first_row * w
+                idx, val = idx[keep], val[keep]
             if len(idx):
                 out.reshape(-1, 3)[idx] = val * np.float32(gain)
         if scratch:
@@ -445,7 +459,7 @@ class ColourCamera:
             solid_idx = np.full(g.shape, -1, np.int32)
             mat = np.full(g.shape, -1, np.int16)
             lit = np.ones(g.shape, np.float32)
-        won = draw_solids(world, g, pose, solids, sun.astype(np.float32), sky.astype(np.float32), out, depth, solid_idx, mat, infrared=False)
+        won = draw_solids(world, g, pose, solids, sun.astype(np.float32), sky.astype(np.float32), out, depth, solid_idx, mat, infrared=False, first_row=first_row)
         if scratch:
             self._scratch = (depth, solid_idx, mat, lit, won)
         return self._distort(out, {"depth_m": depth, "lit": lit, "material": mat, "solid": solid_idx, "solids": solids})
@@ -499,7 +513,7 @@ class ColourCamera:
         if layers:
             rad, lay = self.radiance(pose, t_s, layers=True)
             return self.expose(rad, rng), lay
-        dn, _ = self._signal(pose, t_s, self.gain, scratch=True)
+        dn, _ = self._signal(pose, t_s, self.gain, scratch=True, first_row=self.first_row)
         return self._expose_signal(dn, rng)
 
 
@@ -660,10 +674,11 @@ def cone_candidates(g: "ImagingGeometry", tab, pose: Pose2D, cam_w: np.ndarray, 
     return cand, dxy
 
 
-def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float):
+def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[Solid], cam_w: np.ndarray, max_view: float, half_fov: float, first_row: int = 0):
     """(index, r0, r1, c0, c1) of every solid that may be seen, in the order of ``solids``: those
     beyond ``max_view`` or outside a cone of ``half_fov`` around the optical axis are dropped, the
-    others get their exact sphere bounds or the projection of their bounding corners."""
+    others get their exact sphere bounds or the projection of their bounding corners, cut to the
+    rows from ``first_row`` on."""
     if not solids:
         return []
     tab = solid_table(world, solids)
@@ -685,18 +700,21 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     status, rect = candidate_rects(g, tab, cand, pose)
     rows_kept = np.searchsorted(-g.row_far_m, -near, side="right")
     rect[1] = np.minimum(rect[1], rows_kept)
+    if first_row:
+        rect[0] = np.maximum(rect[0], first_row)
     ok = np.flatnonzero((status == 1) & (rect[1] > rect[0]))
     return [(int(cand[j]), int(rect[0, j]), int(rect[1, j]), int(rect[2, j]), int(rect[3, j])) for j in ok]
 
 
-def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool) -> None:
+def draw_solids(world: World, g: ImagingGeometry, pose: Pose2D, solids: list[Solid], sun: np.ndarray, sky: np.ndarray, out: np.ndarray, depth: np.ndarray, solid_idx: np.ndarray, mat_full: np.ndarray, infrared: bool, first_row: int = 0) -> None:
     """Ray-cast ``solids`` inside their projected bounding rectangles and shade the pixels they win
     in the depth test. ``out`` (H, W, C), ``depth``, ``solid_idx``, ``mat_full`` (H, W) are
-    updated in place; returns the flat indices of the pixels the solids won."""
+    updated in place (rows from ``first_row`` on); returns the flat indices of the pixels the
+    solids won."""
     cam_w = np.concatenate([truck_to_world(pose, g.origin[:2]), [g.origin[2]]])
     max_view = min(world.config.world.max_view_m, g.max_ground_xy_m)
     half_fov = math.atan2(max(g.mount.cx, g.mount.width - g.mount.cx), g.mount.fx) + abs(g.mount.yaw_rad) + 0.2
-    batch = [(k, solids[k], r0, r1, c0, c1) for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov)]
+    batch = [(k, solids[k], r0, r1, c0, c1) for k, r0, r1, c0, c1 in solid_rects(world, g, pose, solids, cam_w, max_view, half_fov, first_row)]
     if batch:
         return _draw_batch(world, g, pose, batch, cam_w, sun, sky, out, depth, solid_idx, mat_full, infrared)
     return _NO_PIXELS

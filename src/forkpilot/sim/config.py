@@ -65,6 +65,7 @@ class CameraCfg(BaseModel):
     shot_noise: float = Field(ge=0.0, le=5.0)
     k1: float = Field(ge=-1.0, le=1.0)
     k2: float = Field(ge=-1.0, le=1.0)
+    render_from_row_fraction: float = Field(ge=0.0, le=0.9)
 
 
 class IrCfg(BaseModel):

@@ -348,7 +348,7 @@ def test_footprint_centre_is_numpy_mean_bit_for_bit(seed, n, scale, x0, y0):
 def test_camera_rows_from_the_active_zone_are_the_bytes_of_the_whole_frame():
     # render_from_row_fraction 0.5 renders only the road tracker's active zone (the lower half):
     # past trees, a building, pallets and a walking person those rows must be the bytes of the
-    # whole frame's (same noise, same auto exposure), and the rows above hold only read noise
+    # whole frame's (same noise, same auto exposure), and the rows above are black
     from forkpilot.sim.bench import _poses
     from forkpilot.sim.camera import ColourCamera
     from forkpilot.sim.config import default_config, with_overrides
@@ -365,7 +365,7 @@ def test_camera_rows_from_the_active_zone_are_the_bytes_of_the_whole_frame():
         r = zone.first_row
         assert np.array_equal(a[r:], b[r:]), i
         assert whole.gain == zone.gain
-        assert b[:r].mean() < 3.0 and a[:r].mean() > 20.0  # black with noise, against a lit scene
+        assert not b[:r].any() and a[:r].mean() > 20.0  # black, against a lit scene
         solid_rows += int((whole._scratch[1][r:] >= 0).any())
     assert solid_rows >= 1  # solids were drawn inside the zone too (2 of these 40 frames)
 

@@ -475,23 +475,29 @@ class ColourCamera:
         """Radiance -> uint8 (H, W, 3) with exposure, noise and saturation; updates auto exposure."""
         return self._expose_signal(cv2.multiply(radiance, (float(self.gain),) * 3), rng)
 
-    def _expose_signal(self, dn: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _expose_signal(self, dn: np.ndarray, rng: np.random.Generator, first_row: int = 0) -> np.ndarray:
         """Exposed signal (DN, float32 (H, W, 3), >= 0) -> uint8 with read and photon noise,
         rounding to the nearest code and saturation; updates the auto exposure. Interpretation:
         the noise std sqrt(read² + shot²·DN) is that of the nearest code (a table of 256), at most
-        half a code from DN: the std changes by < 0.1 % over half a code."""
+        half a code from DN: the std changes by < 0.1 % over half a code. Rows above
+        ``first_row`` (not rendered) are 0; the others are those of the whole frame, whose noise
+        window they read at the same places."""
         cfg = self.cfg
         h, w = self.geom.shape
+        r = first_row
+        img = np.zeros((h, w, 3), np.uint8) if r else None
         if cfg.noise_std > 0 or cfg.shot_noise > 0:
             self.prime_noise(rng)
             n = h * w * 3
             off = int(rng.integers(0, len(self._bank) - n + 1))
-            noise = self._bank[off : off + n].reshape(h, w, 3)
-            sigma = cv2.LUT(cv2.convertScaleAbs(dn), self._sigma_lut)
+            noise = self._bank[off + r * w * 3 : off + n].reshape(h - r, w, 3)
+            sigma = cv2.LUT(cv2.convertScaleAbs(dn[r:]), self._sigma_lut)
             # the sum rounded to the nearest code and saturated to [0, 255] in one operation
-            img = cv2.add(dn, cv2.multiply(sigma, noise), dtype=cv2.CV_8U)
+            low = cv2.add(dn[r:], cv2.multiply(sigma, noise), dst=None if img is None else img[r:], dtype=cv2.CV_8U)
         else:
-            img = cv2.convertScaleAbs(dn)  # nearest code, saturated at 255 (dn >= 0)
+            low = cv2.convertScaleAbs(dn[r:], dst=None if img is None else img[r:])  # nearest code, saturated at 255 (dn >= 0)
+        if img is None:
+            img = low
         if cfg.exposure == "auto":
             m = float(np.mean(cv2.mean(dn[h // 2 :])[:3]))
             if m > 1e-6:
@@ -514,7 +520,7 @@ class ColourCamera:
             rad, lay = self.radiance(pose, t_s, layers=True)
             return self.expose(rad, rng), lay
         dn, _ = self._signal(pose, t_s, self.gain, scratch=True, first_row=self.first_row)
-        return self._expose_signal(dn, rng)
+        return self._expose_signal(dn, rng, self.first_row)
 
 
 class SolidTable:

@@ -48,7 +48,7 @@ camera:
   k1: 0.0                    # radial distortion (OpenCV model); 0 = ideal pinhole
   k2: 0.0
   render_from_row_fraction: 0.0  # running frames: rows above this fraction of the height are not rendered
-                                 # (left black with read noise); 0.5 = only the paper's active zone. Ignored with k1/k2
+                                 # (left black, 0); 0.5 = only the paper's active zone. Ignored with k1/k2
 ir:
   laser_peak: 12000.0        # stripe peak [DN] on albedo 1 at 1 m, before speckle and saturation
   sheet_sigma_m: 0.002       # Gaussian half-thickness of the laser sheet

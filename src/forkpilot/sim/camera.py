@@ -697,8 +697,10 @@ def solid_rects(world: World, g: "ImagingGeometry", pose: Pose2D, solids: list[S
     # so it is dropped before its bounds are computed
     dz = tab.zc[cand] - cam_w[2]
     near = np.maximum(np.hypot(dxy[cand], dz) - tab.r3[cand], dxy[cand] - tab.bound[cand])
-    if g.row_far_m[0] < np.inf:
-        seen = near <= g.row_far_m[0]
+    # (the rows from first_row on: a solid beyond every ground point they see is hidden in them)
+    reach = g.row_far_m[min(first_row, len(g.row_far_m) - 1)]
+    if reach < np.inf:
+        seen = near <= reach
         if not seen.all():
             cand, near = cand[seen], near[seen]
             if not len(cand):

@@ -351,11 +351,8 @@ def test_camera_rows_from_the_active_zone_are_the_bytes_of_the_whole_frame():
     # whole frame's (same noise, same auto exposure), and the rows above are black
     from forkpilot.sim.bench import _poses
     from forkpilot.sim.camera import ColourCamera
-    from forkpilot.sim.config import default_config, with_overrides
-
-    cfg = with_overrides(default_config(), camera={"render_from_row_fraction": 0.5})
-    whole_w, zone_w = World(load_scenario("obstacles")), World(load_scenario("obstacles"), cfg)
-    whole, zone = ColourCamera(whole_w), ColourCamera(zone_w)
+    whole_w, zone_w = World(load_scenario("obstacles")), World(load_scenario("obstacles"))
+    whole, zone = ColourCamera(whole_w), ColourCamera(zone_w, first_row_fraction=0.5)
     assert zone.first_row == whole.geom.shape[0] // 2 and whole.first_row == 0
     ra, rb = np.random.default_rng(7), np.random.default_rng(7)
     solid_rows = 0
@@ -378,3 +375,75 @@ def test_camera_row_fraction_is_validated():
 
     with pytest.raises(ConfigError, match="render_from_row_fraction"):
         with_overrides(default_config(), camera={"render_from_row_fraction": 0.95})
+
+
+def test_simulator_node_publishes_the_configured_rows():
+    # the node's frames: the active zone by default (sim.yaml), whole frames with 0.0; the rows
+    # both render are the same bytes
+    from forkpilot.bus import schema as sch
+    from forkpilot.sim.config import default_config, with_overrides
+    from forkpilot.sim.nodes import SimulatorNode
+
+    assert default_config().camera.render_from_row_fraction == 0.5
+    frames = []
+    for frac in (0.5, 0.0):
+        node = SimulatorNode("campus", seed=4, sensors=["camera"], config=with_overrides(default_config(), camera={"render_from_row_fraction": frac}))
+        cmd = sch.ActuatorCommand(t_ns=0, steer_rad=0.0, wheel_radps=10.0, source="test", limits=())
+        got = []
+        for k in range(31):
+            out = node.update(k * 10_000_000, {"vehicle/drive_command": cmd})
+            if "sensors/camera" in out:
+                got.append(out["sensors/camera"].image.to_numpy())
+        frames.append(got)
+    assert len(frames[0]) == 4
+    for zone, whole in zip(*frames):
+        assert zone.shape == whole.shape == (240, 320, 3)
+        assert np.array_equal(zone[120:], whole[120:]) and not zone[:120].any() and whole[:120].mean() > 20
+
+
+class _Sun:
+    """What the shadow window and the reach bound read of a world: the sun and a renderer cache."""
+
+    def __init__(self, azimuth_rad: float, elevation_rad: float):
+        el = elevation_rad
+        self.sun_dir = np.array([math.cos(el) * math.cos(azimuth_rad), math.cos(el) * math.sin(azimuth_rad), math.sin(el)])
+        self._cache: dict = {}
+
+    def renderer(self, key, factory):
+        return self._cache.setdefault(key, factory())
+
+
+@settings(max_examples=80, deadline=None)
+@given(heading=st.floats(-math.pi, math.pi), x=st.floats(-50.0, 50.0), y=st.floats(-50.0, 50.0), az=st.floats(-math.pi, math.pi), el=st.floats(0.1, 1.5))
+def test_truck_shadow_reach_bounds_the_drawn_outline(heading, x, y, az, el):
+    # the colour camera skips the shadow window when only the truck's shadow could fall in it and
+    # the bound on its reach is short of the nearest ground it sees: the bound must hold at every
+    # heading, for high and low suns from anywhere
+    from forkpilot.sim.camera import _ShadowWindow, truck_shadow_reach_m
+
+    world = _Sun(az, el)
+    win = _ShadowWindow()
+    win.prepare(world, Pose2D(x, y, heading), [], SPEC)
+    reach = truck_shadow_reach_m(world, SPEC)
+    assert win.max_x_m <= reach < win.max_x_m + 2.0 + SPEC.geometry.height_m / math.tan(el)
+
+
+def test_skipped_shadow_window_gives_the_frames_of_a_drawn_one(monkeypatch):
+    # campus has no moving solids and a sun high enough for the truck's shadow to fall short of
+    # the colour camera's ground: with the skip, the frames are the bytes of frames whose window
+    # is prepared every time
+    import forkpilot.sim.camera as cam_mod
+    from forkpilot.sim.bench import _poses
+    from forkpilot.sim.camera import ColourCamera, truck_shadow_reach_m
+
+    world = World(load_scenario("campus"))
+    cam = ColourCamera(world, first_row_fraction=0.5)
+    assert truck_shadow_reach_m(world, SPEC) < cam.geom.nearest_ground_x_m  # the skip is taken
+    poses = _poses(world, 20)
+    rng = np.random.default_rng(11)
+    skipped = [cam.render(p, 0.1 * i, rng) for i, p in enumerate(poses)]
+    monkeypatch.setattr(cam_mod, "truck_shadow_reach_m", lambda w, s: math.inf)
+    ref_cam = ColourCamera(World(load_scenario("campus")), first_row_fraction=0.5)
+    rng = np.random.default_rng(11)
+    for i, p in enumerate(poses):
+        assert np.array_equal(skipped[i], ref_cam.render(p, 0.1 * i, rng)), i

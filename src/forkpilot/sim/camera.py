@@ -318,10 +318,26 @@ def albedo_image(world: World, geom: ImagingGeometry, pose: Pose2D, moving: list
     return alb
 
 
+def truck_shadow_reach_m(world: World, spec: VehicleSpec) -> float:
+    """Farthest truck-frame x [m] the truck's own shadow can reach at any heading: the front of
+    its box plus the box's top times the horizontal sun shift (the sun is fixed in the world, so
+    turning the truck only turns the shift), plus 1 mm for rounding."""
+
+    def reach() -> float:
+        body = truck_solid(spec, Pose2D(0.0, 0.0, 0.0))
+        sd = world.sun_dir
+        shift = math.hypot(float(sd[0]), float(sd[1])) / float(sd[2])
+        return body.x_m + body.half_length_m + (body.z0_m + body.height_m) * shift + 1e-3
+
+    return world.renderer(("truck-shadow-reach", id(spec)), reach)
+
+
 def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec: VehicleSpec | None, t_s: float | None = None, nearest_x_m: float = -np.inf) -> np.ndarray | None:
     """Sun-lit fraction in the truck-frame window from the truck's own shadow and moving solids
     (None when nothing falls in it, or when it all falls short of ``nearest_x_m``, the nearest
     ground a camera sees, truck x). Shared by the cameras of a world: one drawing per pose."""
+    if not solids and (spec is None or truck_shadow_reach_m(world, spec) < nearest_x_m):
+        return None  # only the truck's own shadow, and it falls short whatever the heading
     win = world.renderer(("shadow-window",), _ShadowWindow)
     key = None if t_s is None else (pose.x_m, pose.y_m, pose.theta_rad, t_s, id(spec))
     win.prepare(world, pose, solids, spec, key)
@@ -331,9 +347,12 @@ def dynamic_shadow_window(world: World, pose: Pose2D, solids: list[Solid], spec:
 
 
 class ColourCamera:
-    """Renders frames of one camera of one world. Keeps the auto-exposure state between frames."""
+    """Renders frames of one camera of one world. Keeps the auto-exposure state between frames.
+    ``first_row_fraction``: :meth:`render` renders only the rows from this fraction of the height
+    on (rows above are 0; the others are the bytes of the whole frame); the simulator node sets
+    it from ``camera.render_from_row_fraction``."""
 
-    def __init__(self, world: World, mount: CameraMount | None = None, spec: VehicleSpec | None = None):
+    def __init__(self, world: World, mount: CameraMount | None = None, spec: VehicleSpec | None = None, first_row_fraction: float = 0.0):
         self.world = world
         self.spec = spec or default_spec()
         self.mount = mount or self.spec.sensors.camera
@@ -363,9 +382,9 @@ class ColourCamera:
         codes = np.arange(256, dtype=np.float64)
         self._sigma_lut = np.sqrt(cfg.noise_std**2 + cfg.shot_noise**2 * codes).astype(np.float32).reshape(1, 256)
         self._scratch: tuple | None = None
-        #: first row a running frame renders (``render_from_row_fraction``); with distortion every
-        #: row, because a distorted row mixes pinhole rows from above and below it
-        self.first_row = 0 if g.distorted else min(h, int(round(cfg.render_from_row_fraction * h)))
+        #: first row :meth:`render` renders; with distortion every row, because a distorted row
+        #: mixes pinhole rows from above and below it
+        self.first_row = 0 if g.distorted else min(h, int(round(float(first_row_fraction) * h)))
         r = self.first_row
         keep = sky_px + fg * w >= r * w
         self._mixed_sky_from = (sky_px[keep] + fg * w, self._mixed_sky[1][keep]) if r > fg else self._mixed_sky

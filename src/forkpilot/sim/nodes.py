@@ -108,7 +108,9 @@ class SimulatorNode(NodeCore):
 
         if rates.camera or rates.ir:
             world.albedo_maps  # bake the maps now, not in the first frame
-        self.camera = ColourCamera(world, self.spec.sensors.camera, self.spec) if rates.camera else None
+        # the frames on the bus: only the rows from render_from_row_fraction on (the road
+        # tracker's active zone by default), see sim.yaml
+        self.camera = ColourCamera(world, self.spec.sensors.camera, self.spec, self.config.camera.render_from_row_fraction) if rates.camera else None
         self.ir = IrCamera(world, self.spec) if rates.ir else None
         self.sonar = None
         if rates.sonar:

@@ -47,8 +47,10 @@ camera:
   shot_noise: 0.08           # photon noise: std = shot_noise * sqrt(DN)
   k1: 0.0                    # radial distortion (OpenCV model); 0 = ideal pinhole
   k2: 0.0
-  render_from_row_fraction: 0.0  # running frames: rows above this fraction of the height are not rendered
-                                 # (left black, 0); 0.5 = only the paper's active zone. Ignored with k1/k2
+  render_from_row_fraction: 0.5  # frames the simulator node publishes: rows above this fraction of the height
+                                 # are not rendered (0, black). 0.5: only the road tracker's active zone (the lower
+                                 # half, paper 4), the closed loop's only reader; 0.0: whole frames. Ignored with
+                                 # k1/k2; above 0.5 it changes the auto exposure (mean of the lower half)
 ir:
   laser_peak: 12000.0        # stripe peak [DN] on albedo 1 at 1 m, before speckle and saturation
   sheet_sigma_m: 0.002       # Gaussian half-thickness of the laser sheet

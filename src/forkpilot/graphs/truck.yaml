@@ -18,7 +18,7 @@ nodes:
   - name: vision
     class: forkpilot.vision.node:VisionNode
     params: {side: right}
-    inputs: {sensors/camera: latest}
+    inputs: {sensors/camera: latest, vehicle/odometry: latest}
     outputs: [vision/verge, vision/proposal]
   - name: sonar
     class: forkpilot.sonar.node:SonarNode

@@ -100,6 +100,7 @@ class NodeConfig(BaseModel):
     expiry_s: float = Field(gt=0.0, le=10.0)
     stale_s: float = Field(gt=0.0, le=10.0)
     max_curvature_1pm: float = Field(gt=0.0, le=10.0)
+    beyond_border: bool | None = None  # None: the method's own setting
 
     @field_validator("lookahead_m")
     @classmethod
@@ -109,6 +110,25 @@ class NodeConfig(BaseModel):
         return v
 
 
+class RoadCheckConfig(BaseModel):
+    """The node's road-edge check (:mod:`forkpilot.vision.roadcheck`)."""
+
+    model_config = _STRICT
+    enabled: bool = True
+    clearance_m: float = Field(default=0.55, ge=0.0, le=5.0)
+    clearance_at_m: float = Field(default=4.0, ge=0.5, le=50.0)
+    min_road_width_m: float = Field(default=3.0, ge=0.0, le=20.0)
+    width_rows: int = Field(default=3, ge=1, le=12)
+
+
+class MotionConfig(BaseModel):
+    """The held prediction moved with the truck's odometry (``VisionNode``)."""
+
+    model_config = _STRICT
+    enabled: bool = True
+    max_step_m: float = Field(default=1.0, gt=0.0, le=10.0)
+
+
 class VisionConfig(BaseModel):
     model_config = _STRICT
     methods: dict[Literal["paper", "enhanced"], MethodConfig]
@@ -116,6 +136,8 @@ class VisionConfig(BaseModel):
     prior: PriorConfig
     tracker: TrackerConfig
     node: NodeConfig
+    road_check: RoadCheckConfig = RoadCheckConfig()
+    motion: MotionConfig = MotionConfig()
 
     @field_validator("methods")
     @classmethod

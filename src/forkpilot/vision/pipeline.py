@@ -721,6 +721,42 @@ class VergeTracker:
         self._last = verge
         return FrameResult(verge, windows.copy(), None, reinit)
 
+    @property
+    def holding(self) -> bool:
+        """Whether the last frame reported the prediction held beyond the image border."""
+        return self.tracking and self._beyond > 0 and self._last is not None
+
+    def drop(self) -> None:
+        """End the track on a contradiction found outside the tracker (the node's road-edge
+        check): the next frame re-initialises from the road prior."""
+        self.tracking = False
+        self._last = None
+        self._coasted = 0
+        self._beyond = 0
+
+    def warp_prediction(self, warp) -> bool:
+        """Move the held prediction by ``warp``, a map of (N, 2) points of the 320x240 image (x, y,
+        unmirrored) from the previous frame to this one (NaN: no image point), before the frame is
+        processed. Only while :attr:`holding`; the quadratic is refitted (least squares) to the
+        warped curve sampled every 5 rows a little beyond the active zone, where the warped rows
+        fall inside it. Returns whether the state was moved."""
+        if not self.holding:
+            return False
+        ys = np.arange(ZONE_TOP - 20.0, HEIGHT + 20.0, 5.0)
+        x = regressor(ys).T @ self.rls.theta
+        if self._mirrored:
+            x = (WIDTH - 1) - x
+        p = np.asarray(warp(np.stack([x, ys], axis=1)), dtype=float)
+        ok = np.isfinite(p).all(axis=1) & (p[:, 1] >= ZONE_TOP) & (p[:, 1] <= BOTTOM_ROW)
+        if ok.sum() < 6:
+            return False
+        xn, yn = p[ok, 0], p[ok, 1]
+        if self._mirrored:
+            xn = (WIDTH - 1) - xn
+        theta, *_ = np.linalg.lstsq(regressor(yn).T, xn, rcond=None)
+        self.rls.theta = theta
+        return True
+
     def _hold_beyond(self, comp: np.ndarray, y: np.ndarray) -> None:
         """Hold the fitted verge at or beyond the verge-side border in the rows nearer than every
         point whose ego road reaches that border: x ≤ −0.5 there (tracker frame), each row an

@@ -15,7 +15,8 @@ methods:
     straight_weight: 0.0      # no straightness prior beyond P0 (paper)
     rival_prior: false        # only the classifier adapted from the previous verge (paper)
     min_lean: 0.0             # no plausibility screen of the verge's direction (paper)
-    beyond_border: false      # true: rows whose road reaches the verge-side border give no point and the prediction is held while the verge is beyond the border (tracker.beyond_border_*); off: with it, 3 of 50 random roads drove off the road instead of stopping (docs/vision.md)
+    beyond_border: false      # true: rows whose road reaches the verge-side border give no point and the prediction is held while the verge is beyond the border (tracker.beyond_border_*);
+                              # off for detect / eval (camvid-dev 32.1 px); the node switches it on (node.beyond_border, docs/vision.md)
     adapt_clear_px: 10.0      # windows whose centre is nearer than this to the fitted verge do not adapt the classifier (mixed windows; 0 = off)
   enhanced:                   # beyond the paper (measured in docs/vision.md)
     features: [r, p, rn, grad]   # the paper's R and P, red chromaticity R/(R+G+B), texture energy mean |dI/dx| + |dI/dy|
@@ -67,3 +68,14 @@ node:
   expiry_s: 0.3               # proposal expiry after its frame
   stale_s: 0.5                # a camera frame older than this is not used
   max_curvature_1pm: 1.0      # clamp of the proposed curvature
+  beyond_border: true         # the node's tracker runs with methods.<method>.beyond_border on, guarded by road_check and motion below (docs/vision.md)
+road_check:                   # the node's check that the verge is the road's edge (forkpilot.vision.roadcheck); a failure ends the track
+  enabled: true
+  clearance_m: 0.55           # the verge passes at least this far beside the truck's axis [m] = half the truck's width (vehicle spec width_m 1.1 m)
+  clearance_at_m: 4.0         # ... at this distance ahead of P [m] (the nearest look-ahead)
+  min_road_width_m: 4.0       # a held verge whose implied road is narrower than this [m] on width_rows rows contradicts the frame (0 = off);
+                              # the narrowest road of the site less 0.5 m (random roads 4.5-6.5 m, campus 5.5 m; the 3.6 m narrow lane needs 3.0)
+  width_rows: 3
+motion:                       # the held verge moved with vehicle/odometry between frames (forkpilot.vision.motion)
+  enabled: false              # off: in the closed loop it turned random:7 out of its bend and random:16 / random:43 into theirs (docs/vision.md)
+  max_step_m: 1.0             # an odometry step longer than this between two frames is not trusted (the prediction stays as it was)

@@ -25,7 +25,7 @@ nodes:
   - name: vision
     class: forkpilot.vision.node:VisionNode
     params: {side: right}
-    inputs: {sensors/camera: latest}
+    inputs: {sensors/camera: latest, vehicle/odometry: latest}
     outputs: [vision/verge, vision/proposal]
   - name: safety
     class: forkpilot.guidance.safety:SafetyNode

@@ -386,8 +386,9 @@ def test_simulator_node_publishes_the_configured_rows():
 
     assert default_config().camera.render_from_row_fraction == 0.5
     frames = []
-    for frac in (0.5, 0.0):
-        node = SimulatorNode("campus", seed=4, sensors=["camera"], config=with_overrides(default_config(), camera={"render_from_row_fraction": frac}))
+    # the third run: the default config with whole_frames (what a run logging the camera asks for)
+    for frac, whole_frames in ((0.5, False), (0.0, False), (0.5, True)):
+        node = SimulatorNode("campus", seed=4, sensors=["camera"], config=with_overrides(default_config(), camera={"render_from_row_fraction": frac}), whole_frames=whole_frames)
         cmd = sch.ActuatorCommand(t_ns=0, steer_rad=0.0, wheel_radps=10.0, source="test", limits=())
         got = []
         for k in range(31):
@@ -396,9 +397,10 @@ def test_simulator_node_publishes_the_configured_rows():
                 got.append(out["sensors/camera"].image.to_numpy())
         frames.append(got)
     assert len(frames[0]) == 4
-    for zone, whole in zip(*frames):
+    for zone, whole, asked in zip(*frames):
         assert zone.shape == whole.shape == (240, 320, 3)
         assert np.array_equal(zone[120:], whole[120:]) and not zone[:120].any() and whole[:120].mean() > 20
+        assert np.array_equal(asked, whole)
 
 
 class _Sun:

@@ -71,12 +71,15 @@ class SimulatorNode(NodeCore):
         pose: s.Pose2D | None = None,
         sensors: list[str] | tuple[str, ...] | None = None,
         rates: dict | None = None,
+        whole_frames: bool = False,
     ):
         """``scenario``: a Scenario, a built-in name, ``random:<seed>`` or a YAML path; ``spec`` and
         ``config``: objects or YAML paths (default: the paper's truck, the shipped sim.yaml);
         ``sensors``: which of camera / ir / sonar to run (default: those enabled in the config);
-        ``rates``: overrides of the config's ``rates`` section, e.g. ``{"camera_hz": 5}``. Plain
-        values, so a graph file can set them as node params."""
+        ``rates``: overrides of the config's ``rates`` section, e.g. ``{"camera_hz": 5}``;
+        ``whole_frames``: publish whole camera frames whatever ``camera.render_from_row_fraction``
+        says (for a log that people look at: the rows the road tracker reads are the same bytes
+        either way). Plain values, so a graph file can set them as node params."""
         from forkpilot.errors import ConfigError
         from forkpilot.sim.config import load_config, with_overrides
         from forkpilot.vehicle.spec import load_spec
@@ -110,7 +113,8 @@ class SimulatorNode(NodeCore):
             world.albedo_maps  # bake the maps now, not in the first frame
         # the frames on the bus: only the rows from render_from_row_fraction on (the road
         # tracker's active zone by default), see sim.yaml
-        self.camera = ColourCamera(world, self.spec.sensors.camera, self.spec, self.config.camera.render_from_row_fraction) if rates.camera else None
+        from_row = 0.0 if whole_frames else self.config.camera.render_from_row_fraction
+        self.camera = ColourCamera(world, self.spec.sensors.camera, self.spec, from_row) if rates.camera else None
         self.ir = IrCamera(world, self.spec) if rates.ir else None
         self.sonar = None
         if rates.sonar:

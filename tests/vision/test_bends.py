@@ -193,24 +193,29 @@ def _true_right_verge(world, pose, s, at_m=(4.0, 6.0)):
     return np.interp(at_m, pt[order, 0], pt[order, 1])
 
 
-def _without_road_check():
+def _node_config(check: bool = True):
+    """The shipped configuration with the node's border rules on (``node.beyond_border``; they ship
+    off, docs/vision.md), with or without the road-edge check."""
     base = default_config()
-    return base.model_copy(update={"road_check": base.road_check.model_copy(update={"enabled": False})})
+    return base.model_copy(update={
+        "node": base.node.model_copy(update={"beyond_border": True}),
+        "road_check": base.road_check.model_copy(update={"enabled": check}),
+    })
 
 
 def test_node_keeps_the_true_inner_verge_through_the_r12_bend():
-    """The node as shipped (border rules on for the node, road-edge check on) through the R 12 m
-    right bend: the true inner verge, held beyond the border for most of the bend, is never
-    rejected by the check, stays valid on at least 97 % of the frames and within 1.2 m (0.7 m on
-    average) of the true verge at 4 and 6 m ahead."""
+    """The node with its border rules on and the road-edge check through the R 12 m right bend: the
+    true inner verge, held beyond the border for most of the bend, is never rejected by the check,
+    stays valid on at least 97 % of the frames and within 1.2 m (0.7 m on average) of the true
+    verge at 4 and 6 m ahead."""
     from forkpilot.sim.scenario import scenario_from_dict
     from forkpilot.sim.world import World
 
-    assert default_config().node.beyond_border and default_config().road_check.enabled
+    assert default_config().road_check.enabled
     world = World(scenario_from_dict(BEND, "bend12"))
     s_values = np.arange(20.0, 60.0, 0.1)
     poses = _line_poses(world, s_values)
-    est = _node_drive(world, default_config(), poses, np.random.default_rng(5))
+    est = _node_drive(world, _node_config(), poses, np.random.default_rng(5))
     assert not [v.reason for v in est if v.reason and "road's edge" in v.reason]
     valid = np.array([v.valid for v in est])
     assert valid.mean() >= 0.97, f"valid on {100 * valid.mean():.1f} % of frames"
@@ -226,7 +231,8 @@ def test_node_drops_a_shadow_edge_that_crosses_under_the_truck():
     shadowed asphalt as road, and the tracked verge slides from the earth verge onto the shadow's
     boundary, which sweeps across the road: without the check the node reports it valid until it
     runs 0.3 m beside the truck's axis at 4 m, where the true verge is 1.8 m to the right (in the
-    closed loop this drove the truck off the road). With the check, no verge that near is
+    closed loop this drove the truck off the road). The node runs with its border rules on, as in
+    that run; the same frames without them lock onto the same edge. With the check, no verge that near is
     reported, the track is dropped with the reason, and once the shadow has passed the node is
     back on the true verge."""
     from forkpilot.sim.scenario import load_scenario
@@ -237,8 +243,8 @@ def test_node_drops_a_shadow_edge_that_crosses_under_the_truck():
     poses = _line_poses(world, s_values)
     truth = np.array([_true_right_verge(world, p, s) for p, s in zip(poses, s_values)])
     assert (truth[:, 0] < -1.7).all()  # the true verge stays well beside the truck on this line
-    old = _node_drive(world, _without_road_check(), poses, np.random.default_rng(5))
-    new = _node_drive(world, default_config(), poses, np.random.default_rng(5))
+    old = _node_drive(world, _node_config(check=False), poses, np.random.default_rng(5))
+    new = _node_drive(world, _node_config(), poses, np.random.default_rng(5))
     e_old = np.array([v.lateral_m[0] if v.valid else np.nan for v in old])
     assert np.nanmax(e_old) > -0.3  # the old node followed the shadow's edge under the truck
     dropped = [k for k, v in enumerate(new) if not v.valid and v.reason and "runs under the truck" in v.reason]
@@ -302,9 +308,9 @@ def test_node_drops_a_hold_that_the_frame_contradicts():
     def held_errors(est):
         return np.array([abs(v.lateral_m[0] - t) if v.valid and v.points is not None and len(v.points.to_numpy()) == 0 else np.nan for v, t in zip(est, truth4)])
 
-    old = _node_drive(world, _without_road_check(), poses, np.random.default_rng(5))
+    old = _node_drive(world, _node_config(check=False), poses, np.random.default_rng(5))
     assert np.nanmax(held_errors(old)) > 3.0
-    new = _node_drive(world, default_config(), poses, np.random.default_rng(5))
+    new = _node_drive(world, _node_config(), poses, np.random.default_rng(5))
     drops = [k for k, v in enumerate(new) if not v.valid and v.reason and "held verge implies a road" in v.reason]
     assert drops, "the hold was never dropped"
     k = drops[0]

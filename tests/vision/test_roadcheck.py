@@ -208,3 +208,17 @@ def test_warp_turns_the_verge_with_the_truck():
     assert np.allclose(got, expect, atol=0.05)
     assert (got[:, 0] > uv[:, 0]).all()  # a right turn of the verge: further right in the image
     assert np.allclose(apply((0.0, 0.0, 0.0), g), g)
+
+
+def test_node_beyond_border_overrides_only_the_nodes_tracker():
+    """node.beyond_border switches the border rules of the node's tracker; the method's own setting
+    (what detect / eval use) is untouched, and unset it is the method's."""
+    from forkpilot.vision.node import VisionNode
+
+    base = default_config()
+    paper = base.methods["paper"].beyond_border
+    for bb, expect in ((True, True), (False, False), (None, paper)):
+        cfg = base.model_copy(update={"node": base.node.model_copy(update={"beyond_border": bb})})
+        node = VisionNode(cfg, method="paper")
+        assert node.tracker.method.beyond_border is expect
+        assert node.config.methods["paper"].beyond_border is paper

@@ -82,16 +82,30 @@ class Truck:
         )
 
 
-def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), method=None, obstacles=(), side="right", speed=None, verge_drop_s=None):
+def stripe_sees(spec, outline_truck: np.ndarray) -> bool:
+    """Whether the laser stripe meets a tall object whose outline (truck frame) has this centroid:
+    inside the fan (± its half angle from the emitter) and short of where the plane meets flat
+    ground (beyond it the plane runs under the ground)."""
+    laser = spec.sensors.laser
+    cx, cy = outline_truck.mean(axis=0)
+    reach = laser.z_m / math.tan(laser.pitch_rad)
+    return 0.0 < cx - laser.x_m <= reach and abs(math.atan2(cy - laser.y_m, cx - laser.x_m)) <= laser.fan_half_angle_rad
+
+
+def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), method=None, obstacles=(), side="right", speed=None, verge_drop_s=None, movers=(), overrides=None, statuses=None):
     """Path generation + tracking + central unit against the kinematic truck. ``obstacles``: list of
     (N, 2) world outlines given to path generation as IR virtual obstacles (truck frame, when
-    within 5 m ahead). ``verge_drop_s`` = (t0, t1): no new verge message in that window (the vision
+    within 5 m ahead). ``movers``: callables t_s -> (N, 2) world outline of a moving object, given
+    as IR outlines when the stripe sees it (:func:`stripe_sees`). ``statuses``: a list that gets
+    (t_s, path generation's status) after every path update. ``verge_drop_s`` = (t0, t1): no new verge message in that window (the vision
     node dead: a "latest" input keeps handing over its last message). Returns arrays of t, pose, cross-track from ``ref_xy`` and clearance."""
     from forkpilot.guidance.central import CentralUnitNode
     from forkpilot.guidance.path import PathGenerationNode
     from forkpilot.guidance.tracking import PathTrackingNode
 
     over = {"path": {"cruise_speed_mps": speed}} if speed else None
+    if overrides:
+        over = {**(over or {}), **{k: {**(over or {}).get(k, {}), **v} for k, v in overrides.items()}}
     gen = PathGenerationNode(spec, cfg, overrides=over, verge_side=side)
     trk = PathTrackingNode(spec, cfg, method=method)
     cu = CentralUnitNode(spec, cfg)
@@ -111,14 +125,20 @@ def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), met
             if not dropped or last_verge is None:
                 last_verge = verge_estimate(t, pose, verge_xy, side=side)
             inputs = {"vision/verge": last_verge, "vehicle/odometry": odo_queue, "ir/obstacles": None, "sonar/grid": None}
-            if obstacles:
+            if obstacles or movers:
                 polys = []
                 for o in obstacles:
                     p = truck_from_world(pose, o)
                     if (p[:, 0] > 0).all() and (p[:, 0] < 5.0).any():
                         polys.append(s.Polygon(xs=tuple(p[:, 0]), ys=tuple(p[:, 1])))
+                for m in movers:
+                    p = truck_from_world(pose, m(t * 1e-9))
+                    if stripe_sees(spec, p):
+                        polys.append(s.Polygon(xs=tuple(p[:, 0]), ys=tuple(p[:, 1])))
                 inputs["ir/obstacles"] = s.VirtualObstacles(t_ns=t, obstacles=tuple(polys))
             latest_path = gen.update(t, inputs)["guidance/path"]
+            if statuses is not None:
+                statuses.append((t * 1e-9, gen.last_status))
             odo_queue = []
         if k % 5 == 0:
             latest_prop = trk.update(t, {"guidance/path": latest_path, "vehicle/odometry": od})["guidance/proposal"]
@@ -128,12 +148,12 @@ def run_loop(spec, cfg, verge_xy, ref_xy, duration_s, start=(0.0, 0.0, 0.0), met
         truck.step(0.01, cmd.steer_rad, cmd.wheel_radps)
         _, d, _, _ = project_on_polyline(ref_xy, (truck.x, truck.y))
         clr = math.inf
-        if obstacles:
+        if obstacles or movers:
             from shapely.geometry import Polygon
 
             c, sn = math.cos(truck.th), math.sin(truck.th)
             fp = [(truck.x + c * fx - sn * fy, truck.y + sn * fx + c * fy) for fx, fy in spec.geometry.footprint]
             body = Polygon(fp)
-            clr = min(body.distance(Polygon(o)) for o in obstacles)
+            clr = min(body.distance(Polygon(o)) for o in list(obstacles) + [m(t * 1e-9) for m in movers])
         rows.append((t * 1e-9, truck.x, truck.y, truck.th, d, truck.speed, clr))
     return np.array(rows), gen, cu

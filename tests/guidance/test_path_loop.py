@@ -656,3 +656,141 @@ def test_shift_is_held_while_something_is_beside_the_front_on_the_road_side():
     assert status(1.6, front - 0.4, front - 0.1)[0] == "skirting (shift +0.0 m)"
     assert status(0.52, -0.6, -0.3)[0] == "skirting (shift +0.0 m)"  # passed (behind the rear edge): ramp back
     assert status(0.52, -0.15, 0.1)[0] == "skirting (shift +1.0 m)"  # beside P: still held
+
+
+def test_a_held_shift_in_a_bend_keeps_a_free_path_from_the_truck_as_it_stands():
+    """`obstacles`, the person at s = 100 m: in an R 15 m left bend, a person revealed late beside
+    the truck's front right, the truck yawed 0.45 rad left of the road, its ramp out cut short at a
+    planned offset of 0.4 m (a "no free path" holds the offset reached). Every candidate of the planned offset starts parallel to the
+    road, so the truck would swing its front right into the person (checked below on the node's own
+    candidates); the path leaves from the truck along its heading instead, the shift is not given
+    back (the hold), and the footprint along the published path (shapely, independent of the
+    node's clearance code) keeps the clearance."""
+    from shapely import affinity
+    from shapely.geometry import Polygon, box as sbox
+
+    g = SPEC.geometry
+    front = g.length_m - g.rear_overhang_m
+    r = 15.0
+    verge = circle_verge(r + CFG.path.verge_offset_m, centre=(0.0, r))  # path: the circle of radius r
+    gen = PathGenerationNode(SPEC, CFG, overrides={"path": {"from_truck_candidates": True}})
+    for k in range(30):  # drive 3 m along the road path: the bend in memory
+        t = k * 100 * MS
+        ang = 0.1 * k / r
+        pose = (r * math.sin(ang), r - r * math.cos(ang), ang)
+        gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": [odo(t, *pose, dist=0.1 * k)], "ir/obstacles": None, "sonar/grid": None})
+    ang = 3.0 / r
+    normal = np.array([-math.sin(ang), math.cos(ang)])
+    p = np.array([r * math.sin(ang), r - r * math.cos(ang)]) + 0.4 * normal
+    pose = (float(p[0]), float(p[1]), ang + 0.45)
+    person_truck = np.array([[1.5, -1.1], [2.0, -1.1], [2.0, -1.6], [1.5, -1.6]])  # front right
+    poly = s.Polygon(xs=tuple(person_truck[:, 0]), ys=tuple(person_truck[:, 1]))  # IR outlines: truck frame
+    gen._target, gen._ramp, gen._ramp_start_m, gen._ramp_from, gen._offset_now = 0.4, CFG.path.ramp_m, 2.2, 0.4, 0.4
+    t = 30 * 100 * MS
+    odometry = [odo(t, *pose, dist=3.0)]
+    out = gen.update(t, {"vision/verge": verge_estimate(t, pose, verge), "vehicle/odometry": odometry, "ir/obstacles": s.VirtualObstacles(t_ns=t, obstacles=(poly,)), "sonar/grid": None})["guidance/path"]
+    assert out.valid and out.reason.startswith("skirting"), out.reason
+    assert gen._target >= 0.4 - 0.05  # held: no shift back towards the person's side
+
+    xy = truck_from_world_pts(pose, np.stack([out.xs, out.ys], axis=1))
+    assert abs(xy[np.argmin(np.abs(xy[:, 0]))][1]) < 0.05  # the path passes through P ...
+    ahead = xy[(xy[:, 0] > 0.0) & (xy[:, 0] < 0.6)]
+    assert np.all(np.abs(np.arctan2(np.diff(ahead[:, 1]), np.diff(ahead[:, 0]))) < 0.15)  # ... along the truck's heading
+    heading = np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))
+    body = sbox(-g.rear_overhang_m, -g.width_m / 2, front, g.width_m / 2)
+    pers = Polygon(person_truck)
+    gaps = [affinity.translate(affinity.rotate(body, h, origin=(0, 0), use_radians=True), px, py).distance(pers) for (px, py), h in zip(xy, heading)]
+    assert min(gaps) >= CFG.path.clearance_m - 0.05
+
+    # the planned-offset candidates (parallel to the road at P) all bring the body within the clearance
+    x = np.arange(-g.rear_overhang_m, CFG.path.horizon_m + 1e-9, CFG.path.spacing_m)
+    probe = PathGenerationNode(SPEC, CFG)
+    probe.__dict__.update({k: v for k, v in gen.__dict__.items() if k not in ("_target", "_ramp", "_ramp_start_m", "_ramp_from", "_offset_now")})
+    probe._target, probe._ramp, probe._ramp_start_m, probe._ramp_from, probe._offset_now = 0.4, CFG.path.ramp_m, 2.2, 0.4, 0.4
+    yroad, dyroad, _ = probe.road_fit(t, pose, x)
+    for d in np.arange(0.4, CFG.path.max_shift_left_m + 1e-9, 0.2):
+        for ramp in (CFG.path.ramp_m, 0.6 * CFG.path.ramp_m):
+            cand = probe._candidate(x, yroad, dyroad, float(d), ramp, 3.0)
+            assert probe.body_clearance(cand, person_truck).min() < CFG.path.clearance_m
+
+
+def truck_from_world_pts(pose, pts):
+    from forkpilot.guidance.geometry import truck_from_world
+
+    return truck_from_world(pose, pts)
+
+
+def _crossing_person(x_m=12.0, y0_m=-3.5, t0_s=5.0, speed_mps=0.6, radius_m=0.25):
+    """A person (16-gon of ``radius_m``) standing at (x, y0) until t0, then walking across the road
+    (+y) at ``speed_mps``; returns the outline function and the centre's y at time t."""
+    a = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+    ring = np.stack([radius_m * np.cos(a), radius_m * np.sin(a)], axis=1)
+    centre_y = lambda t: y0_m + speed_mps * max(0.0, t - t0_s)
+    return (lambda t: ring + np.array([x_m, centre_y(t)])), centre_y
+
+
+def test_a_person_crossing_ahead_is_waited_for_not_skirted():
+    """The lane's path at y = -0.5, the truck at 1 m/s; a person walks across it at x = 12 m at
+    0.6 m/s, timed to meet the truck (their centre on the path at t = 10 s, when the truck's front
+    would be there). Seen by the stripe only inside its fan and reach, they are tracked; the truck
+    stops short of their way (front edge at least the clearance short of their near side, standing
+    on the lane: no skirt), resumes only once their body has crossed the truck's side line and
+    passes with the clearance (shapely, from the true outline). Control: with mover_yield off (the
+    person's way and trail treated as obstacles to skirt) the truck stops before them too, but
+    for good: their earlier outlines and their zone, outside the stripe's fan from where it stands,
+    leave no free path after they have gone."""
+    g = SPEC.geometry
+    verge, ref = straight_verge(-2.0), straight_verge(-0.5)
+    person, centre_y = _crossing_person()
+    rows, gen, _ = run_loop(SPEC, CFG, verge, ref, 25.0, start=(0.0, -0.5, 0.0), movers=[person])
+    t, x, cross, v, clr = rows[:, 0], rows[:, 1], rows[:, 4], rows[:, 5], rows[:, 6]
+    assert gen.yields >= 1
+    standing = np.nonzero((t > 6.0) & (np.abs(v) < 0.02))[0]
+    assert len(standing)
+    first_stand = standing[0]
+    assert x[first_stand] + g.front_m <= 12.0 - 0.25 - CFG.path.clearance_m  # stopped short of their way
+    assert np.abs(cross[: first_stand + 1]).max() < 0.25  # on the lane: not skirted (that would take a shift > 1 m)
+    resume = first_stand + np.nonzero(v[first_stand:] > 0.1)[0][0]
+    assert centre_y(t[resume]) - 0.25 > -0.5 + g.width_m / 2  # drives on once they have crossed its side
+    assert clr.min() >= 0.3
+    assert x[-1] - g.rear_overhang_m > 12.0 + 0.25 and v[-1] > 0.4  # past their way, on its way again
+
+    rows_c, gen_c, _ = run_loop(SPEC, CFG, verge, ref, 25.0, start=(0.0, -0.5, 0.0), movers=[person], overrides={"path": {"mover_yield": False}})
+    assert gen_c.yields == 0 and gen_c.last_status == "no free path"  # control: standing for good ...
+    assert rows_c[-1, 1] + g.front_m < 12.0 - 0.25 and abs(rows_c[-1, 5]) < 0.02  # ... short of their way
+
+
+def test_a_person_turning_round_in_front_of_a_waiting_truck_is_still_waited_for():
+    """The crossing person of the test above turns round 0.5 m short of the lane's path (y = -1.0)
+    and walks back, to and fro over 3.1 m at 0.6 m/s. At the turn their speed over the last second
+    falls under the mover bar; the truck standing before them must not take them for a standing
+    obstacle then (and skirt them): every path update from 0.5 s before to 1 s after their first
+    turn still yields, and the clearance (shapely, true outline) stays >= 0.3 m over 22 s (later
+    the truck passes the zone of their walk shifted away from it)."""
+    a = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+    ring = np.stack([0.25 * np.cos(a), 0.25 * np.sin(a)], axis=1)
+    y_far, y_near, t0, v = -4.1, -1.0, 5.0, 0.6  # first turn at t = 10.2 s, the truck waiting from ~9 s
+    leg = (y_near - y_far) / v
+
+    def centre_y(t):
+        u = max(0.0, t - t0) % (2 * leg)
+        return y_far + v * (u if u <= leg else 2 * leg - u)
+
+    person = lambda t: ring + np.array([12.0, centre_y(t)])
+    statuses = []
+    rows, gen, _ = run_loop(SPEC, CFG, straight_verge(-2.0), straight_verge(-0.5), 22.0, start=(0.0, -0.5, 0.0), movers=[person], statuses=statuses)
+    assert gen.yields >= 1 and rows[:, 6].min() >= 0.3
+    turn = t0 + leg  # at y_near, in front of the truck
+    first_yield = next(t for t, st in statuses if st.startswith("yielding"))
+    assert first_yield < turn - 0.5
+    window = [st for t, st in statuses if turn - 0.5 <= t <= turn + 1.0]
+    assert window and all(st.startswith("yielding") for st in window), window
+
+
+def test_a_coast_longer_than_the_track_is_kept_is_refused():
+    from forkpilot.errors import ConfigError
+    from forkpilot.guidance.config import with_overrides
+
+    with pytest.raises(ConfigError, match="track_coast_s"):
+        with_overrides(CFG, path={"track_coast_s": CFG.path.track_forget_s + 0.5})
+    assert with_overrides(CFG, path={"track_coast_s": CFG.path.track_forget_s}).path.track_coast_s == CFG.path.track_forget_s

@@ -143,6 +143,13 @@ class PathConfig(BaseModel):
     mover_zone_min_speed_mps: float = Field(ge=0.0, le=10.0)
     mover_zone_extend_m: float = Field(ge=0.0, le=10.0)
     escape_shift_m: float = Field(ge=0.0, le=5.0)
+    from_truck_candidates: bool
+    mover_yield: bool
+    yield_clearance_m: float = Field(ge=0.0, le=5.0)
+    yield_hold_m: float = Field(ge=0.0, le=50.0)
+    mover_overlap_max: float = Field(ge=0.0, le=1.0)
+    track_coast_s: float = Field(ge=0.0, le=10.0)
+    track_trail_min_m: float = Field(ge=0.0, le=20.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)
     slow_factor_min: float = Field(ge=0.0, le=1.0)
 
@@ -150,6 +157,8 @@ class PathConfig(BaseModel):
     def _order(self) -> "PathConfig":
         if self.min_path_m >= self.horizon_m:
             raise ValueError(f"path.min_path_m = {self.min_path_m} must be < path.horizon_m = {self.horizon_m}")
+        if self.track_coast_s > self.track_forget_s:
+            raise ValueError(f"path.track_coast_s = {self.track_coast_s} must be <= path.track_forget_s = {self.track_forget_s} (a track is dropped then)")
         from forkpilot.guidance.health import period_s
 
         stale_s = self.verge_stale_periods * period_s("vision/verge")

@@ -87,7 +87,7 @@ path:
   track_alpha: 0.4              # smoothing of a track's velocity (share of the newest displacement)
   track_forget_s: 1.0           # a track unseen this long is dropped
   track_min_hits: 6             # a track counts as moving once seen this many times ...
-  track_min_speed_mps: 0.4      # ... and faster than this over the last second (a walking person 0.6 m/s)
+  track_min_speed_mps: 0.3      # ... and faster than this over the last second (a walking person 0.6 m/s; seen by its near face ~0.35-0.4 m/s)
   track_predict_s: 3.0          # a moving track's outline is carried along its velocity this far ahead (every 0.25 s) as obstacles
   sonar_track_sensors: [0, 1, 3, 4]  # sonar sensors whose first echo is followed sweep to sweep for movers (the side-looking ones)
   sonar_track_window_s: 1.0     # ... its range change is measured over this long (at least half of it)
@@ -101,6 +101,13 @@ path:
   mover_zone_min_speed_mps: 0.3  # ... a tracked outline counts as a mover for the zone above this speed over the last second
   mover_zone_extend_m: 0.3      # ... and the zone runs on this far both ways along its direction of motion (to and fro)
   escape_shift_m: 0.5           # escaping a mover heard too late to stop for: the path shifts this far away from its side
+  from_truck_candidates: false  # no candidate free: also try the shifts as curves leaving along the truck's own heading (off: see docs/guidance.md, the box at s = 60 m)
+  mover_yield: true             # a mover's way (tracked outline carried along its velocity, side-sonar mover) is answered by stopping short of it, not by skirting it
+  yield_clearance_m: 0.6        # ... the path ends where the footprint would come this close to that way
+  yield_hold_m: 4.0             # ... and after the wait the course it waited on is held (no new skirt) for this far: past the mover's line
+  track_coast_s: 1.0            # a moving track is still carried along its velocity this long after it was last seen (out of the stripe's fan)
+  track_trail_min_m: 1.0        # a moving track that has come this far from where it was first seen leaves no obstacle cells behind it (its earlier outlines)
+  mover_overlap_max: 0.5        # ... and a track is a mover only if less than this share of its outline lies within a cell of its outline ~0.5 s before (a box revealed face by face stays put)
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed
 tracking:

@@ -39,7 +39,8 @@ else the current shift while it stays free (no dithering); else the free shift n
 path, ties towards the road's interior. No free candidate: the road path cut short before the
 first blocked point, and no path at all (a stop) when what is left is shorter than ``min_path_m``.
 
-Movers. Tracked outlines (stripe) are carried along their velocity; where a moving outline was seen
+Movers. Tracked outlines (stripe) are carried along their velocity; the truck stops short of that
+way and waits (``mover_yield``, :meth:`PathGenerationNode.yield_cut`) instead of skirting it; where a moving outline was seen
 stays a zone for a while (a person walking to and fro comes back); the side sonars' first echoes are
 followed sweep to sweep and one closing faster than any still reflector of the beam allows is a
 mover approaching: an obstacle when the truck can still stop short of it, otherwise the truck
@@ -216,6 +217,9 @@ class PathGenerationNode(NodeCore):
         g = self.spec.geometry
         self._half_width = g.width_m / 2.0
         self.last_status = "starting"
+        self._yield_since: int | None = None  # time the truck began to wait for a mover's way
+        self._released_at_m: float | None = None  # odometry distance where the last wait ended
+        self.yields = 0
 
     # ------------------------------------------------------------------ pose history
     def _pose_at(self, t_ns: int) -> tuple[float, float, float] | None:
@@ -295,7 +299,16 @@ class PathGenerationNode(NodeCore):
         ``track_forget_s`` are dropped. The stripe's outlines are precise (a person's near face), the
         sonar's reflectors too scattered for a velocity, so only the stripe is tracked."""
         cfg = self.cfg
-        self._tracks = [tr for tr in self._tracks if t_ns - tr["t"] <= cfg.track_forget_s * 1e9]
+        keep = []
+        for tr in self._tracks:
+            if t_ns - tr["t"] <= cfg.track_forget_s * 1e9:
+                keep.append(tr)
+            elif tr.get("walker"):
+                # a person who walked out of the stripe's view is not where it last saw them (their
+                # way was carried on for track_coast_s; where they walked is the zone's)
+                for key in tr["cells"]:
+                    self._obs_ir.pop(key, None)
+        self._tracks = keep
         used: set[int] = set()
         for pts in outlines_world:
             c = pts.mean(axis=0)
@@ -308,7 +321,7 @@ class PathGenerationNode(NodeCore):
                 if d < best_d:
                     best, best_d = i, d
             if best is None:
-                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12), "trail": [pts]})
+                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12), "trail": [pts], "cells": self._cells_of(pts), "c0": c, "born_skirting": self._skirting()})
                 used.add(len(self._tracks) - 1)
                 continue
             tr = self._tracks[best]
@@ -323,6 +336,30 @@ class PathGenerationNode(NodeCore):
             used.add(best)
             if tr["trail"] is not None:
                 tr["trail"] = tr["trail"][-39:] + [pts]
+            now_cells = self._cells_of(pts)
+            tr.setdefault("seen", deque(maxlen=12)).append((t_ns, now_cells))
+            # Interpretation: an outline first seen while the truck already skirts something is
+            # most likely that obstacle revealed face by face (the box at s = 60 m of `obstacles`:
+            # 0.31 m/s, its outline off its own place of a second before, and yielded to as a
+            # mover it left the truck standing beside it); such a track is never waited for
+            if tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.track_min_speed_mps and not tr["born_skirting"] and self._outline_moved(tr, t_ns, now_cells):
+                # Interpretation: once an outline is seen walking it stays a mover, also
+                # while it turns round at the end of its walk (its speed over the last second then
+                # falls under the bar, and a truck waiting for it would take it for a standing obstacle
+                # and skirt it: `obstacles`, s = 150 m)
+                tr["mover"] = True
+                tr["walker"] = tr.get("walker") or float(np.hypot(*(c - tr["c0"]))) >= cfg.track_trail_min_m  # a box revealed face by face shifts less
+            if cfg.mover_yield and tr.get("walker"):
+                # Interpretation: a walking person's earlier outlines are where they were, not standing
+                # obstacles; kept as such they lay a trail across the lane that a truck waiting for
+                # them cannot clear (outside the stripe's fan from where it stands: the planner found
+                # "no free path" for good after the person had crossed). Their way is the prediction's
+                # and their walk the zone's; only the outline seen now stays an obstacle
+                for key in tr["cells"] - now_cells:
+                    self._obs_ir.pop(key, None)
+                tr["cells"] = now_cells
+            else:
+                tr["cells"] = tr["cells"] | now_cells
             if tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.mover_zone_min_speed_mps:
                 # a slower bar than the prediction's: a person turning round at the end of their walk
                 # (0.3 m/s over the last second at s = 150 m of `obstacles`) is still a mover; once
@@ -330,6 +367,25 @@ class PathGenerationNode(NodeCore):
                 # before its velocity was known)
                 self._mark_zone(t_ns, np.concatenate(tr["trail"]) if tr["trail"] else pts, tr["v"])
                 tr["trail"] = None
+
+    def _outline_moved(self, tr: dict, t_ns: int, now_cells: set) -> bool:
+        """Whether the outline seen now lies off the oldest one kept (0.5-1.1 s ago): fewer than
+        ``mover_overlap_max`` of its cells within one cell of the old outline's.
+
+        Interpretation: a box revealed face by face as the truck skirts it (the box at s = 60 m of
+        `obstacles`) has a centroid that moves at a walking pace, but what the stripe sees of it
+        stays where it was seen; a walking person's outline leaves its own place within a second
+        (0.3-0.6 m at 0.3-0.6 m/s, more than their outline is deep). Only the first is a standing
+        obstacle to skirt."""
+        t_old, old = tr["seen"][0]  # the oldest kept, up to ~1.1 s ago
+        if (t_ns - t_old) * 1e-9 < 0.5 or not now_cells:
+            return False
+        near = {(i + di, j + dj) for i, j in old for di in (-1, 0, 1) for dj in (-1, 0, 1)}
+        return len(now_cells & near) / len(now_cells) < self.cfg.mover_overlap_max
+
+    @staticmethod
+    def _cells_of(world_pts: np.ndarray) -> set[tuple[int, int]]:
+        return set(map(tuple, np.floor(world_pts / _CELL_M).astype(np.int64).tolist()))
 
     def _mark_zone(self, t_ns: int, world_pts: np.ndarray, velocity: np.ndarray) -> None:
         """Mark the cells of ``world_pts`` and of the line they lie on along ``velocity``, both ways
@@ -374,7 +430,8 @@ class PathGenerationNode(NodeCore):
         out = []
         taus = np.arange(0.25, cfg.track_predict_s + 1e-9, 0.25)
         for tr in self._tracks:
-            if tr["n"] < cfg.track_min_hits or t_ns - tr["t"] > 5e8 or float(np.hypot(*tr["v"])) < cfg.track_min_speed_mps:
+            moving = tr.get("mover", False) if cfg.mover_yield else tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.track_min_speed_mps
+            if not moving or t_ns - tr["t"] > cfg.track_coast_s * 1e9:
                 continue
             lead = (t_ns - tr["t"]) * 1e-9
             out.append((tr["pts"][None, :, :] + tr["v"][None, None, :] * (lead + taus)[:, None, None]).reshape(-1, 2))
@@ -718,6 +775,23 @@ class PathGenerationNode(NodeCore):
         norm = np.sqrt(1.0 + dyroad**2)
         return np.stack([x - o * dyroad / norm, yroad + o / norm], axis=1)
 
+    def _candidate_from_truck(self, x: np.ndarray, yroad: np.ndarray, dyroad: np.ndarray, shift: float, ramp: float) -> np.ndarray:
+        """The road path shifted by ``shift``, reached from P along the truck's own heading: behind P
+        the truck's axis, over x in [0, ramp] the cubic Hermite curve from P (heading 0 in the truck
+        frame) to the shifted line's point and heading at station ``ramp``, then the shifted line."""
+        norm = np.sqrt(1.0 + dyroad**2)
+        line = np.stack([x - shift * dyroad / norm, yroad + shift / norm], axis=1)
+        xe = min(ramp, float(x[-1]))
+        j = int(np.clip(np.searchsorted(x, xe), 0, len(x) - 1))
+        p1, t1 = line[j], np.array([1.0, dyroad[j]]) / norm[j]
+        length = float(np.hypot(*p1))  # tangent magnitudes: the chord, a curve without loops
+        u = np.clip(x / max(x[j], 1e-9), 0.0, 1.0)[:, None]
+        h10, h01, h11 = u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+        curve = h10 * length * np.array([1.0, 0.0]) + h01 * p1 + h11 * length * t1
+        out = np.where((x <= x[j])[:, None], curve, line)
+        out[x < 0] = np.stack([x[x < 0], np.zeros(int((x < 0).sum()))], axis=1)
+        return out
+
     def body_clearance(self, xy: np.ndarray, obst: np.ndarray) -> np.ndarray:
         """Per path sample: the distance [m] from the footprint rectangle (P at the sample, heading
         along the path) to the nearest obstacle point; inf without obstacles. ``xy`` is (J, 2) or a
@@ -811,7 +885,19 @@ class PathGenerationNode(NodeCore):
         beside = (zone[:, 0] > -g.rear_overhang_m - 0.5) & (zone[:, 0] < g.front_m + 0.5) & (np.abs(zone[:, 1]) < g.width_m / 2 + cfg.clearance_m + 1.0)
         if not escape and beside.any():
             escape = 1.0 if float(zone[beside, 1].mean()) > 0 else -1.0
-        moving = np.concatenate([moving, heard, zone])
+        ways = np.zeros((0, 2))
+        if cfg.mover_yield:
+            # Interpretation: a mover is not skirted but waited for (see yield_cut): its way is left
+            # out of the candidates and cuts the chosen path short instead; while yielding, where it
+            # was seen walking ahead is the yield's to watch, not a zone to skirt round
+            ways, moving = np.concatenate([moving, heard]), zone
+            if self._yield_since is None and len(ways):
+                heading = self._candidate(x, yroad, dyroad, self._target, self._ramp, dist_m)
+                self._update_yield(t_ns, heading, ways)
+            if self._yield_since is not None or self._released_at_m is not None:
+                moving = self._drop_zone_ahead(zone, pose)
+        else:
+            moving = np.concatenate([moving, heard, zone])
         real = np.ones(len(obst), dtype=bool)
         if len(moving):
             obst = np.concatenate([obst, moving])
@@ -855,6 +941,16 @@ class PathGenerationNode(NodeCore):
         if alongside:
             # nothing that turns the truck's front towards what is beside it
             order = [(d, r) for d, r in order if alongside * (d - self._offset_now) <= 0.05]
+        if self._released_at_m is not None and dist_m - self._released_at_m >= cfg.yield_hold_m:
+            self._released_at_m = None
+        if self._yield_since is not None or self._released_at_m is not None:
+            # waiting for a mover, and for yield_hold_m after it has gone: the course is held (a new
+            # skirt chosen round what is seen of them now would be one more way across theirs: in
+            # the crossing test the planner took and dropped a skirt frame after frame while the
+            # person walked across; on `obstacles` started at s = 136 m a skirt begun from the
+            # standing truck after the wait crawled across the person's line and they walked back
+            # into its side). Blocked, the held course stops the truck short: it waits on
+            order = [(self._target, self._ramp)]
         clr = None
         for d, ramp in order[:2]:  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
@@ -862,7 +958,7 @@ class PathGenerationNode(NodeCore):
             if clr.min() >= need:
                 chosen = (d, ramp, xy)
                 break
-        if chosen is None:  # then every shift at once (one vectorised clearance over all candidates)
+        if chosen is None and len(order) > 2:  # then every shift at once (one vectorised clearance over all candidates)
             rest = order[2:]
             batch = np.stack([self._candidate(x, yroad, dyroad, d, r, dist_m) for d, r in rest])
             clr_all = self.body_clearance(batch, obst)
@@ -871,20 +967,54 @@ class PathGenerationNode(NodeCore):
                 i = int(ok[0])
                 chosen = (rest[i][0], rest[i][1], batch[i])
                 clr = clr_all[i]
+        from_truck = False
+        if chosen is None and cfg.from_truck_candidates:
+            # Interpretation: every candidate above starts from the planned offset, parallel to the
+            # road; a truck yawed on a steep ramp (`obstacles`, the person at s = 100 m revealed 3 m
+            # ahead in the R 15 m bend: 27° off the road's heading) would have to swing its front
+            # back into what it is skirting to start along one of them. Then the shifts are also
+            # tried as curves leaving from the truck as it stands, along its own heading
+            batch = np.stack([self._candidate_from_truck(x, yroad, dyroad, d, r) for d, r in order])
+            clr_all = self.body_clearance(batch, obst)
+            ok = np.nonzero(clr_all.min(axis=1) >= need)[0]
+            if len(ok):
+                i = int(ok[0])
+                chosen = (order[i][0], order[i][1], batch[i])
+                clr = clr_all[i]
+                from_truck = True
+        course = None  # the path before any cut: where the truck is heading, for the yield
         if chosen is None:
             xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m, dist_m)
+            course = xy
             clr = self.body_clearance(xy, obst)
             blocked = np.nonzero(clr < cfg.clearance_m)[0]  # stopping short: never closer than the full clearance
             xy, clr = xy[: blocked[0]], clr[: blocked[0]]
             if len(xy) < 2 or polyline_lengths(xy)[-1] - (-x0) < cfg.min_path_m:
                 self._set_ramp(self._offset_now, cfg.ramp_m, dist_m)
-                return self._no_path(t_ns, "no free path", True)
+                waiting = self._update_yield(t_ns, course, ways) < len(course)
+                return self._no_path(t_ns, "yielding: waiting for a mover to pass" if waiting else "no free path", True)
             d, ramp = self._offset_now, cfg.ramp_m
             status = "blocked: stopping short"
         else:
             d, ramp, xy = chosen
             status = "road" if d == 0.0 and abs(self._offset_now) < 1e-3 else f"skirting (shift {d:+.1f} m)"
-        self._set_ramp(d, ramp, dist_m)
+            if from_truck:
+                status += ", from the truck's heading"
+        if from_truck:
+            # the ramp under way now starts where the truck stands (its offset from the road path)
+            n0 = math.sqrt(1.0 + float(np.interp(0.0, x, dyroad)) ** 2)
+            self._target, self._ramp, self._ramp_start_m = d, ramp, dist_m
+            self._ramp_from = -float(np.interp(0.0, x, yroad)) / n0
+        else:
+            self._set_ramp(d, ramp, dist_m)
+        full = course if course is not None else xy
+        cut = self._update_yield(t_ns, full, ways)
+        if cut < len(full):
+            cut = min(cut, len(xy))
+            xy, clr = xy[:cut], clr[:cut]
+            if len(xy) < 2 or polyline_lengths(xy)[-1] - (-x0) < cfg.min_path_m:
+                return self._no_path(t_ns, "yielding: waiting for a mover to pass", True)
+            status = "yielding: stopping short of a mover's way"
         if escape:
             # escaping a mover: slowing down for it (predicted, its zone, or what the sensors show of
             # it beside the truck) keeps the truck in its way longer; only what is ahead of the front
@@ -904,6 +1034,57 @@ class PathGenerationNode(NodeCore):
         self.last_status = status
         world = world_from_truck(pose, xy)
         return s.PathMsg(t_ns=t_ns, xs=tuple(float(v) for v in world[:, 0]), ys=tuple(float(v) for v in world[:, 1]), speeds_mps=tuple(float(v) for v in speeds), reason=status)
+
+    def _update_yield(self, t_ns: int, course: np.ndarray, ways: np.ndarray) -> int:
+        """The yield's cut of ``course`` (:meth:`yield_cut`), starting or ending the wait."""
+        cut = self.yield_cut(course, ways)
+        if cut < len(course):
+            if self._yield_since is None:
+                self._yield_since = t_ns
+                self.yields += 1
+        elif self._yield_since is not None:
+            self._yield_since = None
+            self._released_at_m = self._poses[-1][4] if self._poses else 0.0
+        return cut
+
+    def yield_cut(self, xy: np.ndarray, ways: np.ndarray) -> int:
+        """How many samples of the path ``xy`` the truck may drive before its footprint comes within
+        ``yield_clearance_m`` of a mover's way (``ways``: truck-frame points of the movers' predicted
+        motion); ``len(xy)`` when the path stays clear of it.
+
+        Interpretation: the paper's truck skirts obstacles; a person walking across its lane is
+        not one to skirt. Skirted like a standing one, the walking person of `obstacles` (s = 150 m,
+        to and fro across the lane at 0.6 m/s, seen ~3 m ahead) met the truck's side at 0.11-0.20 m
+        whatever the shift: the shift that clears their whole walk (2.1 m) cannot be reached in
+        the 3 m they are seen ahead. The truck stops short of where they will walk over the next
+        ``track_predict_s`` (the outline carried along its velocity, inflated by the footprint's
+        clearance) and waits until that band has left the lane ahead (walked on past it, or faded
+        ``track_coast_s`` after the stripe last saw them); a stopping distance no longer available
+        is the safety node's to answer. On `obstacles` (tree a0e7aed) the truck so waited before
+        the walking person, 0.75 m or more from them, but did not get past: see docs/guidance.md."""
+        if not len(ways) or len(xy) == 0:
+            return len(xy)
+        clr = self.body_clearance(xy, ways)
+        blocked = np.nonzero(clr < self.cfg.yield_clearance_m)[0]
+        return int(blocked[0]) if len(blocked) else len(xy)
+
+    def _drop_zone_ahead(self, zone: np.ndarray, pose) -> np.ndarray:
+        """While yielding to a mover (and while the course is held after it), forget the zone cells
+        ahead of the front edge (where it was seen walking across the lane ahead, which the yield
+        watches) and return the rest.
+
+        Interpretation: the zone remembers a mover's walk so that a truck driving past it does not
+        ramp back into it; ahead of a truck that stopped for that mover, the same cells would keep
+        it waiting for good (the person walks to and fro, marking them again at each crossing),
+        whereas the tracked outline tells when they have left the lane."""
+        if not len(zone):
+            return zone
+        ahead = zone[:, 0] > self.spec.geometry.front_m
+        if ahead.any():
+            keys = np.floor(world_from_truck(pose, zone[ahead]) / _CELL_M).astype(np.int64)
+            for key in map(tuple, keys.tolist()):
+                self._mover_zone.pop(key, None)
+        return zone[~ahead]
 
     def alongside_side(self, x: np.ndarray, yroad: np.ndarray, obst: np.ndarray) -> float:
         """The side (+1 left, −1 right, 0 none) of an obstacle beside a shifted truck or

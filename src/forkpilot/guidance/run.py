@@ -278,6 +278,7 @@ class Scorer:
     _last_demand: s.SafetyDemand | None = None
     _verge_invalid_since: float | None = None
     _path_state: str = "none"
+    _path_reason: str = ""
 
     def __call__(self, topic: str, msg, t_ns: int) -> None:
         if topic == "sim/truth":
@@ -303,6 +304,7 @@ class Scorer:
             self.last_grid = msg
         elif topic == "guidance/path":
             self._path_state = "invalid" if not msg.valid else ("empty" if not msg.xs else "ok")
+            self._path_reason = msg.reason or ""
             if msg.valid and msg.xs and (not self.paths or msg.t_ns - self.paths[-1][0] >= 2_000_000_000):
                 self.paths.append((msg.t_ns, msg.xs, msg.ys))
 
@@ -363,6 +365,8 @@ class Scorer:
         vision_lost = self._verge_invalid_since is not None and ts - self._verge_invalid_since > 0.5
         if self._path_state == "invalid" or (vision_lost and self._path_state != "empty"):
             return "vision lost"
+        if self._path_state in ("empty", "ok") and self._path_reason.startswith("yielding"):
+            return "yielding to a mover"
         if self._path_state == "empty":
             return "no free path"
         if cmd is not None and cmd.source:

@@ -63,6 +63,17 @@ def test_degraded_sensors_drop_their_nodes():
     assert g.node("safety").params["overrides"]["safety"]["required_inputs"] == ["vehicle/odometry", "ir/obstacles"]
 
 
+def test_a_logged_camera_gets_whole_frames():
+    # the simulator renders only the road tracker's rows unless the camera is logged (Foxglove)
+    from forkpilot.bus.graph import graph_from_text
+
+    m = mission_for(load_scenario("campus"), default_spec())
+    cases = {(None, None): False, ("r.mcap", None): True, ("r.mcap", "vehicle/*,vision/*"): False, ("r.mcap", "*,!sensors/camera"): False, ("r.mcap", "sensors/*"): True}
+    for (log, topics), whole in cases.items():
+        g = graph_from_text(build_graph_text(RunOptions(log=log, log_topics=topics), m))
+        assert g.node("simulator").params.get("whole_frames", False) is whole, (log, topics)
+
+
 @pytest.mark.slow
 def test_short_closed_loop_and_replay(tmp_path):
     from forkpilot.bus.replay import replay

@@ -192,6 +192,9 @@ def build_graph_text(opts: RunOptions, mission: Mission) -> str:
         raise ConfigError("--sensors: the camera is required (the vision node's verge is the road reference)")
     sim = nodes["simulator"]
     sim["params"] = {"scenario": opts.scenario, "seed": int(opts.seed)}
+    if opts.log and "sensors/camera" in log_selection(opts.log_topics if opts.log_topics is not None else DEFAULT_LOG_TOPICS):
+        # a logged camera is looked at in Foxglove: whole frames (the road tracker's rows are the same bytes)
+        sim["params"]["whole_frames"] = True
     x, y, th = mission.start
     nodes["dead_reckoning"]["params"] = {"x_m": float(x), "y_m": float(y), "theta_rad": float(th)}
     nodes["vision"]["params"] = {"side": mission.side}

@@ -18,6 +18,7 @@ def test_camvid_dev_scores(shared_data):
     # the verge error target (12 px) is not met; the tracker must still beat the naive per-frame
     # classifier the issue quotes (about 30 px, F1 0.65) and the paper's own configuration
     assert enh["verge_mean_px"] < 25.0 and enh["verge_mean_px"] < paper["verge_mean_px"]
-    # the rival classifier (rival_prior) took the enhanced method from 16.6 to 14.6 px
-    assert enh["verge_mean_px"] < 16.0
+    # the rival classifier (rival_prior) took the enhanced method from 16.6 to 14.6 px, the
+    # direction screen to 14.1 and the lane-paint suppression (paint_open_px) to 12.5 px
+    assert enh["verge_mean_px"] < 13.0
     assert paper["window_f1"] > 0.65

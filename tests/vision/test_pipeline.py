@@ -258,7 +258,7 @@ def test_rival_prior_keeps_the_better_supported_of_the_two_classifiers():
             tracked = copy.deepcopy(tracker)
             tracked.config, tracked.method = plain_cfg, plain_cfg.methods["enhanced"]
             prior = copy.deepcopy(tracked)
-            feats = np.ascontiguousarray(ZoneFeatures(rgb[120:], enh.features).windows[:, ::-1])  # right verge: mirrored grid
+            feats = np.ascontiguousarray(ZoneFeatures(rgb[120:], enh.features, paint=(enh.paint_open_px, enh.paint_min_contrast)).windows[:, ::-1])  # right verge: mirrored grid
             prior.classifier = prior._prior_classifier(feats)
             a, b = tracked.process(rgb), prior.process(rgb)
         res = tracker.process(rgb)

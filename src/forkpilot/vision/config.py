@@ -38,6 +38,8 @@ class MethodConfig(BaseModel):
     min_lean: float = Field(default=0.0, ge=0.0, le=20.0)
     beyond_border: bool = False
     adapt_clear_px: float = Field(default=0.0, ge=0.0, le=320.0)
+    paint_open_px: int = Field(default=0, ge=0, le=31)
+    paint_min_contrast: float = Field(default=60.0, ge=0.0, le=765.0)
 
     @field_validator("features")
     @classmethod

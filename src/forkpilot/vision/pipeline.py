@@ -222,11 +222,21 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 class ZoneFeatures:
     """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True) -> None:
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0)) -> None:
         """``bands`` = False: the band profiles will not be asked for, which lets the paper's
-        features (R and P, which need neither G nor a band) come from a single area resize."""
+        features (R and P, which need neither G nor a band) come from a single area resize.
+        ``paint`` = (kernel px, contrast): lane paint is taken out of the features and the band
+        profiles first (:func:`forkpilot.vision.paint.suppress_paint`; kernel < 2: off), while
+        :meth:`band_rgb` keeps the original pixels."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._raw_rgb: np.ndarray | None = None
+        self._raw_band: np.ndarray | None = None
+        if paint[0] >= 2:
+            from forkpilot.vision.paint import suppress_paint
+
+            self._raw_rgb = zone if zone.dtype == np.float32 else zone.astype(np.float32)
+            zone = suppress_paint(zone, paint[0], paint[1])
         if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
             self._f = None
             self._names = ["b/s"]
@@ -246,7 +256,11 @@ class ZoneFeatures:
 
     def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
-        columns ``cols[k, :]``."""
+        columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
+        if self._raw_rgb is not None:
+            if self._raw_band is None:
+                self._raw_band = _area_mean(self._raw_rgb, (WIDTH, GRID_ROWS))
+            return self._raw_band[rows[:, None], cols]
         return self._bands()[0][rows[:, None], cols]
 
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -639,7 +653,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow)
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast))
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")

@@ -33,6 +33,8 @@ methods:
                               # = image slope of a ground line parallel to the truck axis at half the truck width (0.55 m) through the camera mount (1.8 m, 15°)
     beyond_border: false      # off: on camvid-dev it costs 0.1 px and 0.4 % more lost frames here (docs/vision.md)
     adapt_clear_px: 0.0       # off: 14.1 -> 14.6 px on camvid-dev alone (docs/vision.md)
+    paint_open_px: 7          # lane paint out of the features: row-wise grey opening this wide [px] (0 = off; forkpilot.vision.paint)
+    paint_min_contrast: 60.0  # ... where a pixel stands at least this far above its opening [levels, summed over R, G, B]
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
   adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics

@@ -235,7 +235,7 @@ class ZoneFeatures:
         if paint[0] >= 2:
             from forkpilot.vision.paint import suppress_paint
 
-            self._raw_rgb = zone if zone.dtype == np.float32 else zone.astype(np.float32)
+            self._raw_rgb = zone
             zone = suppress_paint(zone, paint[0], paint[1])
         if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
             self._f = None
@@ -259,7 +259,8 @@ class ZoneFeatures:
         columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
         if self._raw_rgb is not None:
             if self._raw_band is None:
-                self._raw_band = _area_mean(self._raw_rgb, (WIDTH, GRID_ROWS))
+                raw = self._raw_rgb
+                self._raw_band = _area_mean(raw if raw.dtype == np.float32 else raw.astype(np.float32), (WIDTH, GRID_ROWS))
             return self._raw_band[rows[:, None], cols]
         return self._bands()[0][rows[:, None], cols]
 

@@ -40,6 +40,7 @@ class MethodConfig(BaseModel):
     adapt_clear_px: float = Field(default=0.0, ge=0.0, le=320.0)
     paint_open_px: int = Field(default=0, ge=0, le=31)
     paint_min_contrast: float = Field(default=60.0, ge=0.0, le=765.0)
+    forgetting: float | None = Field(default=None, gt=0.0, le=1.0)  # None: tracker.forgetting
 
     @field_validator("features")
     @classmethod

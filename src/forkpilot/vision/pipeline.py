@@ -40,6 +40,12 @@ points, confidence halved per frame, ``reason`` "coasting: ...") and keeps its s
 predict-only step does; after that the verge is reported lost (null) and re-initialised. A lost track re-initialises
 in the same frame from the road prior; only when that also fails is the frame reported lost.
 
+Interpretation (forgetting): λ weighs a frame's points k frames back by λ^k. It is a property of
+the frame spacing as much as of the road, so a method may set its own (``methods.*.forgetting``,
+else ``tracker.forgetting``): the enhanced method's value was fitted leave one sequence out on
+real frames a second apart, where the view moves metres between frames (docs/vision.md, sixth
+accuracy round); the paper method and the node keep the tracker's.
+
 Interpretation (confidence): q = (points/12) · exp(−(rms/max_rms)²) · (1 − exp(−B)) with B the
 Bhattacharyya separation of the two classes.
 """
@@ -392,7 +398,7 @@ class VergeTracker:
         self.method_name = method
         self.method: MethodConfig = self.config.method(method)
         t = self.config.tracker
-        self.rls = VergeRLS(t.forgetting, t.initial_variance)
+        self.rls = VergeRLS(t.forgetting if self.method.forgetting is None else self.method.forgetting, t.initial_variance)
         p = self.config.prior
         prior = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
         half = max(1, int(round(GRID_COLS * p.centre_fraction / 2)))

@@ -35,6 +35,7 @@ methods:
     adapt_clear_px: 0.0       # off: 14.1 -> 14.6 px on camvid-dev alone (docs/vision.md)
     paint_open_px: 7          # lane paint out of the features: row-wise grey opening this wide [px] (0 = off; forkpilot.vision.paint)
     paint_min_contrast: 60.0  # ... where a pixel stands at least this far above its opening [levels, summed over R, G, B]
+    forgetting: 0.35          # λ of this method's RLS per frame (tracker.forgetting when absent); leave-one-sequence-out fit on camvid-dev, frames 1 s apart (docs/vision.md)
 classifier:
   regularisation: 1.0e-4      # added to covariance diagonals (feature units, ~0.01 std)
   adapt_rate: 0.7             # weight of the current frame when re-estimating class statistics

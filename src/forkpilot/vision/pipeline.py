@@ -40,6 +40,12 @@ points, confidence halved per frame, ``reason`` "coasting: ...") and keeps its s
 predict-only step does; after that the verge is reported lost (null) and re-initialised. A lost track re-initialises
 in the same frame from the road prior; only when that also fails is the frame reported lost.
 
+Interpretation (forgetting): λ weighs a frame's points k frames back by λ^k. It is a property of
+the frame spacing as much as of the road, so a method may set its own (``methods.*.forgetting``,
+else ``tracker.forgetting``): the enhanced method's value was fitted leave one sequence out on
+real frames a second apart, where the view moves metres between frames (docs/vision.md, sixth
+accuracy round); the paper method and the node keep the tracker's.
+
 Interpretation (confidence): q = (points/12) · exp(−(rms/max_rms)²) · (1 − exp(−B)) with B the
 Bhattacharyya separation of the two classes.
 """
@@ -222,11 +228,21 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 class ZoneFeatures:
     """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True) -> None:
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0)) -> None:
         """``bands`` = False: the band profiles will not be asked for, which lets the paper's
-        features (R and P, which need neither G nor a band) come from a single area resize."""
+        features (R and P, which need neither G nor a band) come from a single area resize.
+        ``paint`` = (kernel px, contrast): lane paint is taken out of the features and the band
+        profiles first (:func:`forkpilot.vision.paint.suppress_paint`; kernel < 2: off), while
+        :meth:`band_rgb` keeps the original pixels."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._raw_rgb: np.ndarray | None = None
+        self._raw_band: np.ndarray | None = None
+        if paint[0] >= 2:
+            from forkpilot.vision.paint import suppress_paint
+
+            self._raw_rgb = zone
+            zone = suppress_paint(zone, paint[0], paint[1])
         if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
             self._f = None
             self._names = ["b/s"]
@@ -246,7 +262,12 @@ class ZoneFeatures:
 
     def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
-        columns ``cols[k, :]``."""
+        columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
+        if self._raw_rgb is not None:
+            if self._raw_band is None:
+                raw = self._raw_rgb
+                self._raw_band = _area_mean(raw if raw.dtype == np.float32 else raw.astype(np.float32), (WIDTH, GRID_ROWS))
+            return self._raw_band[rows[:, None], cols]
         return self._bands()[0][rows[:, None], cols]
 
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -377,7 +398,7 @@ class VergeTracker:
         self.method_name = method
         self.method: MethodConfig = self.config.method(method)
         t = self.config.tracker
-        self.rls = VergeRLS(t.forgetting, t.initial_variance)
+        self.rls = VergeRLS(t.forgetting if self.method.forgetting is None else self.method.forgetting, t.initial_variance)
         p = self.config.prior
         prior = np.zeros((GRID_ROWS, GRID_COLS), dtype=bool)
         half = max(1, int(round(GRID_COLS * p.centre_fraction / 2)))
@@ -639,7 +660,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow)
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast))
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")

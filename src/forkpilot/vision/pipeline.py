@@ -236,6 +236,7 @@ class ZoneFeatures:
         :meth:`band_rgb` keeps the original pixels."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._band_feats: np.ndarray | None = None
         self._raw_rgb: np.ndarray | None = None
         self._raw_band: np.ndarray | None = None
         if paint[0] >= 2:
@@ -273,8 +274,13 @@ class ZoneFeatures:
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
         ``cols[k, :]``, each the mean over the band's 10 pixel rows of one pixel column."""
-        rgb, ratio = self._bands()
-        return _assemble(rgb[rows[:, None], cols], ratio[rows[:, None], cols], self._names, self.features)
+        if self._band_feats is None:
+            # the features of every band column at once: _assemble is elementwise, so a gather from
+            # it equals _assemble of the gathered means (a test compares them), and the tracked
+            # attempt and the rival gather from one array
+            rgb, ratio = self._bands()
+            self._band_feats = _assemble(rgb, ratio, self._names, self.features)
+        return self._band_feats[rows[:, None], cols]
 
 
 def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
@@ -339,6 +345,7 @@ _LEAN_BOTTOM = np.diff(regressor(np.array([BOTTOM_ROW - 0.5, BOTTOM_ROW + 0.5]))
 _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column j = 1..31
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
+_SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
 
 
 def _triples(n: int) -> np.ndarray:
@@ -497,7 +504,8 @@ class VergeTracker:
         if band_score is not None and len(rows):
             # place the step inside the 20 px span around the window boundary: the number of
             # non-road columns of the 10-row band profile in that span (a robust step fit)
-            span = np.clip((WIN * jj - WIN)[:, None] + np.arange(2 * WIN)[None, :], 0, WIDTH - 1)
+            span = (WIN * jj - WIN)[:, None] + _SPAN_OFFS  # np.clip's dispatch costs more than the two ufuncs
+            np.minimum(np.maximum(span, 0, out=span), WIDTH - 1, out=span)
             nonroad = band_score(rows, span) <= 0
             x = (WIN * jj - WIN).astype(float) + nonroad.sum(axis=1) - 0.5
         if self.method.edge_snap_px > 0 and band_score is not None and len(rows):
@@ -674,6 +682,7 @@ class VergeTracker:
         reinit = False
         result = None
         self._prior_cache = None
+        self._snap_memo: dict[tuple[int, float], float] = {}
         was_tracking = self.tracking and self.classifier.fitted
         saved = (self.rls.theta, self.rls.P, self.rls.updates)  # VergeRLS replaces its arrays, never writes into them
         if was_tracking:
@@ -875,6 +884,20 @@ class VergeTracker:
         return tracked
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """:meth:`_edge_snap_rows`, remembered per (window row, point) for the frame: each row's
+        snap depends only on its row, its point and the frame's pixels, and the rival attempt
+        mostly finds the tracked attempt's points again. Only the rows not seen yet in the frame
+        are computed (in one call); a test compares the result with a fresh computation."""
+        memo = self._snap_memo
+        keys = list(zip(rows.tolist(), x.tolist()))
+        todo = [k for k, key in enumerate(keys) if key not in memo]
+        if todo:
+            sel = np.array(todo, dtype=np.intp) if len(todo) < len(keys) else slice(None)
+            for key, v in zip([keys[k] for k in todo], self._edge_snap_rows(rows[sel], x[sel]).tolist()):
+                memo[key] = v
+        return np.array([memo[key] for key in keys], dtype=float)
+
+    def _edge_snap_rows(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Move each verge point to a colour step of its 10-row band on the non-road side: the
         outermost step at least ``edge_snap_rel`` times the strongest within the span. The span
         grows linearly from a third of ``edge_snap_px`` at the top window row to ``edge_snap_px`` at
@@ -885,7 +908,8 @@ class VergeTracker:
         span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
         start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
         offs = np.arange(-h, s_max + 4 + h)
-        cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
+        cols = start[:, None] + offs[None, :]
+        np.minimum(np.maximum(cols, 0, out=cols), WIDTH - 1, out=cols)
         prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
         c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
         # step at boundary b (between columns b-1 and b): mean of [b, b+h) minus mean of [b-h, b)

@@ -1,0 +1,77 @@
+"""The faster per-frame forms of the enhanced method against the forms they replaced, kept here as
+references: each must give bit-identical results (docs/vision.md, Speed)."""
+
+import numpy as np
+import pytest
+
+from forkpilot.vision.pipeline import GRID_ROWS, WIDTH, VergeTracker, ZoneFeatures, _assemble
+from forkpilot.vision.synth import RoadScene, render
+
+
+def _reference_band(zf: ZoneFeatures, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The former ZoneFeatures.band: gather the band means, then assemble the features."""
+    rgb, ratio = zf._bands()
+    return _assemble(rgb[rows[:, None], cols], ratio[rows[:, None], cols], zf._names, zf.features)
+
+
+def _reference_edge_snap(tracker: VergeTracker, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The former VergeTracker._edge_snap, computed for every row (np.clip for the border)."""
+    s_max = int(tracker.method.edge_snap_px)
+    h = 3
+    span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)
+    start = np.round(x + 0.5).astype(int) - span
+    offs = np.arange(-h, s_max + 4 + h)
+    cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
+    prof = tracker._zf_rgb_band(rows, cols)
+    c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
+    b = np.arange(h, len(offs) - h + 1)
+    mag = np.abs((c[:, b + h] - c[:, b]) - (c[:, b] - c[:, b - h])).sum(axis=-1) / h
+    inside = (b - h)[None, :] <= (span + 4)[:, None]
+    mag = np.where(inside, mag, 0.0)
+    strong = mag >= tracker.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
+    k = strong.argmax(axis=1)
+    idx = np.arange(len(b))[None, :]
+    after = idx >= k[:, None]
+    run = np.cumprod(np.where(after, strong, True), axis=1).astype(bool) & after
+    k = np.where(run, mag, -1.0).argmax(axis=1)
+    return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
+
+
+def _frames(rng, n):
+    for k in range(n):
+        scene = RoadScene(width_m=3.5, offset_m=0.3 * np.sin(0.8 * k), curvature_1pm=0.02 * np.cos(0.5 * k), shadow=[None, (2.0, 4.0)][k % 2], shadow_gain=0.5, noise=10.0)
+        yield render(scene, rng)[0]
+
+
+@pytest.mark.parametrize("paint", [(0, 0.0), (7, 60.0)])
+def test_band_gather_equals_the_assembled_gather(paint, rng):
+    features = ("r", "p", "rn", "grad")
+    for rgb in _frames(rng, 3):
+        zone = rgb[120:].astype(np.float32) + rng.uniform(0.0, 1.0, (120, 320, 3)).astype(np.float32)  # non-integer levels, as a scaled zone has
+        zf = ZoneFeatures(zone, features, paint=paint)
+        rows = rng.integers(0, GRID_ROWS, 7)
+        cols = rng.integers(0, WIDTH, (7, 20))
+        ref = _reference_band(zf, rows, cols)
+        got = zf.band(rows, cols)
+        assert got.shape == ref.shape and got.dtype == ref.dtype
+        assert np.array_equal(got, ref)
+        assert np.array_equal(zf.band(rows[::-1], cols[::-1]), ref[::-1])  # a second gather from the cache
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_edge_snap_memo_equals_a_fresh_snap_of_every_row(side, rng):
+    tracker = VergeTracker(side, "enhanced")
+    checked = 0
+    for rgb in _frames(rng, 6):
+        tracker.process(rgb)  # sets the frame's pixels and an empty memo, then fills it
+        for _ in range(4):
+            rows = np.sort(rng.choice(GRID_ROWS, size=int(rng.integers(1, GRID_ROWS + 1)), replace=False))
+            # points near the borders too, where the step detector's columns are clipped
+            x = rng.choice([rng.uniform(-20.0, WIDTH + 20.0), *rng.uniform(0, WIDTH, 3)], size=len(rows)) + 0.0
+            ref = _reference_edge_snap(tracker, rows, x)
+            assert np.array_equal(tracker._edge_snap_rows(rows, x), ref)
+            assert np.array_equal(tracker._edge_snap(rows, x), ref)  # partly remembered rows
+            assert np.array_equal(tracker._edge_snap(rows, x), ref)  # all remembered
+            checked += len(rows)
+        tracker._snap_memo.clear()
+    assert checked > 24

@@ -3,6 +3,8 @@ references: each must give bit-identical results (docs/vision.md, Speed)."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from forkpilot.vision.pipeline import GRID_ROWS, WIDTH, VergeTracker, ZoneFeatures, _assemble
 from forkpilot.vision.synth import RoadScene, render
@@ -75,3 +77,44 @@ def test_edge_snap_memo_equals_a_fresh_snap_of_every_row(side, rng):
             checked += len(rows)
         tracker._snap_memo.clear()
     assert checked > 24
+
+
+def _reference_ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.ndarray:
+    """The former _ego_component: border hole labels found with np.unique."""
+    import cv2
+
+    n, labels = cv2.connectedComponents(road.astype(np.uint8), connectivity=4)
+    if n <= 1:
+        return np.zeros_like(road)
+    counts = np.bincount(labels.ravel().take(prior), minlength=n)
+    counts[0] = 0
+    best = int(counts.argmax())
+    if counts[best] == 0:
+        bottom = np.bincount(labels[-3:].ravel(), minlength=n)
+        bottom[0] = 0
+        best = int(bottom.argmax())
+        if bottom[best] == 0:
+            return np.zeros_like(road)
+    comp = labels == best
+    if fill_holes:
+        nh, holes = cv2.connectedComponents((~comp).astype(np.uint8), connectivity=4)
+        if nh > 2:
+            border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
+            inner = np.ones(nh, dtype=bool)
+            inner[border] = False
+            inner[0] = False
+            comp = comp | inner[holes]
+    return comp
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.2, 0.8), st.booleans())
+def test_ego_component_equals_the_unique_form(seed, density, fill_holes):
+    from forkpilot.vision.pipeline import _ego_component
+
+    g = np.random.default_rng(seed)
+    road = g.random((GRID_ROWS, 32)) < density
+    prior = VergeTracker("left", "enhanced")._seed[0]
+    got = _ego_component(road, prior, fill_holes)
+    ref = _reference_ego_component(road, prior, fill_holes)
+    assert got.dtype == ref.dtype and np.array_equal(got, ref)

@@ -328,9 +328,12 @@ def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.
         # a hole is a 4-connected non-road region that does not reach the grid's border
         nh, holes = cv2.connectedComponents((~comp).astype(np.uint8), connectivity=4)
         if nh > 2:
-            border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
             inner = np.ones(nh, dtype=bool)
-            inner[border] = False
+            # labels on the border are not holes (indexing with repeats: no np.unique needed)
+            inner[holes[0]] = False
+            inner[holes[-1]] = False
+            inner[holes[:, 0]] = False
+            inner[holes[:, -1]] = False
             inner[0] = False
             comp = comp | inner[holes]
     return comp

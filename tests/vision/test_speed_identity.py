@@ -118,3 +118,44 @@ def test_ego_component_equals_the_unique_form(seed, density, fill_holes):
     got = _ego_component(road, prior, fill_holes)
     ref = _reference_ego_component(road, prior, fill_holes)
     assert got.dtype == ref.dtype and np.array_equal(got, ref)
+
+
+class _ReferenceRivalTracker(VergeTracker):
+    """The former _rival: the rival attempt always runs to the end."""
+
+    def _rival(self, feats, band, tracked, saved):
+        kept = (self.rls.theta, self.rls.P, self.rls.updates)
+        self.rls.theta, self.rls.P, self.rls.updates = saved
+        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True)
+        if rival[3] is None and (len(rival[2][0]), -rival[4]) > (len(tracked[2][0]), -tracked[4]):
+            return rival
+        self.rls.theta, self.rls.P, self.rls.updates = kept
+        return tracked
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_rival_early_stop_gives_the_full_rivals_results(side):
+    rng = np.random.default_rng(7)
+    fast, ref = VergeTracker(side, "enhanced"), _ReferenceRivalTracker(side, "enhanced")
+    stopped = 0
+    candidates = fast._candidates
+
+    def spy(*args, **kwargs):
+        nonlocal stopped
+        out = candidates(*args, **kwargs)
+        stopped += out is None
+        return out
+
+    fast._candidates = spy
+    for k in range(30):
+        # clutter beside the road (shadows, noise) so that the two classifiers disagree
+        scene = RoadScene(width_m=3.5, offset_m=0.4 * np.sin(0.9 * k), curvature_1pm=0.025 * np.cos(0.7 * k), shadow=[(4.0, 5.5), (2.0, 3.5), None, (3.0, 9.0)][k % 4], shadow_gain=0.35, noise=18.0)
+        rgb = render(scene, rng)[0]
+        a, b = fast.process(rgb), ref.process(rgb)
+        assert a.reason == b.reason and np.array_equal(a.windows, b.windows)
+        assert (a.verge is None) == (b.verge is None)
+        if a.verge is not None:
+            assert a.verge.coeffs == b.verge.coeffs and np.array_equal(a.verge.points, b.verge.points)
+            assert a.verge.confidence == b.verge.confidence and a.verge.rows == b.verge.rows
+        assert np.array_equal(fast.rls.theta, ref.rls.theta) and np.array_equal(fast.rls.P, ref.rls.P)
+    assert stopped > 0  # the early stop was exercised

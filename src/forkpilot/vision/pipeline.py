@@ -483,8 +483,9 @@ class VergeTracker:
 
     # -------------------------------------------------------------- verge points
 
-    def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None):
-        """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image."""
+    def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None, min_rows: int = 0):
+        """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image;
+        None when fewer than ``min_rows`` window rows have a candidate (before any refinement)."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
         if self.method.beyond_border:
             # a row whose ego road reaches the border on the verge's side has its verge at or
@@ -502,6 +503,8 @@ class VergeTracker:
             j = dist.argmin(axis=1)
             valid = steps.any(axis=1)
         rows = np.nonzero(valid)[0]
+        if len(rows) < min_rows:
+            return None
         jj = j[rows] + 1  # window column where the road starts
         x = WIN * jj - 0.5
         if band_score is not None and len(rows):
@@ -602,8 +605,11 @@ class VergeTracker:
 
     # -------------------------------------------------------------- one frame
 
-    def _attempt(self, feats, band, classifier: GaussianBayes, tracking: bool):
-        """Segment, find points, update the state. Returns (comp, score, points, problem, rms, clf)."""
+    def _attempt(self, feats, band, classifier: GaussianBayes, tracking: bool, min_rows: int = 0):
+        """Segment, find points, update the state. Returns (comp, score, points, problem, rms, clf).
+        ``min_rows`` (tracking only): give up, with no points and the state untouched, when fewer
+        window rows than this have a candidate: at most one point per row survives, so such an
+        attempt cannot reach that many points."""
         m = self.method
         comp, score = self._segment(feats, classifier)
         x_flat = feats.reshape(-1, feats.shape[-1])
@@ -620,7 +626,10 @@ class VergeTracker:
         # the regressor of the points, computed once for the consensus, the update and the check
         if tracking:
             predicted = _PHI_CENTRES @ self.rls.theta
-            y, x, w = self._candidates(comp, score, band_score, predicted)
+            cand = self._candidates(comp, score, band_score, predicted, min_rows)
+            if cand is None:
+                return comp, score, None, f"fewer than {min_rows} window rows with a verge candidate", float("nan"), classifier
+            y, x, w = cand
             phi = regressor(y)
             keep, screened = self._consensus(y, x, w, phi.T)
             if len(keep) < len(y):
@@ -880,7 +889,9 @@ class VergeTracker:
         (docs/vision.md)."""
         kept = (self.rls.theta, self.rls.P, self.rls.updates)
         self.rls.theta, self.rls.P, self.rls.updates = saved
-        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True)
+        # with fewer candidate rows than the tracked attempt has points the rival cannot win: it
+        # stops before its refinement, snap, consensus and update
+        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True, min_rows=len(tracked[2][0]))
         if rival[3] is None and (len(rival[2][0]), -rival[4]) > (len(tracked[2][0]), -tracked[4]):
             return rival
         self.rls.theta, self.rls.P, self.rls.updates = kept
@@ -910,23 +921,32 @@ class VergeTracker:
         h = 3  # half width of the step detector [px]
         span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
         start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
-        offs = np.arange(-h, s_max + 4 + h)
-        cols = start[:, None] + offs[None, :]
+        n_cols = s_max + 4 + 2 * h
+        cols = start[:, None] + np.arange(-h, s_max + 4 + h)[None, :]
         np.minimum(np.maximum(cols, 0, out=cols), WIDTH - 1, out=cols)
         prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
-        c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
-        # step at boundary b (between columns b-1 and b): mean of [b, b+h) minus mean of [b-h, b)
-        b = np.arange(h, len(offs) - h + 1)
-        mag = np.abs((c[:, b + h] - c[:, b]) - (c[:, b] - c[:, b - h])).sum(axis=-1) / h
-        inside = (b - h)[None, :] <= (span + 4)[:, None]  # boundaries within this row's span
-        mag = np.where(inside, mag, 0.0)
+        # running sums in float64 from 0, as the cumulative sum of [0, prof...] (identical values)
+        c = np.empty((len(rows), n_cols + 1, 3))
+        c[:, 0] = 0.0
+        np.cumsum(prof, axis=1, dtype=np.float64, out=c[:, 1:])
+        # step at boundary b = h .. M − h (between columns b-1 and b): mean of [b, b+h) minus mean
+        # of [b-h, b); the boundaries are a contiguous range, so the sums are slices of c
+        n_b = n_cols - 2 * h + 1
+        mid = c[:, h : h + n_b]
+        d = c[:, 2 * h : 2 * h + n_b] - mid
+        d -= mid - c[:, :n_b]
+        np.abs(d, out=d)
+        mag = d[..., 0] + d[..., 1]
+        mag += d[..., 2]
+        mag /= h
+        mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span
         strong = mag >= self.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
         k = strong.argmax(axis=1)  # outermost (leftmost) strong step ...
-        idx = np.arange(len(b))[None, :]
-        after = idx >= k[:, None]
-        run = np.cumprod(np.where(after, strong, True), axis=1).astype(bool) & after
+        after = np.arange(n_b)[None, :] >= k[:, None]
+        run = np.logical_and.accumulate(strong | ~after, axis=1)
+        run &= after
         k = np.where(run, mag, -1.0).argmax(axis=1)  # ... at the peak of its run (a slanted edge is a ramp)
-        return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
+        return (cols[np.arange(len(rows)), k + h] - 0.5).astype(float)
 
     def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)

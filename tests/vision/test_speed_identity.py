@@ -159,3 +159,16 @@ def test_rival_early_stop_gives_the_full_rivals_results(side):
             assert a.verge.confidence == b.verge.confidence and a.verge.rows == b.verge.rows
         assert np.array_equal(fast.rls.theta, ref.rls.theta) and np.array_equal(fast.rls.P, ref.rls.P)
     assert stopped > 0  # the early stop was exercised
+
+
+def test_texture_plane_equals_the_sum_of_absolute_sobels(rng):
+    import cv2
+
+    from forkpilot.vision.pipeline import _ratio_planes
+
+    zone = rng.uniform(0.0, 255.0, (120, 320, 3)).astype(np.float32)
+    _, planes, names = _ratio_planes(zone, ("r", "p", "rn", "grad"))
+    s = cv2.transform(zone, np.ones((1, 3), np.float32))
+    gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=1, scale=1.0 / 765.0)
+    gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=1, scale=1.0 / 765.0)
+    assert np.array_equal(planes[..., names.index("grad")], np.abs(gx) + np.abs(gy))

@@ -157,7 +157,8 @@ def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarr
         # texture energy: |dI/dx| + |dI/dy| of the intensity (S/765), one-pixel differences
         gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=1, scale=1.0 / 765.0)
         gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=1, scale=1.0 / 765.0)
-        grad = np.abs(gx) + np.abs(gy)
+        grad = np.abs(gx, out=gx)  # in place: the same sum without two temporaries
+        grad += np.abs(gy, out=gy)
     cv2.max(s, 1.0, dst=s)  # a black pixel: float 0/0 would be NaN; its ratios are 0 (B = 0)
     planes = []
     for name in names:

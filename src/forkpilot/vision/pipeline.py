@@ -157,7 +157,8 @@ def _ratio_planes(zone: np.ndarray, features: tuple[str, ...]) -> tuple[np.ndarr
         # texture energy: |dI/dx| + |dI/dy| of the intensity (S/765), one-pixel differences
         gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=1, scale=1.0 / 765.0)
         gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=1, scale=1.0 / 765.0)
-        grad = np.abs(gx) + np.abs(gy)
+        grad = np.abs(gx, out=gx)  # in place: the same sum without two temporaries
+        grad += np.abs(gy, out=gy)
     cv2.max(s, 1.0, dst=s)  # a black pixel: float 0/0 would be NaN; its ratios are 0 (B = 0)
     planes = []
     for name in names:
@@ -236,6 +237,7 @@ class ZoneFeatures:
         :meth:`band_rgb` keeps the original pixels."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._band_feats: np.ndarray | None = None
         self._raw_rgb: np.ndarray | None = None
         self._raw_band: np.ndarray | None = None
         if paint[0] >= 2:
@@ -273,8 +275,13 @@ class ZoneFeatures:
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
         ``cols[k, :]``, each the mean over the band's 10 pixel rows of one pixel column."""
-        rgb, ratio = self._bands()
-        return _assemble(rgb[rows[:, None], cols], ratio[rows[:, None], cols], self._names, self.features)
+        if self._band_feats is None:
+            # the features of every band column at once: _assemble is elementwise, so a gather from
+            # it equals _assemble of the gathered means (a test compares them), and the tracked
+            # attempt and the rival gather from one array
+            rgb, ratio = self._bands()
+            self._band_feats = _assemble(rgb, ratio, self._names, self.features)
+        return self._band_feats[rows[:, None], cols]
 
 
 def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
@@ -322,9 +329,12 @@ def _ego_component(road: np.ndarray, prior: np.ndarray, fill_holes: bool) -> np.
         # a hole is a 4-connected non-road region that does not reach the grid's border
         nh, holes = cv2.connectedComponents((~comp).astype(np.uint8), connectivity=4)
         if nh > 2:
-            border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
             inner = np.ones(nh, dtype=bool)
-            inner[border] = False
+            # labels on the border are not holes (indexing with repeats: no np.unique needed)
+            inner[holes[0]] = False
+            inner[holes[-1]] = False
+            inner[holes[:, 0]] = False
+            inner[holes[:, -1]] = False
             inner[0] = False
             comp = comp | inner[holes]
     return comp
@@ -339,6 +349,7 @@ _LEAN_BOTTOM = np.diff(regressor(np.array([BOTTOM_ROW - 0.5, BOTTOM_ROW + 0.5]))
 _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column j = 1..31
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
+_SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
 
 
 def _triples(n: int) -> np.ndarray:
@@ -473,8 +484,9 @@ class VergeTracker:
 
     # -------------------------------------------------------------- verge points
 
-    def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None):
-        """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image."""
+    def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None, min_rows: int = 0):
+        """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image;
+        None when fewer than ``min_rows`` window rows have a candidate (before any refinement)."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
         if self.method.beyond_border:
             # a row whose ego road reaches the border on the verge's side has its verge at or
@@ -492,12 +504,15 @@ class VergeTracker:
             j = dist.argmin(axis=1)
             valid = steps.any(axis=1)
         rows = np.nonzero(valid)[0]
+        if len(rows) < min_rows:
+            return None
         jj = j[rows] + 1  # window column where the road starts
         x = WIN * jj - 0.5
         if band_score is not None and len(rows):
             # place the step inside the 20 px span around the window boundary: the number of
             # non-road columns of the 10-row band profile in that span (a robust step fit)
-            span = np.clip((WIN * jj - WIN)[:, None] + np.arange(2 * WIN)[None, :], 0, WIDTH - 1)
+            span = (WIN * jj - WIN)[:, None] + _SPAN_OFFS  # np.clip's dispatch costs more than the two ufuncs
+            np.minimum(np.maximum(span, 0, out=span), WIDTH - 1, out=span)
             nonroad = band_score(rows, span) <= 0
             x = (WIN * jj - WIN).astype(float) + nonroad.sum(axis=1) - 0.5
         if self.method.edge_snap_px > 0 and band_score is not None and len(rows):
@@ -591,8 +606,11 @@ class VergeTracker:
 
     # -------------------------------------------------------------- one frame
 
-    def _attempt(self, feats, band, classifier: GaussianBayes, tracking: bool):
-        """Segment, find points, update the state. Returns (comp, score, points, problem, rms, clf)."""
+    def _attempt(self, feats, band, classifier: GaussianBayes, tracking: bool, min_rows: int = 0):
+        """Segment, find points, update the state. Returns (comp, score, points, problem, rms, clf).
+        ``min_rows`` (tracking only): give up, with no points and the state untouched, when fewer
+        window rows than this have a candidate: at most one point per row survives, so such an
+        attempt cannot reach that many points."""
         m = self.method
         comp, score = self._segment(feats, classifier)
         x_flat = feats.reshape(-1, feats.shape[-1])
@@ -609,7 +627,10 @@ class VergeTracker:
         # the regressor of the points, computed once for the consensus, the update and the check
         if tracking:
             predicted = _PHI_CENTRES @ self.rls.theta
-            y, x, w = self._candidates(comp, score, band_score, predicted)
+            cand = self._candidates(comp, score, band_score, predicted, min_rows)
+            if cand is None:
+                return comp, score, None, f"fewer than {min_rows} window rows with a verge candidate", float("nan"), classifier
+            y, x, w = cand
             phi = regressor(y)
             keep, screened = self._consensus(y, x, w, phi.T)
             if len(keep) < len(y):
@@ -674,6 +695,7 @@ class VergeTracker:
         reinit = False
         result = None
         self._prior_cache = None
+        self._snap_memo: dict[tuple[int, float], float] = {}
         was_tracking = self.tracking and self.classifier.fitted
         saved = (self.rls.theta, self.rls.P, self.rls.updates)  # VergeRLS replaces its arrays, never writes into them
         if was_tracking:
@@ -868,13 +890,29 @@ class VergeTracker:
         (docs/vision.md)."""
         kept = (self.rls.theta, self.rls.P, self.rls.updates)
         self.rls.theta, self.rls.P, self.rls.updates = saved
-        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True)
+        # with fewer candidate rows than the tracked attempt has points the rival cannot win: it
+        # stops before its refinement, snap, consensus and update
+        rival = self._attempt(feats, band, self._frame_prior(feats), tracking=True, min_rows=len(tracked[2][0]))
         if rival[3] is None and (len(rival[2][0]), -rival[4]) > (len(tracked[2][0]), -tracked[4]):
             return rival
         self.rls.theta, self.rls.P, self.rls.updates = kept
         return tracked
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """:meth:`_edge_snap_rows`, remembered per (window row, point) for the frame: each row's
+        snap depends only on its row, its point and the frame's pixels, and the rival attempt
+        mostly finds the tracked attempt's points again. Only the rows not seen yet in the frame
+        are computed (in one call); a test compares the result with a fresh computation."""
+        memo = self._snap_memo
+        keys = list(zip(rows.tolist(), x.tolist()))
+        todo = [k for k, key in enumerate(keys) if key not in memo]
+        if todo:
+            sel = np.array(todo, dtype=np.intp) if len(todo) < len(keys) else slice(None)
+            for key, v in zip([keys[k] for k in todo], self._edge_snap_rows(rows[sel], x[sel]).tolist()):
+                memo[key] = v
+        return np.array([memo[key] for key in keys], dtype=float)
+
+    def _edge_snap_rows(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Move each verge point to a colour step of its 10-row band on the non-road side: the
         outermost step at least ``edge_snap_rel`` times the strongest within the span. The span
         grows linearly from a third of ``edge_snap_px`` at the top window row to ``edge_snap_px`` at
@@ -884,22 +922,32 @@ class VergeTracker:
         h = 3  # half width of the step detector [px]
         span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
         start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
-        offs = np.arange(-h, s_max + 4 + h)
-        cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
+        n_cols = s_max + 4 + 2 * h
+        cols = start[:, None] + np.arange(-h, s_max + 4 + h)[None, :]
+        np.minimum(np.maximum(cols, 0, out=cols), WIDTH - 1, out=cols)
         prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
-        c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
-        # step at boundary b (between columns b-1 and b): mean of [b, b+h) minus mean of [b-h, b)
-        b = np.arange(h, len(offs) - h + 1)
-        mag = np.abs((c[:, b + h] - c[:, b]) - (c[:, b] - c[:, b - h])).sum(axis=-1) / h
-        inside = (b - h)[None, :] <= (span + 4)[:, None]  # boundaries within this row's span
-        mag = np.where(inside, mag, 0.0)
+        # running sums in float64 from 0, as the cumulative sum of [0, prof...] (identical values)
+        c = np.empty((len(rows), n_cols + 1, 3))
+        c[:, 0] = 0.0
+        np.cumsum(prof, axis=1, dtype=np.float64, out=c[:, 1:])
+        # step at boundary b = h .. M − h (between columns b-1 and b): mean of [b, b+h) minus mean
+        # of [b-h, b); the boundaries are a contiguous range, so the sums are slices of c
+        n_b = n_cols - 2 * h + 1
+        mid = c[:, h : h + n_b]
+        d = c[:, 2 * h : 2 * h + n_b] - mid
+        d -= mid - c[:, :n_b]
+        np.abs(d, out=d)
+        mag = d[..., 0] + d[..., 1]
+        mag += d[..., 2]
+        mag /= h
+        mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span
         strong = mag >= self.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
         k = strong.argmax(axis=1)  # outermost (leftmost) strong step ...
-        idx = np.arange(len(b))[None, :]
-        after = idx >= k[:, None]
-        run = np.cumprod(np.where(after, strong, True), axis=1).astype(bool) & after
+        after = np.arange(n_b)[None, :] >= k[:, None]
+        run = np.logical_and.accumulate(strong | ~after, axis=1)
+        run &= after
         k = np.where(run, mag, -1.0).argmax(axis=1)  # ... at the peak of its run (a slanted edge is a ramp)
-        return (cols[np.arange(len(rows)), b[k]] - 0.5).astype(float)
+        return (cols[np.arange(len(rows)), k + h] - 0.5).astype(float)
 
     def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)

@@ -794,3 +794,49 @@ def test_a_coast_longer_than_the_track_is_kept_is_refused():
     with pytest.raises(ConfigError, match="track_coast_s"):
         with_overrides(CFG, path={"track_coast_s": CFG.path.track_forget_s + 0.5})
     assert with_overrides(CFG, path={"track_coast_s": CFG.path.track_forget_s}).path.track_coast_s == CFG.path.track_forget_s
+
+
+def _gap_node(absence_s: float, walker_xy=(5.0, -1.5)):
+    """A node standing at the world origin (heading +x, the road along x) that lost a walking person
+    (a 16-gon of 0.25 m at ``walker_xy``, walking away to the right) just now, after seeing them
+    stay out of view ``absence_s`` once; returns the node and the straight course ahead."""
+    gen = PathGenerationNode(SPEC, CFG)
+    a = np.linspace(0.0, 2 * math.pi, 16, endpoint=False)
+    ring = np.stack([0.25 * np.cos(a), 0.25 * np.sin(a)], axis=1) + np.asarray(walker_xy)
+    gen._lost_walkers.append({"t": 0, "c": np.asarray(walker_xy, dtype=float), "way": np.array([0.0, -1.0]), "pts": ring, "vmax": 0.6})
+    gen._walker_absences.append(absence_s)
+    x = np.arange(-SPEC.geometry.rear_overhang_m, 12.0 + 1e-9, 0.05)
+    return gen, np.stack([x, np.zeros_like(x)], axis=1), x
+
+
+def test_gap_acceptance_against_the_closed_form_crossing():
+    """The crossing of a standing truck past a lost walker's line, from rest at gap_accel_mps2 up to
+    gap_speed_mps after gap_delay_s, ends where the rear edge is clearance_m past their outline
+    (x = 5 + 0.25 + overhang + clearance); its time is the closed form of that motion. The walker,
+    predicted out of view for gap_return_fraction of their absence and then walking back at 0.6 m/s
+    (0.3 m of walking leaves their near side 0.4 m from the truck's side), allows it only when that
+    return comes after the crossing: absence 12 s (back at 9 s) yes; 8 s (back at 6 s, 1.7 m walked
+    back by the end) no."""
+    p, g = CFG.path, SPEC.geometry
+    gen, course, x = _gap_node(12.0)
+    got = gen.gap_crossing(0, (0.0, 0.0, 0.0), course, x, np.zeros_like(x))
+    assert got is not None
+    passed_m, cross_s = got
+    end_m = 5.0 + 0.25 + g.rear_overhang_m + p.clearance_m
+    assert passed_m == pytest.approx(end_m, abs=0.06)
+    s_acc = p.gap_speed_mps**2 / (2 * p.gap_accel_mps2)
+    t_ref = p.gap_delay_s + p.gap_speed_mps / p.gap_accel_mps2 + (passed_m - s_acc) / p.gap_speed_mps
+    assert cross_s == pytest.approx(t_ref, rel=1e-6)
+    assert p.gap_return_fraction * 12.0 > cross_s  # the reference judgement: back only after it
+    gen_short, course, x = _gap_node(8.0)
+    assert p.gap_return_fraction * 8.0 + 0.3 / 0.6 < cross_s  # back, and 0.3 m on, before it ends
+    assert gen_short.gap_crossing(0, (0.0, 0.0, 0.0), course, x, np.zeros_like(x)) is None
+
+
+def test_no_gap_is_judged_before_an_absence_was_seen_or_while_the_walker_is_in_view():
+    gen, course, x = _gap_node(12.0)
+    gen._walker_absences.clear()  # one crossing seen: their walk is not known
+    assert gen.gap_crossing(0, (0.0, 0.0, 0.0), course, x, np.zeros_like(x)) is None
+    gen, course, x = _gap_node(12.0)
+    gen._tracks.append({"walker": True, "t": 0})  # seen now: the yield watches them
+    assert gen.gap_crossing(0, (0.0, 0.0, 0.0), course, x, np.zeros_like(x)) is None

@@ -150,6 +150,15 @@ class PathConfig(BaseModel):
     mover_overlap_max: float = Field(ge=0.0, le=1.0)
     track_coast_s: float = Field(ge=0.0, le=10.0)
     track_trail_min_m: float = Field(ge=0.0, le=20.0)
+    walker_echo_radius_m: float = Field(ge=0.0, le=2.0)
+    walker_reid_m: float = Field(ge=0.0, le=5.0)
+    walker_reid_s: float = Field(ge=0.0, le=120.0)
+    gap_accept: bool
+    gap_return_fraction: float = Field(ge=0.0, le=1.0)
+    gap_accel_mps2: float = Field(gt=0.0, le=5.0)
+    gap_speed_mps: float = Field(gt=0.0, le=5.0)
+    gap_delay_s: float = Field(ge=0.0, le=5.0)
+    gap_line_m: float = Field(gt=0.0, le=20.0)
     slow_band_m: float = Field(ge=0.0, le=10.0)
     slow_factor_min: float = Field(ge=0.0, le=1.0)
 

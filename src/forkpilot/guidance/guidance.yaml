@@ -107,6 +107,15 @@ path:
   yield_hold_m: 4.0             # ... and after the wait the course it waited on is held (no new skirt) for this far: past the mover's line
   track_coast_s: 1.0            # a moving track is still carried along its velocity this long after it was last seen (out of the stripe's fan)
   track_trail_min_m: 1.0        # a moving track that has come this far from where it was first seen leaves no obstacle cells behind it (its earlier outlines)
+  walker_echo_radius_m: 0.4     # sonar cells this close to where a walking person's outline was are their echoes: forgotten once they have walked on
+  walker_reid_m: 1.0            # a new outline this close to where a walking person left the stripe's view ...
+  walker_reid_s: 15.0           # ... within this long is that person (a mover from its first frame)
+  gap_accept: true              # waiting for a walker out of view, cross their line when the gap allows (PathGenerationNode.gap_crossing)
+  gap_return_fraction: 0.75     # ... they are predicted out of view for this share of the shortest absence seen ...
+  gap_accel_mps2: 0.4           # ... the truck's crossing predicted at this acceleration ...
+  gap_speed_mps: 0.8            # ... up to this speed ...
+  gap_delay_s: 0.5              # ... starting this long after the decision
+  gap_line_m: 6.0               # ... their way back: this far along the line they left on
   mover_overlap_max: 0.5        # ... and a track is a mover only if less than this share of its outline lies within a cell of its outline ~0.5 s before (a box revealed face by face stays put)
   slow_band_m: 1.0              # speed falls linearly as an obstacle comes within this of the footprint
   slow_factor_min: 0.4          # ... down to this fraction of the cruise speed

@@ -204,6 +204,7 @@ class PathGenerationNode(NodeCore):
         # world 0.1 m cells where a moving object was seen (walking to and fro: its observed extent)
         # -> last time seen there [ns]
         self._mover_zone: dict[tuple[int, int], int] = {}
+        self._lost_walkers: list[tuple[int, np.ndarray]] = []  # (last seen ns, world centroid) of walkers out of view
         self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
         self._grid_cells = None  # (grid, its occupied (rows, cols))
         laser = self.spec.sensors.laser
@@ -220,6 +221,10 @@ class PathGenerationNode(NodeCore):
         self._yield_since: int | None = None  # time the truck began to wait for a mover's way
         self._released_at_m: float | None = None  # odometry distance where the last wait ended
         self.yields = 0
+        self._walker_absences: deque[float] = deque(maxlen=8)  # observed times [s] a walker stayed out of the stripe's view
+        self._commit_until_m: float | None = None  # odometry distance to which a crossing accepted in a gap is driven on
+        self._commit_deadline_ns = 0  # ... and the time by which it should be across
+        self.crossings = 0
 
     # ------------------------------------------------------------------ pose history
     def _pose_at(self, t_ns: int) -> tuple[float, float, float] | None:
@@ -308,6 +313,11 @@ class PathGenerationNode(NodeCore):
                 # way was carried on for track_coast_s; where they walked is the zone's)
                 for key in tr["cells"]:
                     self._obs_ir.pop(key, None)
+                self._drop_walker_echoes(tr.get("visited", set()) | tr["cells"], set())
+                # the direction they left in: over the last second, or (cut by the fan's edge, the
+                # outline's centroid stalls there) since the track began
+                way = self._walk_direction(tr)
+                self._lost_walkers.append({"t": tr["t"], "c": tr["c"], "way": way, "pts": tr["pts"], "vmax": tr.get("vmax", 0.0)})
         self._tracks = keep
         used: set[int] = set()
         for pts in outlines_world:
@@ -321,7 +331,13 @@ class PathGenerationNode(NodeCore):
                 if d < best_d:
                     best, best_d = i, d
             if best is None:
-                self._tracks.append({"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12), "trail": [pts], "cells": self._cells_of(pts), "c0": c, "born_skirting": self._skirting()})
+                tr = {"c": c, "t": t_ns, "v": np.zeros(2), "n": 1, "pts": pts, "hist": deque([(t_ns, c)], maxlen=12), "trail": [pts], "cells": self._cells_of(pts), "c0": c, "born_skirting": self._skirting()}
+                lost = self._is_lost_walker(t_ns, c)
+                if lost is not None:
+                    tr.update(mover=True, walker=True, vmax=lost["vmax"], way=lost["way"])
+                    self._walker_absences.append((t_ns - lost["t"]) * 1e-9)
+                    self._lost_walkers.remove(lost)
+                self._tracks.append(tr)
                 used.add(len(self._tracks) - 1)
                 continue
             tr = self._tracks[best]
@@ -342,7 +358,13 @@ class PathGenerationNode(NodeCore):
             # most likely that obstacle revealed face by face (the box at s = 60 m of `obstacles`:
             # 0.31 m/s, its outline off its own place of a second before, and yielded to as a
             # mover it left the truck standing beside it); such a track is never waited for
-            if tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.track_min_speed_mps and not tr["born_skirting"] and self._outline_moved(tr, t_ns, now_cells):
+            # (unless the truck stands: then no face is being revealed, and an outline whose centroid
+            # walks is a walker, even one cut by the fan's edge and so not leaving its place there;
+            # the walking person of `obstacles`, first heard by the sonar and skirted before the
+            # stripe saw them, was otherwise a standing obstacle and, once their zone had faded,
+            # skirted at 0.2 m)
+            standing_by = tr["born_skirting"] and abs(self._speed_now()) < 0.05
+            if tr["n"] >= cfg.track_min_hits and float(np.hypot(*tr["v"])) >= cfg.track_min_speed_mps and (standing_by or (not tr["born_skirting"] and self._outline_moved(tr, t_ns, now_cells))):
                 # Interpretation: once an outline is seen walking it stays a mover, also
                 # while it turns round at the end of its walk (its speed over the last second then
                 # falls under the bar, and a truck waiting for it would take it for a standing obstacle
@@ -355,8 +377,12 @@ class PathGenerationNode(NodeCore):
                 # them cannot clear (outside the stripe's fan from where it stands: the planner found
                 # "no free path" for good after the person had crossed). Their way is the prediction's
                 # and their walk the zone's; only the outline seen now stays an obstacle
-                for key in tr["cells"] - now_cells:
+                left = tr["cells"] - now_cells
+                for key in left:
                     self._obs_ir.pop(key, None)
+                self._drop_walker_echoes(left, now_cells)
+                tr["visited"] = (tr.get("visited", set()) | now_cells) if len(tr.get("visited", ())) < 4000 else now_cells
+                tr["vmax"] = max(tr.get("vmax", 0.0), float(np.hypot(*tr["v"])))
                 tr["cells"] = now_cells
             else:
                 tr["cells"] = tr["cells"] | now_cells
@@ -367,6 +393,74 @@ class PathGenerationNode(NodeCore):
                 # before its velocity was known)
                 self._mark_zone(t_ns, np.concatenate(tr["trail"]) if tr["trail"] else pts, tr["v"])
                 tr["trail"] = None
+
+    def _is_lost_walker(self, t_ns: int, c: np.ndarray) -> dict | None:
+        """Whether an outline first seen at world point ``c`` is a walking person the stripe lost
+        (walked out of its fan) within ``walker_reid_s``, within ``walker_reid_m`` of where it
+        was last seen.
+
+        Interpretation: a person walking to and fro across the lane leaves the stripe's narrow fan
+        at each end of their walk and comes back into it; a new track then starts with no speed
+        (they turn round at the fan's edge, `obstacles` s = 150 m) and was taken for a standing
+        obstacle: its cells, outside the fan once they had gone, stayed in front of the waiting
+        truck for good. Seen again where a walker was lost, it is that walker from the start."""
+        hold_ns = int(self.cfg.walker_reid_s * 1e9)
+        self._lost_walkers = [w for w in self._lost_walkers if t_ns - w["t"] <= hold_ns]
+        near = [w for w in self._lost_walkers if float(np.hypot(*(c - w["c"]))) <= self.cfg.walker_reid_m]
+        return max(near, key=lambda w: w["t"]) if near else None
+
+    def _walk_direction(self, tr: dict) -> np.ndarray:
+        """World vector along which a walking person left the stripe's view (unit, or zero when it
+        cannot be told).
+
+        Interpretation: the stripe's fan sees a person only a few tenths of a metre of their walk in
+        front of a standing truck, and cut by the fan's edge their outline's centroid stalls there;
+        their zone (where they were seen walking, also while the truck approached) shows the line
+        they walk on. Its principal axis is that line, pointing from where they were lost towards
+        the zone's far part; without a zone, their track's own displacement."""
+        c = tr["c"]
+        if self._mover_zone:
+            z = (np.asarray(list(self._mover_zone), dtype=float) + 0.5) * _CELL_M
+            z = z[np.hypot(z[:, 0] - c[0], z[:, 1] - c[1]) <= 5.0]
+            if len(z) >= 5:
+                m = z.mean(axis=0)
+                w, vec = np.linalg.eigh(np.cov((z - m).T))
+                u = vec[:, int(np.argmax(w))]
+                if float(np.dot(m - c, u)) < 0:
+                    u = -u
+                if float(np.sqrt(w.max())) >= 0.2:
+                    return u
+        if "way" in tr and float(np.hypot(*tr["way"])) > 0.5:
+            return tr["way"]  # the line they were lost on before, seen again where they left it
+        way = c - tr["c0"]
+        n = float(np.hypot(*way))
+        return way / n if n >= 0.2 else np.zeros(2)
+
+    def _drop_walker_echoes(self, left: set, now: set) -> None:
+        """Forget the sonar cells within ``walker_echo_radius_m`` of the cells a walking person's
+        outline has left (``left``), unless as near the outline seen now (``now``).
+
+        Interpretation: the sonar places a walking person's echoes as reflectors too; the sweeps
+        clear them only where a beam shows their place empty beyond the blind range, so those met
+        in front of a truck standing before the person (0.3-0.5 m from its front edge, `obstacles`
+        s = 150 m) stayed as a wall after they had walked off. They are the person's, whose way is
+        the prediction's; a standing obstacle there is heard again at the next sweep."""
+        r = self.cfg.walker_echo_radius_m
+        if not left or not self._obs_sonar or r <= 0:
+            return
+        keys = list(self._obs_sonar)
+        p = (np.asarray(keys, dtype=float) + 0.5) * _CELL_M
+
+        def near(cells):
+            if not cells:
+                return np.zeros(len(keys), dtype=bool)
+            q = (np.asarray(list(cells), dtype=float) + 0.5) * _CELL_M
+            return (np.hypot(p[:, None, 0] - q[None, :, 0], p[:, None, 1] - q[None, :, 1]) <= r).any(axis=1)
+
+        drop = near(left) & ~near(now)
+        for key, d in zip(keys, drop):
+            if d:
+                del self._obs_sonar[key]
 
     def _outline_moved(self, tr: dict, t_ns: int, now_cells: set) -> bool:
         """Whether the outline seen now lies off the oldest one kept (0.5-1.1 s ago): fewer than
@@ -886,12 +980,42 @@ class PathGenerationNode(NodeCore):
         if not escape and beside.any():
             escape = 1.0 if float(zone[beside, 1].mean()) > 0 else -1.0
         ways = np.zeros((0, 2))
+        if self._commit_until_m is not None and t_ns > self._commit_deadline_ns:
+            # not across in the time the gap was judged on (something real stopped it short): the
+            # crossing is off, the truck waits on its held course and judges the next gap
+            self._commit_until_m = None
+            self._released_at_m = dist_m
+        if self._commit_until_m is not None and dist_m >= self._commit_until_m:
+            # past their line: the wait and the course held for it are over
+            self._commit_until_m = None
+            self._released_at_m = None
+            self._lost_walkers.clear()
+        if cfg.mover_yield and cfg.gap_accept and self._commit_until_m is None and (self._yield_since is not None or self._released_at_m is not None):
+            course = self._candidate(x, yroad, dyroad, self._target, self._ramp, dist_m)
+            gap = self.gap_crossing(t_ns, pose, course, x, dyroad)
+            if gap is not None:
+                passed_m, cross_s = gap
+                self._commit_deadline_ns = t_ns + int((cross_s + cfg.gap_delay_s + 1.0) * 1e9)
+                # the sonar's cells on the line the person walks are their echoes (heard as they
+                # walked out of the stripe's view): the gap check has answered for them
+                self._drop_walker_echoes(self._walk_line_cells(pose, x, dyroad), set())
+                obst = self._obstacle_points_truck(pose, grid)
+                self._commit_until_m = dist_m + passed_m
+                self._yield_since = None
+                self.crossings += 1
+        crossing = self._commit_until_m is not None
+        if crossing:
+            # committed to a crossing accepted in a gap: the walker's predicted way and zone are the
+            # gap check's (done), not the planner's; what the sensors show now stays an obstacle
+            zone, heard = np.zeros((0, 2)), np.zeros((0, 2))
+            moving = np.zeros((0, 2))
+            escape = 0.0
         if cfg.mover_yield:
             # Interpretation: a mover is not skirted but waited for (see yield_cut): its way is left
             # out of the candidates and cuts the chosen path short instead; while yielding, where it
             # was seen walking ahead is the yield's to watch, not a zone to skirt round
             ways, moving = np.concatenate([moving, heard]), zone
-            if self._yield_since is None and len(ways):
+            if self._yield_since is None and len(ways) and not crossing:
                 heading = self._candidate(x, yroad, dyroad, self._target, self._ramp, dist_m)
                 self._update_yield(t_ns, heading, ways)
             if self._yield_since is not None or self._released_at_m is not None:
@@ -943,7 +1067,7 @@ class PathGenerationNode(NodeCore):
             order = [(d, r) for d, r in order if alongside * (d - self._offset_now) <= 0.05]
         if self._released_at_m is not None and dist_m - self._released_at_m >= cfg.yield_hold_m:
             self._released_at_m = None
-        if self._yield_since is not None or self._released_at_m is not None:
+        if self._yield_since is not None or self._released_at_m is not None or crossing:
             # waiting for a mover, and for yield_hold_m after it has gone: the course is held (a new
             # skirt chosen round what is seen of them now would be one more way across theirs: in
             # the crossing test the planner took and dropped a skirt frame after frame while the
@@ -1008,13 +1132,15 @@ class PathGenerationNode(NodeCore):
         else:
             self._set_ramp(d, ramp, dist_m)
         full = course if course is not None else xy
-        cut = self._update_yield(t_ns, full, ways)
+        cut = self._update_yield(t_ns, full, ways) if not crossing else len(full)
         if cut < len(full):
             cut = min(cut, len(xy))
             xy, clr = xy[:cut], clr[:cut]
             if len(xy) < 2 or polyline_lengths(xy)[-1] - (-x0) < cfg.min_path_m:
                 return self._no_path(t_ns, "yielding: waiting for a mover to pass", True)
             status = "yielding: stopping short of a mover's way"
+        if crossing:
+            status = f"{status}; crossing a mover's way in a gap"
         if escape:
             # escaping a mover: slowing down for it (predicted, its zone, or what the sensors show of
             # it beside the truck) keeps the truck in its way longer; only what is ahead of the front
@@ -1022,7 +1148,7 @@ class PathGenerationNode(NodeCore):
             ahead = real & (obst[:, 0] > g.front_m)
             clr = self.body_clearance(xy, obst[ahead]) if ahead.any() else np.full(len(xy), np.inf)
         speeds = self._speeds(xy, clr)
-        if self._skirting() and not escape:
+        if self._skirting() and not escape and not crossing:
             # a skirt is planned on what the sensors have revealed so far; slow, the truck can still
             # stop short or take a tight ramp when more of the obstacle shows (the box at s = 60 m of
             # `obstacles`, revealed over 3 m at 1 m/s, left no way round from where it stopped)
@@ -1046,6 +1172,121 @@ class PathGenerationNode(NodeCore):
             self._yield_since = None
             self._released_at_m = self._poses[-1][4] if self._poses else 0.0
         return cut
+
+    def walk_axis(self, w: dict, pose, x: np.ndarray, dyroad: np.ndarray) -> np.ndarray | None:
+        """Truck-frame unit vector along which the lost walker ``w`` walked away: the road's normal
+        at where they were lost, pointing to the side they left for; None when that side cannot be
+        told.
+
+        Interpretation: a person walks across a road, not along it (as for the side sonars' movers);
+        the stripe sees too little of their walk for its direction (their zone, drawn along noisy
+        velocities, was 50° off on `obstacles`), but enough for its side."""
+        c = truck_from_world(pose, w["c"][None, :])[0]
+        dy = float(np.interp(c[0], x, dyroad))
+        n = np.array([-dy, 1.0]) / math.hypot(1.0, dy)
+        hint = w["way"]
+        if float(np.hypot(*hint)) < 0.5:
+            return None
+        th = pose[2]
+        hint_t = np.array([math.cos(th) * hint[0] + math.sin(th) * hint[1], -math.sin(th) * hint[0] + math.cos(th) * hint[1]])
+        side = float(np.dot(n, hint_t))
+        if abs(side) < 0.2:
+            return None
+        return n if side > 0 else -n
+
+    def gap_crossing(self, t_ns: int, pose, course: np.ndarray, x: np.ndarray, dyroad: np.ndarray) -> tuple[float, float] | None:
+        """Space-time gap acceptance for a truck waiting for a walking person who has walked out of
+        the stripe's view: (distance [m] from P along ``course`` to drive on, committed, and the
+        time [s] that crossing is predicted to take) if it keeps ``clearance_m`` from where they may
+        be; None to wait on. ``course``: truck-frame path samples from the rear edge; ``x``,
+        ``dyroad``: the road path's stations and slope (its normal is the line they walk).
+
+        Interpretation: the paper's truck only ever meets standing obstacles; the walking person of
+        `obstacles` (to and fro across the lane at 0.6 m/s) leaves the lane free ~4-8 s in each
+        12 s, and the stripe's narrow fan sees them only in front of the truck. Once they have been
+        seen to leave the view and come back (an observed absence), they are predicted to stay out
+        of view, beyond where they left it, for ``gap_return_fraction`` of the shortest absence
+        seen, and from then on to walk back along the line they left on at the fastest speed seen
+        of them, along the road's normal (a turn-round at any time after that). Until one absence has been seen the truck
+        waits (a person's walk is not known from one crossing). The truck's own motion is the
+        course driven from its speed now with ``gap_accel_mps2`` up to ``gap_speed_mps`` after
+        ``gap_delay_s``; the crossing is accepted when at every sample the footprint keeps
+        ``clearance_m`` from every point of the person's outline they could have reached along
+        their line by then, until the truck's rear edge is that far past the line."""
+        cfg = self.cfg
+        if not self._lost_walkers or not self._walker_absences:
+            return None
+        coast_ns = int(cfg.track_coast_s * 1e9)
+        if any(tr.get("walker") and t_ns - tr["t"] <= coast_ns for tr in self._tracks):
+            return None  # in view: the yield watches them
+        absent_s = min(self._walker_absences)
+        g = self.spec.geometry
+        xy = course
+        s_cum = polyline_lengths(xy)
+        i0 = int(np.argmin(np.abs(xy[:, 0])))  # P's sample
+        s_p = np.maximum(s_cum - s_cum[i0], 0.0)
+        v0 = max(0.0, self._speed_now())
+        a, vc = cfg.gap_accel_mps2, max(cfg.gap_speed_mps, v0)
+        s_acc = max(0.0, (vc * vc - v0 * v0) / (2.0 * a))
+        t_drive = np.where(s_p <= s_acc, (np.sqrt(v0 * v0 + 2.0 * a * s_p) - v0) / a, (vc - v0) / a + (s_p - s_acc) / vc)
+        t_at = cfg.gap_delay_s + t_drive  # seconds from now at each sample
+        d = np.arange(0.0, cfg.gap_line_m + 1e-9, 0.1)
+        pts_all, d_all, back_all, speed_all = [], [], [], []
+        for w in self._lost_walkers:
+            u = self.walk_axis(w, pose, x, dyroad)
+            if u is None:
+                return None  # left without a side: no line to predict along
+            back_s = (w["t"] - t_ns) * 1e-9 + cfg.gap_return_fraction * absent_s  # from now
+            pts_t = truck_from_world(pose, w["pts"])
+            pts_all.append((pts_t[None, :, :] - d[:, None, None] * u[None, None, :]).reshape(-1, 2))
+            d_all.append(np.repeat(d, len(w["pts"])))
+            back_all.append(np.full(len(d) * len(pts_t), back_s))
+            speed_all.append(np.full(len(d) * len(pts_t), max(w["vmax"], cfg.track_min_speed_mps)))
+        pts, dk, back, speed = np.concatenate(pts_all), np.concatenate(d_all), np.concatenate(back_all), np.concatenate(speed_all)
+        dist = self._body_distances(xy, pts)  # (J, K)
+        reach = speed[None, :] * np.maximum(0.0, t_at[:, None] - back[None, :])  # (J, K)
+        live = dk[None, :] < reach
+        clr = np.where(live, dist, np.inf).min(axis=1)
+        # the crossing ends where the rear edge is clearance_m past every point of the line
+        lx = self._body_local_x(xy, pts)
+        passed = np.nonzero((lx < -g.rear_overhang_m - cfg.clearance_m).all(axis=1) & (s_p > 0))[0]
+        if not len(passed):
+            return None
+        j = int(passed[0])
+        if clr[: j + 1].min() < cfg.clearance_m:
+            return None
+        return float(s_p[j]), float(t_at[j])
+
+    def _walk_line_cells(self, pose, x: np.ndarray, dyroad: np.ndarray) -> set:
+        """World cells of the lines the lost walkers walk on (``gap_line_m`` back from where they
+        left the stripe's view, and as far on)."""
+        d = np.arange(-self.cfg.gap_line_m, self.cfg.gap_line_m + 1e-9, 0.1)
+        cells: set = set()
+        for w in self._lost_walkers:
+            u = self.walk_axis(w, pose, x, dyroad)
+            if u is not None:
+                c = truck_from_world(pose, w["c"][None, :])[0]
+                cells |= self._cells_of(world_from_truck(pose, c[None, :] - d[:, None] * u[None, :]))
+        return cells
+
+    def _body_distances(self, xy: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(J, K): distance [m] from the footprint at each path sample to each point."""
+        g = self.spec.geometry
+        dd = np.gradient(xy, axis=0)
+        h = np.arctan2(dd[:, 1], dd[:, 0])
+        c, s_ = np.cos(h)[:, None], np.sin(h)[:, None]
+        dx, dy = pts[None, :, 0] - xy[:, 0, None], pts[None, :, 1] - xy[:, 1, None]
+        lx, ly = c * dx + s_ * dy, -s_ * dx + c * dy
+        ex = np.maximum(np.maximum(-g.rear_overhang_m - lx, lx - g.front_m), 0.0)
+        ey = np.maximum(np.abs(ly) - g.width_m / 2.0, 0.0)
+        return np.hypot(ex, ey)
+
+    @staticmethod
+    def _body_local_x(xy: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """(J, K): each point's x in the footprint frame at each path sample (along its heading)."""
+        dd = np.gradient(xy, axis=0)
+        h = np.arctan2(dd[:, 1], dd[:, 0])
+        return np.cos(h)[:, None] * (pts[None, :, 0] - xy[:, 0, None]) + np.sin(h)[:, None] * (pts[None, :, 1] - xy[:, 1, None])
 
     def yield_cut(self, xy: np.ndarray, ways: np.ndarray) -> int:
         """How many samples of the path ``xy`` the truck may drive before its footprint comes within

@@ -71,7 +71,7 @@ node:
   expiry_s: 0.3               # proposal expiry after its frame
   stale_s: 0.5                # a camera frame older than this is not used
   max_curvature_1pm: 1.0      # clamp of the proposed curvature
-  beyond_border: false        # the border rules stay off for the node too: with them and road_check on, the 50-seed campaign had 0 runs off the road but 21 vision-loss stops (20 without them; docs/vision.md)
+  beyond_border: true         # the border rules on for the node (with road_check): 50 seeds x 120 s gave 0 runs off the road, 21 vision-loss stops, 4443 m (rules off: 25 stops, 3954 m; docs/vision.md)
 road_check:                   # the node's check that the verge is the road's edge (forkpilot.vision.roadcheck); a failure ends the track
   enabled: true
   clearance_m: 0.55           # the verge passes at least this far beside the truck's axis [m] = half the truck's width (vehicle spec width_m 1.1 m)

@@ -886,6 +886,16 @@ class PathGenerationNode(NodeCore):
         out[x < 0] = np.stack([x[x < 0], np.zeros(int((x < 0).sum()))], axis=1)
         return out
 
+    def _first_clear(self, batch: np.ndarray, shifts: list, obst: np.ndarray, need: float):
+        """The first candidate of ``batch`` (C, J, 2) whose every sample keeps ``need`` of clearance:
+        ((shift, ramp, path), its clearance per sample), or None when none does."""
+        clr_all = self.body_clearance(batch, obst)
+        ok = np.nonzero(clr_all.min(axis=1) >= need)[0]
+        if not len(ok):
+            return None
+        i = int(ok[0])
+        return (shifts[i][0], shifts[i][1], batch[i]), clr_all[i]
+
     def body_clearance(self, xy: np.ndarray, obst: np.ndarray) -> np.ndarray:
         """Per path sample: the distance [m] from the footprint rectangle (P at the sample, heading
         along the path) to the nearest obstacle point; inf without obstacles. ``xy`` is (J, 2) or a
@@ -1085,12 +1095,9 @@ class PathGenerationNode(NodeCore):
         if chosen is None and len(order) > 2:  # then every shift at once (one vectorised clearance over all candidates)
             rest = order[2:]
             batch = np.stack([self._candidate(x, yroad, dyroad, d, r, dist_m) for d, r in rest])
-            clr_all = self.body_clearance(batch, obst)
-            ok = np.nonzero(clr_all.min(axis=1) >= need)[0]
-            if len(ok):
-                i = int(ok[0])
-                chosen = (rest[i][0], rest[i][1], batch[i])
-                clr = clr_all[i]
+            hit = self._first_clear(batch, rest, obst, need)
+            if hit is not None:
+                chosen, clr = hit
         from_truck = False
         if chosen is None and cfg.from_truck_candidates:
             # Interpretation: every candidate above starts from the planned offset, parallel to the
@@ -1099,13 +1106,9 @@ class PathGenerationNode(NodeCore):
             # back into what it is skirting to start along one of them. Then the shifts are also
             # tried as curves leaving from the truck as it stands, along its own heading
             batch = np.stack([self._candidate_from_truck(x, yroad, dyroad, d, r) for d, r in order])
-            clr_all = self.body_clearance(batch, obst)
-            ok = np.nonzero(clr_all.min(axis=1) >= need)[0]
-            if len(ok):
-                i = int(ok[0])
-                chosen = (order[i][0], order[i][1], batch[i])
-                clr = clr_all[i]
-                from_truck = True
+            hit = self._first_clear(batch, order, obst, need)
+            if hit is not None:
+                (chosen, clr), from_truck = hit, True
         course = None  # the path before any cut: where the truck is heading, for the yield
         if chosen is None:
             xy = self._candidate(x, yroad, dyroad, self._offset_now, cfg.ramp_m, dist_m)

@@ -1,4 +1,4 @@
-"""Scenario files: validation errors name the key; the built-ins meet the brief; the road frame."""
+"""Scenario files: validation errors name the key; the built-ins meet their description; the road frame."""
 
 from __future__ import annotations
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from forkpilot.bus.schema import Pose2D
 from forkpilot.vehicle.mounts import pixel_to_ground, project_truck_points
+from forkpilot.vehicle.odometry import arc_step
 from forkpilot.vehicle.spec import CameraMount
 from forkpilot.vision.ground import working_mount
 
@@ -45,11 +46,9 @@ def relative_pose(p0: Pose2D, p1: Pose2D) -> tuple[float, float, float]:
 
 
 def arc_pose(kappa_1pm: float, ds_m: float) -> tuple[float, float, float]:
-    """Pose reached from the origin along a circle of curvature kappa (left positive) after ds."""
-    phi = kappa_1pm * ds_m
-    if abs(phi) < 1e-9:
-        return ds_m, 0.5 * kappa_1pm * ds_m * ds_m, phi
-    return math.sin(phi) / kappa_1pm, (1.0 - math.cos(phi)) / kappa_1pm, phi
+    """Pose reached from the origin along a circle of curvature kappa (left positive) after ds:
+    the dead reckoning's exact arc step."""
+    return arc_step(0.0, 0.0, 0.0, ds_m, kappa_1pm * ds_m)
 
 
 def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:

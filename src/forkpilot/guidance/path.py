@@ -204,7 +204,7 @@ class PathGenerationNode(NodeCore):
         # world 0.1 m cells where a moving object was seen (walking to and fro: its observed extent)
         # -> last time seen there [ns]
         self._mover_zone: dict[tuple[int, int], int] = {}
-        self._lost_walkers: list[tuple[int, np.ndarray]] = []  # (last seen ns, world centroid) of walkers out of view
+        self._lost_walkers: list[dict] = []  # walkers out of view: last seen t, centroid c, way, pts, vmax
         self._grid: s.OccupancyGrid | None = None  # the sonar grid in use (taken every grid_period_s)
         self._grid_cells = None  # (grid, its occupied (rows, cols))
         laser = self.spec.sensors.laser
@@ -902,17 +902,7 @@ class PathGenerationNode(NodeCore):
         batch of candidates (C, J, 2)."""
         if len(obst) == 0:
             return np.full(xy.shape[:-1], np.inf)
-        g = self.spec.geometry
-        d = np.gradient(xy, axis=-2)
-        h = np.arctan2(d[..., 1], d[..., 0])
-        c, s_ = np.cos(h)[..., None], np.sin(h)[..., None]
-        dx = obst[:, 0] - xy[..., 0, None]
-        dy = obst[:, 1] - xy[..., 1, None]
-        lx = c * dx + s_ * dy
-        ly = -s_ * dx + c * dy
-        ex = np.maximum(np.maximum(-g.rear_overhang_m - lx, lx - g.front_m), 0.0)
-        ey = np.maximum(np.abs(ly) - g.width_m / 2.0, 0.0)
-        return np.sqrt(ex * ex + ey * ey).min(axis=-1)
+        return self._body_distances(xy, obst).min(axis=-1)
 
     def _set_ramp(self, shift: float, ramp: float, driven_m: float) -> None:
         if self._ramp_start_m is None or shift != self._target or ramp != self._ramp:
@@ -1273,16 +1263,17 @@ class PathGenerationNode(NodeCore):
         return cells
 
     def _body_distances(self, xy: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """(J, K): distance [m] from the footprint at each path sample to each point."""
+        """(J, K), or (C, J, K) for a batch of paths: distance [m] from the footprint at each path
+        sample (P at the sample, heading along the path) to each point."""
         g = self.spec.geometry
-        dd = np.gradient(xy, axis=0)
-        h = np.arctan2(dd[:, 1], dd[:, 0])
-        c, s_ = np.cos(h)[:, None], np.sin(h)[:, None]
-        dx, dy = pts[None, :, 0] - xy[:, 0, None], pts[None, :, 1] - xy[:, 1, None]
+        dd = np.gradient(xy, axis=-2)
+        h = np.arctan2(dd[..., 1], dd[..., 0])
+        c, s_ = np.cos(h)[..., None], np.sin(h)[..., None]
+        dx, dy = pts[:, 0] - xy[..., 0, None], pts[:, 1] - xy[..., 1, None]
         lx, ly = c * dx + s_ * dy, -s_ * dx + c * dy
         ex = np.maximum(np.maximum(-g.rear_overhang_m - lx, lx - g.front_m), 0.0)
         ey = np.maximum(np.abs(ly) - g.width_m / 2.0, 0.0)
-        return np.hypot(ex, ey)
+        return np.sqrt(ex * ex + ey * ey)
 
     @staticmethod
     def _body_local_x(xy: np.ndarray, pts: np.ndarray) -> np.ndarray:

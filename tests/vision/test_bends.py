@@ -233,13 +233,16 @@ def test_node_drops_a_shadow_edge_that_crosses_under_the_truck():
     runs 0.3 m beside the truck's axis at 4 m, where the true verge is 1.8 m to the right (in the
     closed loop this drove the truck off the road). The node runs with its border rules on, as in
     that run; the same frames without them lock onto the same edge. With the check, no verge that near is
-    reported, the track is dropped with the reason, and once the shadow has passed the node is
-    back on the true verge."""
+    reported, the track is dropped with the reason, and the node is back on the true verge
+    once the truck has driven past the stretch where it followed the shadow's boundary: the verge
+    memory (``road_check.memory_m``) remembers that boundary, a static edge in the world like a
+    verge, and refuses the true verge found again beside it until s = 41.4 m (with the memory
+    off the node took it back at s = 36.9 m); meanwhile no wrong verge is reported."""
     from forkpilot.sim.scenario import load_scenario
     from forkpilot.sim.world import World
 
     world = World(load_scenario("random:31"))
-    s_values = np.arange(24.0, 38.0, 0.1)
+    s_values = np.arange(24.0, 44.0, 0.1)
     poses = _line_poses(world, s_values)
     truth = np.array([_true_right_verge(world, p, s) for p, s in zip(poses, s_values)])
     assert (truth[:, 0] < -1.7).all()  # the true verge stays well beside the truck on this line
@@ -251,8 +254,17 @@ def test_node_drops_a_shadow_edge_that_crosses_under_the_truck():
     assert dropped, "the check never fired"
     e_new = np.array([v.lateral_m[0] for v in new if v.valid])
     assert (e_new <= -default_config().road_check.clearance_m).all()
-    assert 34.0 <= s_values[dropped[0]] <= 37.0
-    tail = [(v, t) for v, t, s in zip(new, truth, s_values) if s >= 37.5]
+    assert any(34.0 <= s_values[k] <= 37.0 for k in dropped)
+    # before the shadow the old node also took a re-initialisation across the road for the verge
+    # (s = 29.4-30.8: 1.4 m off at 4 m, 3.6 m at 6 m), which the memory refuses
+    early = (s_values >= 28.0) & (s_values < 31.0)
+
+    def e6(run):
+        return np.array([abs(v.lateral_m[1] - t[1]) for v, t, k in zip(run, truth, early) if k and v.valid])
+
+    assert e6(old).max() > 3.0
+    assert e6(new).max() <= 0.6, e6(new).max()
+    tail = [(v, t) for v, t, s in zip(new, truth, s_values) if s >= 42.0]
     assert tail and all(v.valid and abs(v.lateral_m[0] - t[0]) <= 0.2 for v, t in tail)
 
 

@@ -2,8 +2,8 @@
 out.
 
 Inputs: ``sensors/camera`` (CameraFrame, rgb8 or bgr8, any size; scaled to 320x240) and
-``vehicle/odometry`` (Odometry, optional: it moves the held verge with the truck, see
-:mod:`forkpilot.vision.motion`).
+``vehicle/odometry`` (Odometry, optional: it keeps the verge memory of the road-edge check and can
+move the held verge with the truck, see :mod:`forkpilot.vision.motion`).
 Outputs: ``vision/verge`` (VergeEstimate) and ``vision/proposal`` (CommandProposal, pre-eminence
 VISION).
 
@@ -16,7 +16,9 @@ again yields the same outputs (not reprocessed).
 
 Interpretation (road-edge check): every valid verge passes :func:`forkpilot.vision.roadcheck.road_edge_problem`
 before it is reported; a verge that fails it is reported invalid with the reason and the track is
-dropped, so the truck stops rather than follow an edge that is not the road's.
+dropped, so the truck stops rather than follow an edge that is not the road's. With odometry, a
+re-initialised verge must also lie where the verge was seen (:class:`forkpilot.vision.roadcheck.VergeMemory`):
+one that contradicts the dead-reckoned memory of the measured verges is refused the same way.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from forkpilot.vision.config import VisionConfig, default_config
 from forkpilot.vision.ground import lateral_heading, pursuit_curvature
 from forkpilot.vision.motion import held_warp, relative_pose
 from forkpilot.vision.pipeline import HEIGHT, WIDTH, VergeTracker
-from forkpilot.vision.roadcheck import PREDICTED_REASONS, road_edge_problem
+from forkpilot.vision.roadcheck import PREDICTED_REASONS, VergeMemory, road_edge_problem
 
 CAMERA = "sensors/camera"
 VERGE = "vision/verge"
@@ -57,6 +59,9 @@ class VisionNode(NodeCore):
         self._last_out: Outputs | None = None
         self._odom: Odometry | None = None  # odometry at the previous processed frame
         self._hold_kappa: float | None = None  # path curvature of the bend held beyond the border
+        # where the remembered and the re-acquired verges are sampled: the span path generation uses
+        self._memory_x_m = tuple(np.arange(min(n.lookahead_m), max(n.lookahead_m) + 1e-9, 0.5))
+        self.memory = VergeMemory(self.config.road_check, (min(n.lookahead_m), max(n.lookahead_m)))
 
     def _tracker_config(self) -> VisionConfig:
         """The configuration the node's tracker runs with: ``node.beyond_border`` (when set)
@@ -168,6 +173,20 @@ class VisionNode(NodeCore):
                 self.tracker.drop()
                 self._hold_kappa = None
                 return self._invalid(t_ns, f"verge is not the road's edge: {problem}")
+            odom = self._odom
+            if odom is not None and self.memory.enabled:
+                self.memory.prune(odom.distance_m)
+                lat, _ = lateral_heading(v.coeffs, self.mount, self._memory_x_m)
+                ground = np.stack([self._memory_x_m, lat], axis=1)
+                if result.reinitialised:
+                    problem = self.memory.contradiction(self.memory.world_points(ground, odom.pose))
+                    if problem is not None:
+                        self.tracker.drop()
+                        self._hold_kappa = None
+                        return self._invalid(t_ns, f"verge is not the road's edge: {problem}")
+                    self.memory.resume()
+                if not predicted:
+                    self.memory.add(odom.distance_m, ground, odom.pose)
         lat, head = lateral_heading(v.coeffs, self.mount, n.lookahead_m)
         verge = VergeEstimate(
             t_ns=frame.t_ns, valid=True, side=self.side, coeffs=v.coeffs, rows=v.rows,

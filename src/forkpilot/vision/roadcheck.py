@@ -89,3 +89,133 @@ def road_edge_problem(
         if int(narrow.sum()) >= cfg.width_rows:
             return f"held verge implies a road {float(np.median(w[narrow])):.1f} m wide on {int(narrow.sum())} rows (below {cfg.min_road_width_m:g} m)"
     return None
+
+
+
+
+
+class VergeMemory:
+    """Where the verge was seen: the recent measured verges, each the curve the node reported
+    sampled on the ground over the node's look-ahead span, with the odometry pose it was seen
+    from, kept for the last ``memory_m`` of travel (at most ``memory_frames`` frames).
+
+    Interpretation (re-acquisition): the verge is fixed in the world, so a verge found again after
+    the track was lost must lie where the truck saw it, moved by the dead reckoning (0.2 m and 1°
+    of drift over 15 m on the random roads). A re-initialisation starts from the road prior, the
+    bottom-centre windows; when the truck faces the verge at a steep angle (returning from a skirt)
+    that seed straddles the verge, the "road" class is half the verge's material, and the verge
+    found lies out in that material, beside the truck and clear of the clearance test. Such a
+    verge contradicts the memory by metres; the true verge found again agrees with it.
+
+    A remembered frame judges only the stretch it saw: a point is *covered* by a frame when it lies
+    inside that frame's look-ahead span (x forward of the frame's pose, whatever its side), and
+    its offset from the frame is its distance to that frame's verge curve. The memory's offset of
+    a point is the median over the older half of the frames covering it: a few frames on a wrong
+    edge do not decide, and an estimate that slides off the verge a little every frame is compared
+    with what was seen metres of travel before, not with its own last frames. Only measured verges that passed the road-edge check are remembered (never a held or
+    coasted prediction), and not one whose covered points stray farther than ``memory_tol_m``
+    (median) from the memory: a verge fixed in the world stays where it was, so an estimate sliding or
+    jumping off it (onto a shadow's boundary, an obstacle's flank) is not taken for it, and neither
+    is the rest of that track."""
+
+    def __init__(self, cfg: RoadCheckConfig, span_m: tuple[float, float]) -> None:
+        self.cfg = cfg
+        self.span_m = span_m
+        # (odometry distance [m], pose (x, y, θ), (N, 2) truck-frame ground samples of the verge)
+        self._frames: list[tuple[float, tuple[float, float, float], np.ndarray]] = []
+        self._straying = False  # the current track has left the remembered verge
+
+    @property
+    def enabled(self) -> bool:
+        return self.cfg.memory_m > 0
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    @staticmethod
+    def world_points(ground_truck: np.ndarray, pose) -> np.ndarray:
+        """(N, 2) world points [m] of truck-frame ground points (x forward, y left) seen from
+        ``pose`` (Pose2D of P); non-finite points are dropped."""
+        g = np.asarray(ground_truck, dtype=float).reshape(-1, 2)
+        g = g[np.isfinite(g).all(axis=1)]
+        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        return np.stack([pose.x_m + c * g[:, 0] - s * g[:, 1], pose.y_m + s * g[:, 0] + c * g[:, 1]], axis=1)
+
+    def prune(self, distance_m: float) -> None:
+        """Forget the frames seen more than ``memory_m`` of travel before odometry distance
+        ``distance_m``; an emptied memory trusts the track again."""
+        keep_from = float(distance_m) - self.cfg.memory_m
+        while self._frames and (self._frames[0][0] < keep_from or len(self._frames) > self.cfg.memory_frames):
+            self._frames.pop(0)
+        if not self._frames:
+            self._straying = False
+
+    def resume(self) -> None:
+        """A re-initialised verge agreed with the memory (or met ground it never saw): the track
+        is remembered again."""
+        self._straying = False
+
+    def add(self, distance_m: float, ground_truck: np.ndarray, pose) -> bool:
+        """Remember the verge ``ground_truck`` (truck-frame samples) seen from ``pose`` at odometry
+        distance ``distance_m``, unless it strays from the memory (class docstring). Once a verge
+        has strayed, nothing more of that track is remembered: the estimate that slid off the
+        verge would otherwise be taken in again as soon as the truck has driven past the
+        remembered stretch. The next re-initialisation that the memory accepts (:meth:`resume`)
+        or the memory running empty ends that. Returns whether the verge was remembered."""
+        g = np.asarray(ground_truck, dtype=float).reshape(-1, 2)
+        g = g[np.isfinite(g).all(axis=1)]
+        if not self.enabled or len(g) < 2 or self._straying:
+            return False
+        d = self.offsets_m(self.world_points(g, pose))
+        d = d[np.isfinite(d)]
+        if len(d) >= self.cfg.reacquire_points and float(np.median(d)) > self.cfg.memory_tol_m:
+            self._straying = True
+            return False
+        self._frames.append((float(distance_m), (pose.x_m, pose.y_m, pose.theta_rad), g))
+        self.prune(distance_m)
+        return True
+
+    def offsets_m(self, world_pts: np.ndarray) -> np.ndarray:
+        """Per world point (N,), the median over the older half of the remembered frames that saw
+        its ground of its distance [m] to that frame's verge curve (NaN where no frame saw it)."""
+        q = np.asarray(world_pts, dtype=float).reshape(-1, 2)
+        out = np.full(len(q), np.nan)
+        if not self._frames or not len(q):
+            return out
+        lo, hi = self.span_m
+        per_frame = np.full((len(self._frames), len(q)), np.nan)
+        for f, (_, (x0, y0, th), g) in enumerate(self._frames):
+            c, s = math.cos(th), math.sin(th)
+            dx, dy = q[:, 0] - x0, q[:, 1] - y0
+            xq, yq = c * dx + s * dy, -s * dx + c * dy  # the query in that frame's truck coordinates
+            seen = (xq >= lo) & (xq <= hi)
+            if not seen.any():
+                continue
+            a, ab = g[:-1], g[1:] - g[:-1]
+            L2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+            pq = np.stack([xq[seen], yq[seen]], axis=1)
+            t = np.clip(((pq[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
+            near = a[None] + t[..., None] * ab[None]
+            per_frame[f, seen] = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1)
+        for i in np.nonzero(np.isfinite(per_frame).any(axis=0))[0]:
+            d = per_frame[:, i]
+            d = d[np.isfinite(d)]  # oldest first
+            out[i] = float(np.median(d[: (len(d) + 1) // 2]))
+        return out
+
+    def contradiction(self, world_pts: np.ndarray) -> str | None:
+        """Why a re-acquired verge (its world points) is not the verge remembered, or None: at
+        least ``reacquire_points`` of its points are covered by the memory and one of them lies
+        farther than ``reacquire_tol_m`` from it (the near end matters: a re-initialised quadratic
+        can meet the true verge far ahead and swing metres away from it at the nearest
+        look-ahead)."""
+        if not self.enabled:
+            return None
+        d = self.offsets_m(world_pts)
+        d = d[np.isfinite(d)]
+        if len(d) < self.cfg.reacquire_points:
+            return None
+        worst = float(d.max())
+        if worst > self.cfg.reacquire_tol_m:
+            return f"re-acquired verge lies up to {worst:.1f} m from where the verge was seen (dead-reckoned, {len(d)} points covered; above {self.cfg.reacquire_tol_m:g} m)"
+        return None

@@ -79,6 +79,11 @@ road_check:                   # the node's check that the verge is the road's ed
   min_road_width_m: 4.0       # a held verge whose implied road is narrower than this [m] on width_rows rows contradicts the frame (0 = off);
                               # the narrowest road of the site less 0.5 m (random roads 4.5-6.5 m, campus 5.5 m; the 3.6 m narrow lane needs 3.0)
   width_rows: 3
+  memory_m: 20.0              # measured verges are remembered in the odometry's world frame for this much travel [m] (0 = off; needs vehicle/odometry)
+  memory_frames: 300          # ... at most this many frames (a standing truck)
+  memory_tol_m: 0.5           # a measured verge whose covered points stray farther than this (median) from the memory is not remembered, nor the rest of its track [m]
+  reacquire_tol_m: 1.0        # a re-initialised verge with a covered point farther than this from every remembered verge is refused [m]
+  reacquire_points: 3         # ... judged only when at least this many of its points are covered by the memory
 motion:                       # the held verge moved with vehicle/odometry between frames (forkpilot.vision.motion)
   enabled: false              # off: in the closed loop it turned random:7 out of its bend and random:16 / random:43 into theirs (docs/vision.md)
   max_step_m: 1.0             # an odometry step longer than this between two frames is not trusted (the prediction stays as it was)

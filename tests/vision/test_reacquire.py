@@ -1,0 +1,224 @@
+"""The vision node's verge memory: a re-initialised verge must lie where the verge was seen.
+
+The failure reproduced here is the one that took random:25, random:30 and random:47 off the road
+(docs/vision.md, "Why three whole random roads left the road"): the truck, back from a skirt, faces
+the right verge at 35°; the road-edge check drops the true verge as it comes under the truck, the
+re-initialisation from the bottom-centre road prior (which then straddles the verge) finds an edge
+out in the grass 2-3 m right of the true verge, and the node reports it valid. The reference is the
+simulator's road geometry (the true verge in the truck frame at 4 m ahead of P).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from forkpilot.bus.schema import Array, CameraFrame, Odometry, Pose2D
+from forkpilot.vision.config import RoadCheckConfig, default_config
+from forkpilot.vision.node import CAMERA, ODOMETRY, VERGE, VisionNode
+from forkpilot.vision.roadcheck import VergeMemory
+
+# ---------------------------------------------------------------- the memory against closed forms
+
+XS = np.arange(4.0, 8.01, 0.5)
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+
+
+def _verge(y: float) -> np.ndarray:
+    """A straight verge parallel to the truck, ``y`` to its side, sampled like the node does."""
+    return np.stack([XS, np.full(len(XS), y)], axis=1)
+
+
+def _memory(**cfg) -> VergeMemory:
+    return VergeMemory(RoadCheckConfig(**cfg), (4.0, 8.0))
+
+
+def test_offsets_are_distances_within_the_stretch_seen():
+    mem = _memory()
+    assert mem.add(0.0, _verge(-2.0), ORIGIN)
+    q = np.array([[5.0, -1.7], [6.0, -4.0], [7.0, 3.0], [9.0, -2.0], [3.0, -2.0]])
+    d = mem.offsets_m(q)
+    assert d[:3] == pytest.approx([0.3, 2.0, 5.0])
+    assert np.isnan(d[3:]).all()  # beyond the stretch the frame saw: not judged
+
+
+def test_offset_is_the_median_of_the_older_half():
+    """Four remembered frames at -2.0, -2.1, -2.2, -2.3 m: a point on -2.0 m is judged by the two
+    oldest (median of 0 and 0.1 m)."""
+    mem = _memory()
+    for k, y in enumerate((-2.0, -2.1, -2.2, -2.3)):
+        assert mem.add(0.1 * k, _verge(y), ORIGIN)
+    assert mem.offsets_m(np.array([[6.0, -2.0]]))[0] == pytest.approx(0.05)
+
+
+def test_a_verge_that_jumps_is_not_remembered_nor_its_track():
+    mem = _memory(memory_tol_m=0.5)
+    assert mem.add(0.0, _verge(-2.0), ORIGIN)
+    assert not mem.add(0.1, _verge(-0.9), ORIGIN)  # 1.1 m off: an obstacle's flank, a shadow
+    assert not mem.add(0.2, _verge(-2.0), ORIGIN)  # the rest of that track neither
+    mem.resume()  # a re-initialisation agreed with the memory
+    assert mem.add(0.3, _verge(-2.0), ORIGIN)
+    assert len(mem) == 2
+
+
+def test_memory_forgets_by_travel_and_by_count():
+    mem = _memory(memory_m=5.0, memory_frames=3)
+    mem.add(0.0, _verge(-2.0), ORIGIN)
+    far = Pose2D(100.0, 0.0, 0.0)  # a stretch the first frame never saw
+    mem.add(6.0, _verge(-2.0), far)
+    assert len(mem) == 1
+    for k in range(5):
+        mem.add(6.0, _verge(-2.0), far)
+    assert len(mem) == 3
+    mem.add(0.0, _verge(-1.0), far)  # strays: the track is no longer remembered
+    mem.prune(20.0)
+    assert len(mem) == 0 and mem.add(20.0, _verge(-1.0), far)  # an empty memory trusts again
+    assert _memory(memory_m=0.0).enabled is False
+
+
+def test_contradiction_needs_coverage_and_one_far_point():
+    mem = _memory(reacquire_tol_m=1.0, reacquire_points=3)
+    assert mem.contradiction(VergeMemory.world_points(_verge(3.0), ORIGIN)) is None  # nothing remembered
+    mem.add(0.0, _verge(-2.0), ORIGIN)
+    assert mem.contradiction(VergeMemory.world_points(_verge(-2.9), ORIGIN)) is None
+    assert "1.2 m" in mem.contradiction(VergeMemory.world_points(_verge(-3.2), ORIGIN))
+    # only two points inside the stretch seen: too little evidence to refuse
+    assert mem.contradiction(np.array([[7.5, 1.0], [8.0, 1.0], [9.0, 1.0], [10.0, 1.0]])) is None
+    # the near end alone far off (a quadratic swinging away at 4 m) is enough
+    bent = _verge(-2.0)
+    bent[0, 1] = -3.5
+    assert mem.contradiction(VergeMemory.world_points(bent, ORIGIN)) is not None
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi),
+    st.floats(4.05, 7.95), st.floats(-3.0, 3.0), st.floats(-4.0, 4.0),
+)
+def test_world_points_and_offsets_are_frame_free(x, y, th, ahead, side, verge_y):
+    """The same truck-frame geometry seen from any pose gives the same offset (rigid motion), and
+    world_points is the pose's rotation + translation (second method: complex numbers)."""
+    pose = Pose2D(x, y, th)
+    w = VergeMemory.world_points(np.array([[ahead, side]]), pose)
+    z = complex(x, y) + complex(ahead, side) * complex(math.cos(th), math.sin(th))
+    assert w[0] == pytest.approx([z.real, z.imag], abs=1e-9)
+    mem = _memory()
+    mem.add(0.0, _verge(verge_y), pose)
+    assert mem.offsets_m(w)[0] == pytest.approx(abs(side - verge_y), abs=1e-9)
+
+
+def test_memory_parameters_are_validated():
+    from forkpilot.errors import ConfigError
+    from forkpilot.vision.config import parse_config
+
+    base = default_config().model_dump()
+    base["road_check"]["reacquire_tol_m"] = 0.0
+    with pytest.raises(ConfigError, match="reacquire_tol_m"):
+        parse_config(base)
+
+
+# ---------------------------------------------------------------- the failure, in the simulator
+
+
+def _steep_approach(inside_m: float = 3.0, turn: bool = True):
+    """random:30 (asphalt, dry grass both sides) from s = 320 m: 8 m straight 3.0 m inside the right
+    verge (where a skirt leaves the truck), then turning right at 0.6° per 0.1 m to face the verge at
+    35°, on until the truck's side is 0.6 m from the verge. Frames every 0.1 m, the odometry exact.
+    Yields (camera frame, odometry, true verge y at 4 m ahead)."""
+    from forkpilot.sim.camera import render_camera, world_to_truck
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.sim.world import World
+
+    world = World(load_scenario("random:30"))
+    road, hw = world.road, world.half_width_m
+    traj, s, lat, h = [], 320.0, -hw + inside_m, 0.0
+    for _ in range(80):
+        traj.append((s, lat, h))
+        s += 0.1
+    while turn and h > -math.radians(35.0):
+        h -= math.radians(35.0) / 60
+        s, lat = s + 0.1 * math.cos(h), lat + 0.1 * math.sin(h)
+        traj.append((s, lat, h))
+    while turn and lat > -hw + 0.6:
+        s, lat = s + 0.1 * math.cos(h), lat + 0.1 * math.sin(h)
+        traj.append((s, lat, h))
+    rng = np.random.default_rng(5)
+    out, dist, prev = [], 0.0, None
+    for k, (s, lat, h) in enumerate(traj):
+        x, y, hr = (v[0] for v in road.pose_at(np.array([s])))
+        pose = Pose2D(x - lat * math.sin(hr), y + lat * math.cos(hr), hr + h)
+        if prev is not None:
+            dist += math.hypot(pose.x_m - prev.x_m, pose.y_m - prev.y_m)
+        prev = pose
+        t_ns = int(1e8 * (k + 1))
+        img = render_camera(world, pose, t_s=0.1 * k, rng=rng, settle=(k == 0))
+        frame = CameraFrame(t_ns=t_ns, valid=True, seq=k, encoding="rgb8", image=Array.from_numpy(img))
+        odom = Odometry(t_ns=t_ns, valid=True, pose=pose, speed_mps=1.0, yaw_rate_radps=0.0, steer_rad=0.0, distance_m=dist)
+        sv = s + np.arange(-3.0, 25.0, 0.05)
+        xv, yv, hv = road.pose_at(sv)
+        pt = world_to_truck(pose, np.stack([xv + hw * np.sin(hv), yv - hw * np.cos(hv)], axis=1))
+        order = np.argsort(pt[:, 0])
+        out.append((frame, odom, float(np.interp(4.0, pt[order, 0], pt[order, 1]))))
+    return out
+
+
+def _drive(frames, memory_m: float):
+    cfg = default_config()
+    cfg = cfg.model_copy(update={"road_check": cfg.road_check.model_copy(update={"memory_m": memory_m})})
+    node = VisionNode(cfg)
+    rows = []
+    for frame, odom, true4 in frames:
+        v = node.update(frame.t_ns, {CAMERA: frame, ODOMETRY: odom})[VERGE]
+        rows.append((v.valid, v.lateral_m[0] - true4 if v.valid else math.nan, v.reason or ""))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def steep():
+    frames = _steep_approach()
+    return _drive(frames, 0.0), _drive(frames, default_config().road_check.memory_m)
+
+
+def test_without_memory_a_wrong_reinitialisation_is_reported(steep):
+    """The code before the memory: after the drop, verges 2-4 m right of the true one are reported
+    valid (the path 1.5 m inside them runs off the road)."""
+    old, _ = steep
+    err = np.array([e for ok, e, _ in old[20:] if ok])
+    assert np.nanmax(np.abs(err)) > 2.0
+
+
+def test_with_memory_no_reported_verge_leaves_the_true_one(steep):
+    """With the memory the same frames give no valid verge more than 1 m from the true verge at
+    4 m (after the first 2 m, where the track starts from the prior with nothing remembered); the
+    wrong re-initialisations are refused with the reason, and the approach is tracked as before
+    until the verge comes under the truck."""
+    old, new = steep
+    err = np.array([e for ok, e, _ in new[20:] if ok])
+    assert np.nanmax(np.abs(err)) <= 1.0, f"max error {np.nanmax(np.abs(err)):.2f} m"
+    assert any("re-acquired verge lies" in r for _, _, r in new)
+    # the straight and the turn up to the first drop: identical outputs (the memory only judges
+    # re-initialisations)
+    first_drop = next(k for k, (ok, _, r) in enumerate(old) if not ok and k >= 20)
+    assert [ok for ok, _, _ in new[20:first_drop]] == [ok for ok, _, _ in old[20:first_drop]]
+    assert all(ok for ok, _, _ in new[20:80])
+
+
+def test_true_verge_found_again_is_accepted():
+    """A drop on the straight, 1.5 m inside the verge (the track ended by hand, as a road-edge
+    failure would): the next frame re-initialises onto the true verge, which agrees with the memory
+    and is reported."""
+    frames = _steep_approach(1.5, turn=False)[:60]
+    node = VisionNode()
+    out = []
+    for k, (frame, odom, true4) in enumerate(frames):
+        if k == 40:
+            node.tracker.drop()
+        v = node.update(frame.t_ns, {CAMERA: frame, ODOMETRY: odom})[VERGE]
+        out.append((v.valid, v.lateral_m[0] - true4 if v.valid else math.nan))
+    assert len(node.memory) > 0
+    assert all(ok for ok, _ in out[20:])
+    assert max(abs(e) for _, e in out[40:]) <= 0.3

@@ -85,7 +85,17 @@ def test_contradiction_needs_coverage_and_one_far_point():
     assert mem.contradiction(VergeMemory.world_points(_verge(3.0), ORIGIN)) is None  # nothing remembered
     mem.add(0.0, _verge(-2.0), ORIGIN)
     assert mem.contradiction(VergeMemory.world_points(_verge(-2.9), ORIGIN)) is None
-    assert "1.2 m" in mem.contradiction(VergeMemory.world_points(_verge(-3.2), ORIGIN))
+    assert "1.2 m outside" in mem.contradiction(VergeMemory.world_points(_verge(-3.2), ORIGIN))
+    # inside the remembered verge (towards the road) the path stays on the road: not refused
+    assert mem.contradiction(VergeMemory.world_points(_verge(-0.8), ORIGIN)) is None
+    # ... unless farther inside than reacquire_inward_m (2 m): across the road
+    assert "2.5 m inside" in mem.contradiction(VergeMemory.world_points(_verge(0.5), ORIGIN))
+    # a left verge's outer side is its left
+    left = VergeMemory(RoadCheckConfig(), (4.0, 8.0), "left")
+    left.add(0.0, _verge(2.0), ORIGIN)
+    assert left.contradiction(VergeMemory.world_points(_verge(3.2), ORIGIN)) is not None
+    assert left.contradiction(VergeMemory.world_points(_verge(0.8), ORIGIN)) is None
+    assert left.offsets_m(np.array([[6.0, 3.0], [6.0, 1.5]]), signed=True) == pytest.approx([1.0, -0.5])
     # only two points inside the stretch seen: too little evidence to refuse
     assert mem.contradiction(np.array([[7.5, 1.0], [8.0, 1.0], [9.0, 1.0], [10.0, 1.0]])) is None
     # the near end alone far off (a quadratic swinging away at 4 m) is enough

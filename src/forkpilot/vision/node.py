@@ -61,7 +61,7 @@ class VisionNode(NodeCore):
         self._hold_kappa: float | None = None  # path curvature of the bend held beyond the border
         # where the remembered and the re-acquired verges are sampled: the span path generation uses
         self._memory_x_m = tuple(np.arange(min(n.lookahead_m), max(n.lookahead_m) + 1e-9, 0.5))
-        self.memory = VergeMemory(self.config.road_check, (min(n.lookahead_m), max(n.lookahead_m)))
+        self.memory = VergeMemory(self.config.road_check, (min(n.lookahead_m), max(n.lookahead_m)), self.side)
 
     def _tracker_config(self) -> VisionConfig:
         """The configuration the node's tracker runs with: ``node.beyond_border`` (when set)

@@ -118,9 +118,10 @@ class VergeMemory:
     jumping off it (onto a shadow's boundary, an obstacle's flank) is not taken for it, and neither
     is the rest of that track."""
 
-    def __init__(self, cfg: RoadCheckConfig, span_m: tuple[float, float]) -> None:
+    def __init__(self, cfg: RoadCheckConfig, span_m: tuple[float, float], side: str = "right") -> None:
         self.cfg = cfg
         self.span_m = span_m
+        self._outward = -1.0 if side == "right" else 1.0  # the verge's outer side: right of a right verge
         # (odometry distance [m], pose (x, y, θ), (N, 2) truck-frame ground samples of the verge)
         self._frames: list[tuple[float, tuple[float, float, float], np.ndarray]] = []
         self._straying = False  # the current track has left the remembered verge
@@ -175,9 +176,10 @@ class VergeMemory:
         self.prune(distance_m)
         return True
 
-    def offsets_m(self, world_pts: np.ndarray) -> np.ndarray:
+    def offsets_m(self, world_pts: np.ndarray, signed: bool = False) -> np.ndarray:
         """Per world point (N,), the median over the older half of the remembered frames that saw
-        its ground of its distance [m] to that frame's verge curve (NaN where no frame saw it)."""
+        its ground of its distance [m] to that frame's verge curve (NaN where no frame saw it);
+        ``signed``: positive on the verge's outer side (away from the road), negative inside."""
         q = np.asarray(world_pts, dtype=float).reshape(-1, 2)
         out = np.full(len(q), np.nan)
         if not self._frames or not len(q):
@@ -196,7 +198,15 @@ class VergeMemory:
             pq = np.stack([xq[seen], yq[seen]], axis=1)
             t = np.clip(((pq[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
             near = a[None] + t[..., None] * ab[None]
-            per_frame[f, seen] = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1)
+            dist = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2))
+            k = dist.argmin(axis=1)
+            best = dist[np.arange(len(pq)), k]
+            if signed:
+                # the side of the nearest segment (samples run forward, so left of it is +y)
+                aq = pq - a[k]
+                cross = ab[k, 0] * aq[:, 1] - ab[k, 1] * aq[:, 0]
+                best = np.where(cross * self._outward >= 0.0, best, -best)
+            per_frame[f, seen] = best
         for i in np.nonzero(np.isfinite(per_frame).any(axis=0))[0]:
             d = per_frame[:, i]
             d = d[np.isfinite(d)]  # oldest first
@@ -206,16 +216,29 @@ class VergeMemory:
     def contradiction(self, world_pts: np.ndarray) -> str | None:
         """Why a re-acquired verge (its world points) is not the verge remembered, or None: at
         least ``reacquire_points`` of its points are covered by the memory and one of them lies
-        farther than ``reacquire_tol_m`` from it (the near end matters: a re-initialised quadratic
-        can meet the true verge far ahead and swing metres away from it at the nearest
-        look-ahead)."""
+        farther than ``reacquire_tol_m`` beyond it, on the verge's outer side (the near end
+        matters: a re-initialised quadratic can meet the true verge far ahead and swing metres
+        away from it at the nearest look-ahead).
+
+        Interpretation (one side): a verge found outside the remembered one puts the path the
+        truck follows, ``offset_m`` inside it, off the road (random:25, 30, 47); one found inside
+        it (an obstacle's flank during a skirt) keeps the path on the road, and the clearance test
+        ends it when it comes under the truck. Refusing those as well turned skirts into
+        vision-loss stops (random:49: 5 s of refusals at an obstacle's flank 2.1 m inside). Inside
+        it is refused only beyond ``reacquire_inward_m``: with the path 1.5 m inside the verge and
+        half the truck's width (0.55 m), a verge 2.45 m inside the true one on the narrowest road
+        of the site (4.5 m) already puts the truck's side on the opposite edge (and a line found
+        across the road is metres inside at 6-8 m)."""
         if not self.enabled:
             return None
-        d = self.offsets_m(world_pts)
+        d = self.offsets_m(world_pts, signed=True)
         d = d[np.isfinite(d)]
         if len(d) < self.cfg.reacquire_points:
             return None
         worst = float(d.max())
         if worst > self.cfg.reacquire_tol_m:
-            return f"re-acquired verge lies up to {worst:.1f} m from where the verge was seen (dead-reckoned, {len(d)} points covered; above {self.cfg.reacquire_tol_m:g} m)"
+            return f"re-acquired verge lies up to {worst:.1f} m outside where the verge was seen (dead-reckoned, {len(d)} points covered; above {self.cfg.reacquire_tol_m:g} m)"
+        inside = -float(d.min())
+        if inside > self.cfg.reacquire_inward_m:
+            return f"re-acquired verge lies up to {inside:.1f} m inside where the verge was seen (dead-reckoned, {len(d)} points covered; above {self.cfg.reacquire_inward_m:g} m)"
         return None

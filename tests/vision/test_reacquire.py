@@ -81,7 +81,7 @@ def test_memory_forgets_by_travel_and_by_count():
 
 
 def test_contradiction_needs_coverage_and_one_far_point():
-    mem = _memory(reacquire_tol_m=1.0, reacquire_points=3)
+    mem = _memory(reacquire_tol_m=1.0, reacquire_inward_m=2.0, reacquire_points=3)
     assert mem.contradiction(VergeMemory.world_points(_verge(3.0), ORIGIN)) is None  # nothing remembered
     mem.add(0.0, _verge(-2.0), ORIGIN)
     assert mem.contradiction(VergeMemory.world_points(_verge(-2.9), ORIGIN)) is None
@@ -91,7 +91,7 @@ def test_contradiction_needs_coverage_and_one_far_point():
     # ... unless farther inside than reacquire_inward_m (2 m): across the road
     assert "2.5 m inside" in mem.contradiction(VergeMemory.world_points(_verge(0.5), ORIGIN))
     # a left verge's outer side is its left
-    left = VergeMemory(RoadCheckConfig(), (4.0, 8.0), "left")
+    left = VergeMemory(RoadCheckConfig(reacquire_inward_m=2.0), (4.0, 8.0), "left")
     left.add(0.0, _verge(2.0), ORIGIN)
     assert left.contradiction(VergeMemory.world_points(_verge(3.2), ORIGIN)) is not None
     assert left.contradiction(VergeMemory.world_points(_verge(0.8), ORIGIN)) is None

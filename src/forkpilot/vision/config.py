@@ -126,7 +126,7 @@ class RoadCheckConfig(BaseModel):
     memory_frames: int = Field(default=300, ge=1, le=5000)
     memory_tol_m: float = Field(default=0.5, gt=0.0, le=10.0)
     reacquire_tol_m: float = Field(default=1.0, gt=0.0, le=10.0)
-    reacquire_inward_m: float = Field(default=2.0, gt=0.0, le=20.0)
+    reacquire_inward_m: float = Field(default=1.0, gt=0.0, le=20.0)
     reacquire_points: int = Field(default=3, ge=1, le=12)
 
 

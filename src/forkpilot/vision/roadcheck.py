@@ -228,7 +228,9 @@ class VergeMemory:
         it is refused only beyond ``reacquire_inward_m``: with the path 1.5 m inside the verge and
         half the truck's width (0.55 m), a verge 2.45 m inside the true one on the narrowest road
         of the site (4.5 m) already puts the truck's side on the opposite edge (and a line found
-        across the road is metres inside at 6-8 m)."""
+        across the road is metres inside at 6-8 m). Measured, that bound was not safe: with
+        ``reacquire_inward_m`` = 2 the 120 s campaign had 33 vision-loss stops instead of 36 but
+        random:10 left the road by 21.9 m, so the shipped value is 1 m, both sides alike."""
         if not self.enabled:
             return None
         d = self.offsets_m(world_pts, signed=True)

@@ -83,7 +83,7 @@ road_check:                   # the node's check that the verge is the road's ed
   memory_frames: 300          # ... at most this many frames (a standing truck)
   memory_tol_m: 0.5           # a measured verge whose covered points stray farther than this (median) from the memory is not remembered, nor the rest of its track [m]
   reacquire_tol_m: 1.0        # a re-initialised verge with a covered point farther than this outside the remembered verge (away from the road) is refused [m]
-  reacquire_inward_m: 2.0     # ... or farther than this inside it [m]: path 1.5 m + half the truck 0.55 m inside, the narrowest road 4.5 m leaves 2.45 m
+  reacquire_inward_m: 1.0     # ... or farther than this inside it [m]; 2.0 (the road-width bound) let random:10 leave the road by 21.9 m in the 120 s campaign (docs/vision.md)
   reacquire_points: 3         # ... judged only when at least this many of its points are covered by the memory
 motion:                       # the held verge moved with vehicle/odometry between frames (forkpilot.vision.motion)
   enabled: false              # off: in the closed loop it turned random:7 out of its bend and random:16 / random:43 into theirs (docs/vision.md)

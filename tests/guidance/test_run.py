@@ -42,6 +42,20 @@ def test_mission_matches_the_simulator_start_and_lane():
     assert m.max_shift_interior_m == pytest.approx(min(in_view - sc.road.width_m / 4, 0.75 * sc.road.width_m - 0.55 - 0.25))
 
 
+def test_mission_start_is_on_the_lane_arc_length_past_a_bend():
+    """The scenario's start is an arc length along the lane (the simulator's reading): on
+    `obstacles` (80 m east from (-40, -10), then an R 15 m left bend, the right-hand lane 1.375 m
+    outside it on radius 16.375 m) lane s = 80 + 16.375·π/2 + 10 m is 10 m up the straight north
+    after the bend, at the closed-form point (56.375, 15) heading north; the centre line's arc
+    length put it 2.16 m further on."""
+    from forkpilot.sim.scenario import Start
+
+    sc = load_scenario("obstacles")
+    s_m = 80.0 + (15.0 + sc.road.width_m / 4) * math.pi / 2 + 10.0
+    m = mission_for(sc.model_copy(update={"start": Start(s_m=s_m)}), default_spec())
+    assert m.start == pytest.approx((40.0 + 15.0 + sc.road.width_m / 4, 5.0 + 10.0, math.pi / 2), abs=1e-6)
+
+
 @pytest.mark.slow
 def test_truck_graph_passes_the_graph_check():
     from forkpilot.bus.graph import check_graph, graph_from_text

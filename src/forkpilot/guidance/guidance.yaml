@@ -61,6 +61,11 @@ path:
   verge_blind_m: 3.0            # ... and stand at the latest this far past it (sqrt(2 a d) cap)
   verge_inside_max_m: 0.3       # a verge frame placing the verge this far inside the truck's footprint (P to the front edge) is not used: the truck is on the road
   skirt_blind_m: 12.0           # skirting (verge not used, may be out of view): drive on the remembered road and odometry this far past the last verge used
+  skirt_verge_hidden_m: 0.5     # a skirt round something across the verge (cells this far inside it and others this far beyond ...
+  skirt_verge_span_m: 2.0       # ... within this of each other: it hides the verge) ...
+  skirt_curve_driven_m: 10.0    # ... is driven on the road carried on as the arc through the road path at P when the skirt began, of the curvature driven over this last distance on the road path
+  skirt_gate_curvature_1pm: 0.01 # ... until a verge frame is used again, which must lie within gate_m + ½·this·d² of that arc (d from where it began)
+  skirt_hidden_blind_m: 16.0    # ... and its blind distance (skirt_blind_m's): a van's 4.5 m + the ramp back 3 m + the 5 m it is seen ahead + the camera's 3.6 m
   tight_speed_mps: 0.35         # below this speed the tight ramp is offered too (0: never)
   tight_ramp_m: 1.0             # ramp length of a tight skirt (planned slow or standing)
   skirt_speed_mps: 0.5          # speed cap while the path is shifted round an obstacle (and ramping back)

@@ -38,6 +38,9 @@ Choice: the road path itself when free (so the truck returns to it once an obsta
 else the current shift while it stays free (no dithering); else the free shift nearest the road
 path, ties towards the road's interior. No free candidate: the road path cut short before the
 first blocked point, and no path at all (a stop) when what is left is shorter than ``min_path_m``.
+While skirting, the verge is not used: the road ahead of the memory is its tangent, or, round
+something standing across the verge (which hides it), the arc the truck was driving on the road
+when the skirt began (:meth:`PathGenerationNode.road_arc`).
 
 Movers. Tracked outlines (stripe) are carried along their velocity; the truck stops short of that
 way and waits (``mover_yield``, :meth:`PathGenerationNode.yield_cut`) instead of skirting it; where a moving outline was seen
@@ -147,6 +150,17 @@ def local_quadratic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, stations: n
     return coef[:, 0], coef[:, 1]
 
 
+def arc_points(p0: np.ndarray, psi0_rad: float, kappa_1pm: float, length_m: float, step_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 2) and headings [rad] of the circular arc of curvature ``kappa_1pm`` (left
+    positive) from ``p0`` at heading ``psi0_rad``, every ``step_m`` over ``length_m``: after arc
+    length u, p0 + u·(cos, sin)(ψ0 + κu/2)·sinc(κu/2) (exact for any κ; κ = 0 the tangent)."""
+    u = np.linspace(0.0, length_m, max(2, int(math.ceil(length_m / step_m)) + 1))
+    half = 0.5 * kappa_1pm * u
+    chord = u * np.sinc(half / math.pi)
+    pts = np.stack([p0[0] + chord * np.cos(psi0_rad + half), p0[1] + chord * np.sin(psi0_rad + half)], axis=1)
+    return pts, psi0_rad + kappa_1pm * u
+
+
 def first_echo_ranges(msg: s.Echoes, n_sensors: int, min_range_m: float) -> np.ndarray:
     """Range of the first echo of each sonar sensor (its four transducers together) in a sweep, inf
     where it heard nothing beyond its blind range."""
@@ -182,6 +196,9 @@ class PathGenerationNode(NodeCore):
         self.outputs = ("guidance/path",)
         self._poses: deque[tuple[int, float, float, float, float]] = deque(maxlen=400)  # t, x, y, θ, distance
         self._verge_pts: list[tuple[np.ndarray, int, float]] = []  # world points, t_ns, weight
+        self._bend_hold: tuple[float, float, float, float] | None = None  # the road carried on as an arc while skirting: world x, y, heading of the road path at P when the skirt began, and its curvature [1/m]
+        self._driven: deque[tuple[float, float]] = deque(maxlen=400)  # (odometry distance, heading) every 0.1 m driven on the road path
+        self._was_skirting = False
         self._verge_cache = None
         self._last_verge_ns: int | None = None
         self._verge_seen: tuple[int, float] | None = None  # (t, odometry distance) of the last usable verge
@@ -269,6 +286,7 @@ class PathGenerationNode(NodeCore):
                     world = world_from_truck(pose, pts)
                     if self._consistent(t_ns, world):
                         self._verge_pts.append((world, verge.t_ns, float(verge.confidence)))
+                        self._bend_hold = None
         ir = inputs.get("ir/obstacles")
         if ir is not None and ir.valid and ir.t_ns != self._last_ir_ns:
             self._last_ir_ns = ir.t_ns
@@ -294,7 +312,21 @@ class PathGenerationNode(NodeCore):
             self._track_sonar(echoes)
             self._clear_sonar(echoes)
         mem_ns = int(self.cfg.memory_s * 1e9)
-        if not skirting:
+        if skirting and self._bend_hold is None:
+            self._bend_hold = self._road_arc_now(t_ns)
+            if self._bend_hold is not None:
+                self._driven.clear()  # the road driven after this skirt is measured afresh
+        if self._was_skirting and not skirting and self._bend_hold is not None:
+            # the skirt is over: from here the vision has the usual grace to show the verge again
+            # (stale_speed_cap: slowing after verge_stale_periods, standing within verge_blind_m), the
+            # road meanwhile the arc; a skirt's blind distance does not carry on past its end
+            self._verge_seen = (t_ns, self._poses[-1][4] if self._poses else 0.0)
+        self._was_skirting = skirting
+        if not skirting and self._bend_hold is None and self._poses:
+            d, th = self._poses[-1][4], self._poses[-1][3]
+            if not self._driven or d - self._driven[-1][0] >= 0.1:
+                self._driven.append((d, th))
+        if not skirting and self._bend_hold is None:
             self._verge_pts = [v for v in self._verge_pts if t_ns - v[1] <= mem_ns]
 
     def _track_ir(self, t_ns: int, outlines_world: list[np.ndarray]) -> None:
@@ -769,12 +801,24 @@ class PathGenerationNode(NodeCore):
             return True
         pose = self._poses[-1][1:4]
         p = truck_from_world(pose, world)
-        fit = self.road_fit(t_ns, pose, p[:, 0])
-        if fit is None:
-            return True
-        y_fit, _, x_support = fit
-        beyond = np.maximum(p[:, 0] - x_support, 0.0)
-        allowed = cfg.gate_m + 0.5 * cfg.gate_curvature_1pm * beyond**2
+        if self._bend_hold is not None:
+            # after a skirt driven on the road's arc: a new verge must agree with that arc, whose
+            # error grows as ½·δκ·d² with the distance d from where it was taken (δκ:
+            # skirt_gate_curvature_1pm, the uncertainty of the driven curvature)
+            xs = np.arange(min(float(p[:, 0].min()), 0.0) - 0.5, max(float(p[:, 0].max()), 0.0) + 0.5, cfg.spacing_m)
+            y_arc, _ = self.road_arc(pose, xs)
+            y_fit = np.interp(p[:, 0], xs, y_arc)
+            anchor = truck_from_world(pose, np.array([self._bend_hold[:2]]))[0]
+            d = np.hypot(p[:, 0] - anchor[0], p[:, 1] - anchor[1])
+            allowed = cfg.gate_m + 0.5 * cfg.skirt_gate_curvature_1pm * d**2
+            x_support = -math.inf
+        else:
+            fit = self.road_fit(t_ns, pose, p[:, 0])
+            if fit is None:
+                return True
+            y_fit, _, x_support = fit
+            beyond = np.maximum(p[:, 0] - x_support, 0.0)
+            allowed = cfg.gate_m + 0.5 * cfg.gate_curvature_1pm * beyond**2
         if np.all(np.abs(p[:, 1] - y_fit) <= allowed):
             self._rejecting_since = None
             return True
@@ -856,6 +900,143 @@ class PathGenerationNode(NodeCore):
         if not (np.isfinite(y).all() and np.isfinite(dy).all()):
             return None
         return y, dy, float(p[sel, 0].max())
+
+    def driven_curvature(self) -> float | None:
+        """Curvature [1/m] of the way the truck drove on the road path over the last
+        ``skirt_curve_driven_m``: the least-squares slope of its odometry heading along the distance
+        driven (a circle gives 1/R exactly); None with less than half that distance recorded.
+
+        Interpretation: the truck got there following the road, so its own heading change measures
+        the road's bend; odometry measures it better than the vision's remembered verge points,
+        whose far look-aheads sit ~0.1 m inside the bend (`obstacles`, R 20 m bend before the van:
+        a parabola fitted to the memory gave R 25 m against the lane's 18.6 m, the heading along
+        the odometry R 20 m)."""
+        span = self.cfg.skirt_curve_driven_m
+        if len(self._driven) < 3:
+            return None
+        d = np.array([v[0] for v in self._driven])
+        sel = d >= d[-1] - span
+        if float(np.ptp(d[sel])) < 0.5 * span or sel.sum() < 3:
+            return None
+        dd = d[sel] - d[sel].mean()
+        th = np.unwrap(np.array([v[1] for v in self._driven])[sel])
+        return float(np.dot(dd, th - th.mean()) / np.dot(dd, dd))
+
+    def _road_arc_now(self, t_ns: int) -> tuple[float, float, float, float] | None:
+        """The arc the road is carried on as while skirting (:meth:`road_arc`): world x, y and
+        heading of the road path at P now, and the curvature the truck drove
+        (:meth:`driven_curvature`); None when either cannot be told.
+
+        The place and heading are the weighted least-squares fit, with that curvature fixed, of the
+        remembered path points within ``fit_back_m`` of P (the local fit's weights): 6 m of memory
+        fix a heading better than the local quadratic's kernel, and the memory's far end, which
+        the obstacle may already have bent (the van), is left out.
+
+        Interpretation: only a skirt round something that hides the verge (:meth:`hides_verge`)
+        is driven on the arc; round an obstacle inside the road the camera still sees the verge
+        beside it and the remembered road (its local fit, then its tangent) is kept. On the whole
+        loop the arc for every skirt changed the skirt of the box at s = 60 m of `obstacles`
+        (straight road: the arc is the road's tangent at P instead of the remembered points ahead),
+        and the truck came to the walking person at s = 150 m 14 s earlier, in a phase of their walk
+        where it waits for good (docs/guidance.md)."""
+        if not self._poses or not self._verge_pts:
+            return None
+        pose = self._poses[-1][1:4]
+        if not self.hides_verge(t_ns, pose):
+            return None
+        kappa = self.driven_curvature()
+        if kappa is None:
+            return None
+        kappa = float(np.clip(kappa, -self.cfg.gate_curvature_1pm, self.cfg.gate_curvature_1pm))
+        pts, t_pts, conf = self._verge_arrays()
+        p = truck_from_world(pose, pts)
+        sel = np.abs(p[:, 0]) <= self.cfg.fit_back_m
+        if sel.sum() < 3 or float(np.ptp(p[sel, 0])) < 1.0:
+            return None
+        w = conf[sel] * np.exp2(-((t_ns - t_pts[sel]) * 1e-9) / self.cfg.half_life_s)
+        x, y = p[sel, 0], p[sel, 1]
+        # y ≈ a + b·x + (κ/2)·x² near P (the circle of curvature κ, slope b small)
+        sw = np.sqrt(w)
+        (a, b), *_ = np.linalg.lstsq(np.stack([np.ones_like(x), x], axis=1) * sw[:, None], (y - 0.5 * kappa * x * x) * sw, rcond=None)
+        wx, wy = world_from_truck(pose, np.array([[0.0, float(a)]]))[0]
+        return float(wx), float(wy), pose[2] + math.atan(float(b)), kappa
+
+    def hides_verge(self, t_ns: int, pose) -> bool:
+        """Whether something remembered (infrared or sonar cells, from the rear edge to
+        ``fit_ahead_m`` ahead) stands across the road's verge, hiding it from the camera: cells at
+        least ``skirt_verge_hidden_m`` inside the verge and others at least that far beyond it,
+        within ``skirt_verge_span_m`` of each other (one object half on the verge). The verge is
+        the remembered road path moved ``verge_offset_m`` towards the tracked side.
+
+        Interpretation: the van at s = 205 m of `obstacles` stands half on the verge (0.9 m inside
+        it, 1.0 m beyond); the pallets, boxes and standing person of that loop stand 0.85 m or more
+        inside it, and a person walking across it (0.5 m wide) cannot reach 0.5 m both sides at
+        once: with "near the verge" alone, the walker at s = 150 m made the skirt round them one
+        driven on the arc, and the verge frame that ended it was a wrong edge (0.8 m off the road
+        after the crossing)."""
+        cells = self.obstacle_cells
+        if not cells:
+            return False
+        cfg = self.cfg
+        p = truck_from_world(pose, (np.asarray(list(cells), dtype=float) + 0.5) * _CELL_M)
+        p = p[(p[:, 0] >= -self.spec.geometry.rear_overhang_m) & (p[:, 0] <= cfg.fit_ahead_m)]
+        if len(p) < 2:
+            return False
+        order = np.argsort(p[:, 0])
+        fit = self.road_fit(t_ns, pose, p[order, 0])
+        if fit is None:
+            return False
+        y_road = np.empty(len(p))
+        y_road[order] = fit[0]
+        side_in = 1.0 if self.verge_side == "right" else -1.0  # the road's interior is to the left of a right verge
+        inside_m = side_in * (p[:, 1] - y_road) + cfg.verge_offset_m  # how far inside the verge each point stands
+        a, b = p[inside_m >= cfg.skirt_verge_hidden_m], p[inside_m <= -cfg.skirt_verge_hidden_m]
+        if not len(a) or not len(b):
+            return False
+        d2 = (a[:, None, 0] - b[None, :, 0]) ** 2 + (a[:, None, 1] - b[None, :, 1]) ** 2
+        return bool((d2 <= cfg.skirt_verge_span_m**2).any())
+
+    def road_arc(self, pose, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The road carried on while skirting, at the truck-frame stations ``x`` (ascending): (y,
+        dy/dx) of the circular arc through the road path's place and heading at P when the skirt
+        began, of the curvature the truck drove on the road before it (``_bend_hold``).
+
+        Interpretation: skirting, the verge is not used (it may be hidden by what is skirted, or out
+        of the camera's view) and the road is dead-reckoned. A road bends on at its curvature; the
+        tangent of the remembered road at its far end (the first reading) is right on a straight
+        but errs by d²/2R in a bend: the van at s = 205 m of `obstacles` stands in an R 20 m bend
+        and hides the verge for its length, 7 m of tangent are 1.2 m off, and the ramp back past it
+        took the truck off its side of the road. The remembered verge points do not give the bend
+        well enough either: their far end sat 0.1-0.3 m inside it (the last frames already saw
+        part of the van, within the gate's tolerance), and one parabola fitted to them gave
+        R 25-26 m for the lane's 18.6 m (0.5 m off 8 m past them, 1.3 m at 12 m). The truck got
+        there following the road, so its own odometry heading along the distance driven measures
+        the bend (R 19.2 m there), and the memory near P, where it is densest, places it: 0.03 /
+        0.17 / 0.43 m off the lane 4 / 8 / 12 m ahead (docs/guidance.md). Past a heading of
+        ±1.4 rad from the truck's axis (y must stay a function of x) the arc runs on straight."""
+        x = np.asarray(x, dtype=float)
+        ax, ay, ah, kappa = self._bend_hold
+        a = truck_from_world(pose, np.array([[ax, ay]]))[0]
+        h0 = math.atan2(math.sin(ah - pose[2]), math.cos(ah - pose[2]))
+        back = max(0.0, float(a[0] - x[0])) / max(math.cos(h0), 0.2) + 1.0
+        ahead = max(0.0, float(x[-1] - a[0])) * 1.6 + 1.0
+        fwd, hf = arc_points(a, h0, kappa, ahead)
+        rev, hr = arc_points(a, h0 + math.pi, -kappa, back)
+        line = np.concatenate([rev[::-1], fwd[1:]])
+        head = np.concatenate([hr[::-1] - math.pi, hf[1:]])
+        head = np.arctan2(np.sin(head), np.cos(head))
+        lim = 1.4
+        if (np.abs(head) > lim).any():
+            # beyond the limit heading, straight on: the part of the arc within it, then its tangent
+            ok = np.abs(head) <= lim
+            i0, i1 = int(np.argmax(ok)), len(ok) - int(np.argmax(ok[::-1])) - 1
+            line, head = line[i0 : i1 + 1], head[i0 : i1 + 1]
+        y = np.interp(x, line[:, 0], line[:, 1])
+        lo, hi = x < line[0, 0], x > line[-1, 0]
+        y[lo] = line[0, 1] + math.tan(head[0]) * (x[lo] - line[0, 0])
+        y[hi] = line[-1, 1] + math.tan(head[-1]) * (x[hi] - line[-1, 0])
+        dy = np.tan(np.interp(x, line[:, 0], head))
+        return y, dy
 
     def _candidate(self, x: np.ndarray, yroad: np.ndarray, dyroad: np.ndarray, shift: float, ramp: float, driven_m: float) -> np.ndarray:
         """The road path moved sideways by the offset profile o(x) that ramps to ``shift``. The ramp
@@ -945,20 +1126,28 @@ class PathGenerationNode(NodeCore):
         x0 = -self.spec.geometry.rear_overhang_m
         x = np.arange(x0, cfg.horizon_m + 1e-9, cfg.spacing_m)
         fit = self.road_fit(t_ns, pose, x)
-        if fit is None:
-            return self._no_path(t_ns, "no verge in memory", False)
-        yroad, dyroad, x_support = fit
-        x_end = min(cfg.horizon_m, x_support + cfg.extrapolate_m)
-        if self._skirting() and x_support < cfg.horizon_m:
-            # Interpretation: shifted round an obstacle the verge may leave the camera's view; the road
-            # is then carried on as the tangent of the remembered path at its end (dead reckoning on
-            # odometry), for at most skirt_blind_m past the last usable verge (stale_speed_cap)
+        if self._bend_hold is not None:
+            # shifted round something that hides the verge: the road is the arc it was on when the
+            # skirt began, dead-reckoned (road_arc), until a verge is used again; for at most
+            # skirt_hidden_blind_m past the last usable verge (stale_speed_cap)
+            yroad, dyroad = self.road_arc(pose, x)
             x_end = cfg.horizon_m
-            i = int(np.searchsorted(x, x_support))
-            i = min(max(i - 1, 0), len(x) - 1)
-            beyond = x > x[i]
-            yroad = np.where(beyond, yroad[i] + dyroad[i] * (x - x[i]), yroad)
-            dyroad = np.where(beyond, dyroad[i], dyroad)
+        elif fit is None:
+            return self._no_path(t_ns, "no verge in memory", False)
+        else:
+            yroad, dyroad, x_support = fit
+            x_end = min(cfg.horizon_m, x_support + cfg.extrapolate_m)
+            if self._skirting() and x_support < cfg.horizon_m:
+                # Interpretation: shifted round an obstacle the verge may leave the camera's view; the
+                # road is then carried on as the tangent of the remembered path at its end (dead
+                # reckoning on odometry), for at most skirt_blind_m past the last usable verge
+                # (stale_speed_cap); round something that hides the verge, the arc above
+                x_end = cfg.horizon_m
+                i = int(np.searchsorted(x, x_support))
+                i = min(max(i - 1, 0), len(x) - 1)
+                beyond = x > x[i]
+                yroad = np.where(beyond, yroad[i] + dyroad[i] * (x - x[i]), yroad)
+                dyroad = np.where(beyond, dyroad[i], dyroad)
         if x_end < cfg.min_path_m:
             return self._no_path(t_ns, "remembered road too short", False)
         keep = x <= x_end + 1e-9
@@ -1365,7 +1554,10 @@ class PathGenerationNode(NodeCore):
             return math.inf, False
         driven_m = dist_m - self._verge_seen[1]
         if self._skirting():
-            return math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.skirt_blind_m - driven_m)), True
+            # round something that hides the verge (driven on the road's arc) the skirt is longer: the
+            # verge stays hidden for the obstacle's length and the ramp back (skirt_hidden_blind_m)
+            blind_m = cfg.skirt_hidden_blind_m if self._bend_hold is not None else cfg.skirt_blind_m
+            return math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, blind_m - driven_m)), True
         by_time = self.cruise_mps * max(0.0, (cfg.verge_stop_s - age_s) / (cfg.verge_stop_s - self.verge_stale_s))
         by_dist = math.sqrt(2.0 * cfg.decel_mps2 * max(0.0, cfg.verge_blind_m - driven_m))
         return min(by_time, by_dist), True

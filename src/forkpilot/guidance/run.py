@@ -161,7 +161,9 @@ def mission_for(scenario, spec) -> Mission:
     sgn = -1.0 if side == "right" else 1.0
     lane = sgn * rs.width_m / 4.0
     st = scenario.start
-    x, y, h = road.point_at(st.s_m, lane + st.lateral_offset_m)
+    # the simulator places the truck at arc length s of the lane (not of the centre line: in a bend
+    # they differ by the lane offset x the angle turned), so dead reckoning starts from the same pose
+    x, y, h = road.offset(lane).point_at(st.s_m, st.lateral_offset_m)
     half = spec.geometry.width_m / 2.0
     verge_off = rs.width_m / 4.0
     route = road.length_m if rs.closed else max(0.0, road.length_m - st.s_m - 5.0)

@@ -193,13 +193,19 @@ def _true_right_verge(world, pose, s, at_m=(4.0, 6.0)):
     return np.interp(at_m, pt[order, 0], pt[order, 1])
 
 
-def _node_config(check: bool = True):
-    """The shipped configuration with the node's border rules on (``node.beyond_border``; they ship
-    off, docs/vision.md), with or without the road-edge check."""
+# the verge memory's measured setting (docs/vision.md), used where a test judges the memory
+MEMORY_M = 20.0
+
+
+def _node_config(check: bool = True, memory_m: float | None = None):
+    """The shipped configuration with the node's border rules on (``node.beyond_border``), with or
+    without the road-edge check, and with the verge memory at ``memory_m`` when given (it ships
+    off, docs/vision.md)."""
     base = default_config()
+    rc = {"enabled": check} if memory_m is None else {"enabled": check, "memory_m": memory_m}
     return base.model_copy(update={
         "node": base.node.model_copy(update={"beyond_border": True}),
-        "road_check": base.road_check.model_copy(update={"enabled": check}),
+        "road_check": base.road_check.model_copy(update=rc),
     })
 
 
@@ -247,7 +253,7 @@ def test_node_drops_a_shadow_edge_that_crosses_under_the_truck():
     truth = np.array([_true_right_verge(world, p, s) for p, s in zip(poses, s_values)])
     assert (truth[:, 0] < -1.7).all()  # the true verge stays well beside the truck on this line
     old = _node_drive(world, _node_config(check=False), poses, np.random.default_rng(5))
-    new = _node_drive(world, _node_config(), poses, np.random.default_rng(5))
+    new = _node_drive(world, _node_config(memory_m=MEMORY_M), poses, np.random.default_rng(5))
     e_old = np.array([v.lateral_m[0] if v.valid else np.nan for v in old])
     assert np.nanmax(e_old) > -0.3  # the old node followed the shadow's edge under the truck
     dropped = [k for k, v in enumerate(new) if not v.valid and v.reason and "runs under the truck" in v.reason]

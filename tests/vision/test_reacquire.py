@@ -22,6 +22,9 @@ from forkpilot.vision.config import RoadCheckConfig, default_config
 from forkpilot.vision.node import CAMERA, ODOMETRY, VERGE, VisionNode
 from forkpilot.vision.roadcheck import VergeMemory
 
+# the memory's measured setting (docs/vision.md); it ships off (``road_check.memory_m: 0``)
+MEMORY_M = 20.0
+
 # ---------------------------------------------------------------- the memory against closed forms
 
 XS = np.arange(4.0, 8.01, 0.5)
@@ -34,7 +37,7 @@ def _verge(y: float) -> np.ndarray:
 
 
 def _memory(**cfg) -> VergeMemory:
-    return VergeMemory(RoadCheckConfig(**cfg), (4.0, 8.0))
+    return VergeMemory(RoadCheckConfig(**{"memory_m": MEMORY_M, **cfg}), (4.0, 8.0))
 
 
 def test_offsets_are_distances_within_the_stretch_seen():
@@ -91,7 +94,7 @@ def test_contradiction_needs_coverage_and_one_far_point():
     # ... unless farther inside than reacquire_inward_m (2 m): across the road
     assert "2.5 m inside" in mem.contradiction(VergeMemory.world_points(_verge(0.5), ORIGIN))
     # a left verge's outer side is its left
-    left = VergeMemory(RoadCheckConfig(reacquire_inward_m=2.0), (4.0, 8.0), "left")
+    left = VergeMemory(RoadCheckConfig(memory_m=MEMORY_M, reacquire_inward_m=2.0), (4.0, 8.0), "left")
     left.add(0.0, _verge(2.0), ORIGIN)
     assert left.contradiction(VergeMemory.world_points(_verge(3.2), ORIGIN)) is not None
     assert left.contradiction(VergeMemory.world_points(_verge(0.8), ORIGIN)) is None
@@ -190,7 +193,7 @@ def _drive(frames, memory_m: float):
 @pytest.fixture(scope="module")
 def steep():
     frames = _steep_approach()
-    return _drive(frames, 0.0), _drive(frames, default_config().road_check.memory_m)
+    return _drive(frames, 0.0), _drive(frames, MEMORY_M)
 
 
 def test_without_memory_a_wrong_reinitialisation_is_reported(steep):
@@ -222,7 +225,8 @@ def test_true_verge_found_again_is_accepted():
     failure would): the next frame re-initialises onto the true verge, which agrees with the memory
     and is reported."""
     frames = _steep_approach(1.5, turn=False)[:60]
-    node = VisionNode()
+    cfg = default_config()
+    node = VisionNode(cfg.model_copy(update={"road_check": cfg.road_check.model_copy(update={"memory_m": MEMORY_M})}))
     out = []
     for k, (frame, odom, true4) in enumerate(frames):
         if k == 40:

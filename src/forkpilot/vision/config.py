@@ -122,7 +122,7 @@ class RoadCheckConfig(BaseModel):
     clearance_at_m: float = Field(default=4.0, ge=0.5, le=50.0)
     min_road_width_m: float = Field(default=3.0, ge=0.0, le=20.0)
     width_rows: int = Field(default=3, ge=1, le=12)
-    memory_m: float = Field(default=20.0, ge=0.0, le=200.0)
+    memory_m: float = Field(default=0.0, ge=0.0, le=200.0)
     memory_frames: int = Field(default=300, ge=1, le=5000)
     memory_tol_m: float = Field(default=0.5, gt=0.0, le=10.0)
     reacquire_tol_m: float = Field(default=1.0, gt=0.0, le=10.0)

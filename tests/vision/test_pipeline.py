@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from forkpilot.vision.evaluate import score_frame
-from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, preprocess, to_working, to_working_zone, window_features
+from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures, _area_mean, _assemble, _ratio_planes, preprocess, to_working, to_working_zone, window_features
 from forkpilot.vision.synth import RoadScene, render
 from forkpilot.vision.truth import verge_truth
 
@@ -61,7 +61,8 @@ def test_single_resize_paper_features_equal_the_separate_planes(features, rng):
     zone = rng.integers(0, 256, (120, 320, 3)).astype(np.uint8)
     zone[:10, :40] = 0
     for z in (zone, zone.astype(np.float32) * 0.9 + 0.3):
-        ref = ZoneFeatures(z, features).windows
+        f, ratio, names = _ratio_planes(z, features)  # the separate RGB and B/S area resizes
+        ref = _assemble(_area_mean(f, (32, 12)), _area_mean(ratio, (32, 12)), names, features)
         one = ZoneFeatures(z, features, bands=False)
         assert np.array_equal(one.windows, ref)
         with pytest.raises(RuntimeError):

@@ -26,24 +26,35 @@ from __future__ import annotations
 import numpy as np
 
 
-def suppress_paint(zone: np.ndarray, kernel_px: int, min_contrast: float) -> np.ndarray:
+def suppress_paint(zone: np.ndarray, kernel_px: int, min_contrast: float, scratch=None) -> np.ndarray:
     """The zone (H, W, 3), uint8 or float32 levels in [0, 255], with its narrow bright structures
-    (lane paint) replaced by the row-wise grey opening of width ``kernel_px``; a new array of
-    the input's dtype. ``kernel_px`` < 2 returns the zone unchanged."""
+    (lane paint) replaced by the row-wise grey opening of width ``kernel_px``; an array of the
+    input's dtype, new unless ``scratch`` (a :class:`forkpilot.vision.pipeline.Scratch`, whose
+    arrays the next call overwrites) is given. ``kernel_px`` < 2 returns the zone unchanged."""
     import cv2
 
     if kernel_px < 2:
         return zone
     src = np.ascontiguousarray(zone)
+    if scratch is None:
+        from forkpilot.vision.pipeline import Scratch
+
+        scratch = Scratch()
+    shape, hw = src.shape, src.shape[:2]
     # OpenCV's default border for morphology leaves the outside of the image out of the min and
     # the max, so a line at the image edge is judged on the pixels inside only
-    opened = cv2.morphologyEx(src, cv2.MORPH_OPEN, np.ones((1, int(kernel_px)), np.uint8))
+    opened = cv2.morphologyEx(src, cv2.MORPH_OPEN, np.ones((1, int(kernel_px)), np.uint8), dst=scratch("paint_opened", shape, src.dtype))
     # the white top-hat summed over the bands: how far each pixel stands above its opening (an
     # opening never exceeds its input, so the difference is never negative); the float sum is
     # exact and, on this machine, eight times faster than OpenCV's 8-bit transform
-    diff = cv2.subtract(src, opened)
-    tophat = cv2.transform(diff if diff.dtype == np.float32 else diff.astype(np.float32), np.ones((1, 3), np.float32))
+    diff = cv2.subtract(src, opened, dst=scratch("paint_diff", shape, src.dtype))
+    if diff.dtype != np.float32:
+        diff_f = scratch("paint_diff_f32", shape)
+        np.copyto(diff_f, diff)
+        diff = diff_f
+    tophat = cv2.transform(diff, np.ones((1, 3), np.float32), dst=scratch("paint_tophat", hw))
     paint = (tophat >= min_contrast).view(np.uint8)
-    out = src.copy()
+    out = scratch("paint_out", shape, src.dtype)
+    np.copyto(out, src)
     cv2.copyTo(opened, paint, out)
     return out

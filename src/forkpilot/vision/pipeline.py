@@ -226,51 +226,137 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return out[..., None] if out.ndim == 2 else out
 
 
-class ZoneFeatures:
-    """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
+_RATIO_NAMES = (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad"))
+# columns -> windows: the sum over each window's 10 columns as one float32 product (exact for the
+# integer band sums of an 8-bit zone)
+_WINDOW_SUM = np.kron(np.eye(GRID_COLS, dtype=np.float32), np.ones((WIN, 1), np.float32))  # (320, 32)
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0)) -> None:
+
+class Scratch:
+    """Arrays reused from frame to frame, one per name (reallocated when the shape or type
+    changes). A fresh 0.15-0.5 MB plane per frame is fresh memory from the allocator, and the
+    page faults of its first touch cost more than the arithmetic on it (the ratio planes: 724
+    against 157 µs per frame); the tracker keeps one of these and nothing read from a frame's
+    planes outlives that frame."""
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def __call__(self, name: str, shape: tuple[int, ...], dtype=np.float32) -> np.ndarray:
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = self._arrays[name] = np.empty(shape, dtype)
+        return a
+
+
+def _band_sums(img: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Sums over each window row's 10 pixel rows of an (120, W, C) image into ``out`` (12, W, C)
+    float32. An 8-bit image is summed in 16-bit integers (exact: at most 2550)."""
+    flat = img.reshape(GRID_ROWS, WIN, -1)
+    o = out.reshape(GRID_ROWS, -1)
+    if img.dtype == np.uint8:
+        np.copyto(o, flat.sum(axis=1, dtype=np.uint16))
+    else:
+        flat.sum(axis=1, dtype=np.float32, out=o)
+    return out
+
+
+def _ratio_stack(zone: np.ndarray, names: list[str], scratch: Scratch) -> np.ndarray:
+    """The non-linear planes of :func:`_ratio_planes` (B/S, R/S, G/S, (S/765)², texture energy) as
+    one planar float32 stack (K, 120, 320), each plane written in place."""
+    import cv2
+
+    hw = zone.shape[:2]
+    out = scratch("ratio", (len(names),) + hw)
+    if not names:
+        return out
+    if zone.dtype == np.float32:
+        f = zone
+    else:
+        f = scratch("f32", zone.shape)
+        np.copyto(f, zone)
+    s = cv2.transform(f, np.ones((1, 3), np.float32), dst=scratch("sum", hw))
+    for k, name in enumerate(names):
+        if name == "i2":
+            cv2.multiply(s, s, dst=out[k], scale=1.0 / (765.0 * 765.0))
+        elif name == "grad":
+            gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, dst=scratch("gx", hw), ksize=1, scale=1.0 / 765.0)
+            gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, dst=scratch("gy", hw), ksize=1, scale=1.0 / 765.0)
+            np.abs(gx, out=out[k])
+            out[k] += np.abs(gy, out=gy)
+    cv2.max(s, 1.0, dst=s)  # a black pixel: its ratios are 0 (B = 0), not NaN
+    ch = scratch("channel", hw)
+    for k, name in enumerate(names):
+        if name in ("r/s", "g/s", "b/s"):
+            np.divide(cv2.extractChannel(f, {"r/s": 0, "g/s": 1, "b/s": 2}[name], dst=ch), s, out=out[k])
+    return out
+
+
+class ZoneFeatures:
+    """Window features of one active zone, and (lazily) the 10-row band profile at given columns.
+
+    With band profiles (the enhanced method) every mean comes from one pass of row sums: the
+    10-row band sums of R, G, B and of the ratio planes, and the window sums as the sums of 10
+    band columns. Interpretation: a window mean is then the mean of its band means, equal to the
+    direct mean up to float32 rounding (a test compares them with float64 means)."""
+
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0), scratch: Scratch | None = None) -> None:
         """``bands`` = False: the band profiles will not be asked for, which lets the paper's
         features (R and P, which need neither G nor a band) come from a single area resize.
         ``paint`` = (kernel px, contrast): lane paint is taken out of the features and the band
         profiles first (:func:`forkpilot.vision.paint.suppress_paint`; kernel < 2: off), while
-        :meth:`band_rgb` keeps the original pixels."""
+        :meth:`band_rgb` keeps the original pixels. ``scratch``: the caller's reused arrays
+        (band profiles only), which the next frame's features overwrite."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._band_feats: np.ndarray | None = None
-        self._raw_rgb: np.ndarray | None = None
-        self._raw_band: np.ndarray | None = None
+        raw = zone
         if paint[0] >= 2:
             from forkpilot.vision.paint import suppress_paint
 
-            self._raw_rgb = zone
-            zone = suppress_paint(zone, paint[0], paint[1])
+            zone = suppress_paint(zone, paint[0], paint[1], scratch if bands else None)
         if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
-            self._f = None
             self._names = ["b/s"]
             m = _area_mean(_rb_ratio_planes(zone), (GRID_COLS, GRID_ROWS))  # R, B/S, B
             self.windows = _assemble(m, m[..., 1:2], self._names, features)
             return
-        self._f, self._ratio, self._names = _ratio_planes(zone, features)
-        self.windows = _assemble(_area_mean(self._f, (GRID_COLS, GRID_ROWS)), _area_mean(self._ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
+        if not bands:
+            f, ratio, self._names = _ratio_planes(zone, features)
+            self.windows = _assemble(_area_mean(f, (GRID_COLS, GRID_ROWS)), _area_mean(ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
+            return
+        scratch = scratch or Scratch()
+        self._names = [n for k, n in _RATIO_NAMES if k in features]
+        k = len(self._names)
+        rgb_sum = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
+        sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
+        sums[:3] = rgb_sum.transpose(2, 0, 1)
+        if k:
+            _ratio_stack(zone, self._names, scratch).reshape(k, GRID_ROWS, WIN, WIDTH).sum(axis=2, out=sums[3:])
+        win = np.matmul(sums, _WINDOW_SUM, out=scratch("window_sums", (3 + k, GRID_ROWS, GRID_COLS)))
+        win *= np.float32(1.0 / (WIN * WIN))
+        sums *= np.float32(1.0 / WIN)
+        planes = sums.transpose(1, 2, 0)  # (12, 320, 3 + K) views: R, G, B, then the ratio planes
+        self._band_cache = (planes[..., :3], planes[..., 3:])
+        if raw is zone:
+            self._raw_band = planes[..., :3]
+        else:
+            self._raw_band = _band_sums(raw, scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
+            self._raw_band *= np.float32(1.0 / WIN)
+        w = win.transpose(1, 2, 0)
+        self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
 
     def _bands(self) -> tuple[np.ndarray, np.ndarray]:
         """Band means (12, 320, ·) of the RGB and ratio planes, computed once per frame."""
-        if self._f is None:
-            raise RuntimeError("these zone features were built without band profiles (bands=False)")
         if self._band_cache is None:
-            self._band_cache = (_area_mean(self._f, (WIDTH, GRID_ROWS)), _area_mean(self._ratio, (WIDTH, GRID_ROWS)))
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
         return self._band_cache
 
     def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
         columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
-        if self._raw_rgb is not None:
-            if self._raw_band is None:
-                raw = self._raw_rgb
-                self._raw_band = _area_mean(raw if raw.dtype == np.float32 else raw.astype(np.float32), (WIDTH, GRID_ROWS))
-            return self._raw_band[rows[:, None], cols]
-        return self._bands()[0][rows[:, None], cols]
+        if self._band_cache is None:
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
+        return self._raw_band[rows[:, None], cols]
 
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
@@ -419,6 +505,7 @@ class VergeTracker:
         others = np.nonzero(~prior.ravel())[0]
         k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
         self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
+        self._scratch = Scratch()
         self.reset()
 
     def reset(self) -> None:
@@ -681,7 +768,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast))
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast), scratch=self._scratch)
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")

@@ -17,14 +17,17 @@ def _reference_band(zf: ZoneFeatures, rows: np.ndarray, cols: np.ndarray) -> np.
 
 
 def _reference_edge_snap(tracker: VergeTracker, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The former VergeTracker._edge_snap, computed for every row (np.clip for the border)."""
+    """The former VergeTracker._edge_snap, computed for every row (np.clip for the border), on the
+    band sums of an 8-bit zone (integers, so the float64 running sums are exact; on the float32
+    band means their rounding broke exact ties between steps one way or the other)."""
     s_max = int(tracker.method.edge_snap_px)
     h = 3
     span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)
     start = np.round(x + 0.5).astype(int) - span
     offs = np.arange(-h, s_max + 4 + h)
     cols = np.clip(start[:, None] + offs[None, :], 0, WIDTH - 1)
-    prof = tracker._zf_rgb_band(rows, cols)
+    sums = tracker._zf.band_rgb_sums().astype(float)
+    prof = sums[rows[:, None], (WIDTH - 1) - cols if tracker._mirrored else cols]
     c = np.cumsum(np.concatenate([np.zeros((len(rows), 1, 3)), prof], axis=1), axis=1)
     b = np.arange(h, len(offs) - h + 1)
     mag = np.abs((c[:, b + h] - c[:, b]) - (c[:, b] - c[:, b - h])).sum(axis=-1) / h
@@ -61,21 +64,20 @@ def test_band_gather_equals_the_assembled_gather(paint, rng):
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
-def test_edge_snap_memo_equals_a_fresh_snap_of_every_row(side, rng):
+def test_edge_snap_table_equals_a_fresh_snap_of_every_row(side, rng):
+    """The per-frame table of step strengths against the snap computed row by row from the band
+    profile (the form before the table, and before the per-row memo)."""
     tracker = VergeTracker(side, "enhanced")
     checked = 0
     for rgb in _frames(rng, 6):
-        tracker.process(rgb)  # sets the frame's pixels and an empty memo, then fills it
+        tracker.process(rgb)  # sets the frame's pixels and builds its table while tracking
         for _ in range(4):
             rows = np.sort(rng.choice(GRID_ROWS, size=int(rng.integers(1, GRID_ROWS + 1)), replace=False))
-            # points near the borders too, where the step detector's columns are clipped
-            x = rng.choice([rng.uniform(-20.0, WIDTH + 20.0), *rng.uniform(0, WIDTH, 3)], size=len(rows)) + 0.0
+            # points near the borders and beyond them too, where the step detector's columns are clipped
+            x = rng.choice([rng.uniform(-80.0, WIDTH + 80.0), *rng.uniform(0, WIDTH, 3)], size=len(rows)) + 0.0
             ref = _reference_edge_snap(tracker, rows, x)
-            assert np.array_equal(tracker._edge_snap_rows(rows, x), ref)
-            assert np.array_equal(tracker._edge_snap(rows, x), ref)  # partly remembered rows
-            assert np.array_equal(tracker._edge_snap(rows, x), ref)  # all remembered
+            assert np.array_equal(tracker._edge_snap(rows, x), ref)
             checked += len(rows)
-        tracker._snap_memo.clear()
     assert checked > 24
 
 

@@ -262,8 +262,8 @@ def _band_sums(img: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 
 def _ratio_stack(zone: np.ndarray, names: list[str], scratch: Scratch) -> np.ndarray:
-    """The non-linear planes of :func:`_ratio_planes` (B/S, R/S, G/S, (S/765)², texture energy) as
-    one planar float32 stack (K, 120, 320), each plane written in place."""
+    """The non-linear planes of :func:`_ratio_planes` (B/S, R/S, G/S, (S/765)², texture energy) of
+    a float32 zone as one planar float32 stack (K, 120, 320), each plane written in place."""
     import cv2
 
     hw = zone.shape[:2]
@@ -290,6 +290,50 @@ def _ratio_stack(zone: np.ndarray, names: list[str], scratch: Scratch) -> np.nda
         if name in ("r/s", "g/s", "b/s"):
             np.divide(cv2.extractChannel(f, {"r/s": 0, "g/s": 1, "b/s": 2}[name], dst=ch), s, out=out[k])
     return out
+
+
+def _ratio_band_sums8(zone: np.ndarray, names: list[str], scratch: Scratch, out: np.ndarray) -> None:
+    """10-row band sums (K, 12, 320) of the planes of :func:`_ratio_stack` for an 8-bit zone, in
+    integers where they are integers: S = R+G+B in int16, the texture energy as the integer
+    |ΔS| sums scaled by 1/765 once per band (not per pixel), the ratios divided from the 8-bit
+    planes without a float copy of the zone."""
+    import cv2
+
+    hw = zone.shape[:2]
+    r8, g8, b8 = cv2.split(zone)
+    s = cv2.add(r8, g8, dst=scratch("sum16", hw, np.int16), dtype=cv2.CV_16S)
+    cv2.add(s, b8, dst=s, dtype=cv2.CV_16S)
+    planes = scratch("ratio", (len(names),) + hw)
+    sf = None
+    for k, name in enumerate(names):
+        if name == "grad":
+            # central differences with OpenCV's default reflected border: 0 on the border rows and columns
+            g, gy = scratch("grad16", hw, np.int16), scratch("grad16y", hw, np.int16)
+            g[:, 0] = 0
+            g[:, -1] = 0
+            np.subtract(s[:, 2:], s[:, :-2], out=g[:, 1:-1])
+            np.abs(g, out=g)
+            gy[0] = 0
+            gy[-1] = 0
+            np.subtract(s[2:], s[:-2], out=gy[1:-1])
+            np.abs(gy, out=gy)
+            g += gy  # at most 2·765
+            out[k] = g.reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, dtype=np.int32)
+            out[k] *= np.float32(1.0 / 765.0)
+            continue
+        if sf is None:
+            sf = scratch("sum", hw)
+            np.copyto(sf, s)
+        if name == "i2":
+            cv2.multiply(sf, sf, dst=planes[k], scale=1.0 / (765.0 * 765.0))
+    if any(n in ("r/s", "g/s", "b/s") for n in names):
+        cv2.max(sf, 1.0, dst=sf)  # a black pixel: its ratios are 0 (B = 0), not NaN
+        for k, name in enumerate(names):
+            if name in ("r/s", "g/s", "b/s"):
+                np.divide({"r/s": r8, "g/s": g8, "b/s": b8}[name], sf, out=planes[k])
+    for k, name in enumerate(names):
+        if name != "grad":
+            planes[k].reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, out=out[k])
 
 
 class ZoneFeatures:
@@ -330,7 +374,9 @@ class ZoneFeatures:
         rgb_sum = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
         sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
         sums[:3] = rgb_sum.transpose(2, 0, 1)
-        if k:
+        if k and zone.dtype == np.uint8:
+            _ratio_band_sums8(zone, self._names, scratch, sums[3:])
+        elif k:
             _ratio_stack(zone, self._names, scratch).reshape(k, GRID_ROWS, WIN, WIDTH).sum(axis=2, out=sums[3:])
         win = np.matmul(sums, _WINDOW_SUM, out=scratch("window_sums", (3 + k, GRID_ROWS, GRID_COLS)))
         win *= np.float32(1.0 / (WIN * WIN))
@@ -338,10 +384,10 @@ class ZoneFeatures:
         planes = sums.transpose(1, 2, 0)  # (12, 320, 3 + K) views: R, G, B, then the ratio planes
         self._band_cache = (planes[..., :3], planes[..., 3:])
         if raw is zone:
-            self._raw_band = planes[..., :3]
+            self._raw_sums, self._raw_band = rgb_sum, planes[..., :3]
         else:
-            self._raw_band = _band_sums(raw, scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
-            self._raw_band *= np.float32(1.0 / WIN)
+            self._raw_sums = _band_sums(raw, scratch("raw_band_sums", (GRID_ROWS, WIDTH, 3)))
+            self._raw_band = np.multiply(self._raw_sums, np.float32(1.0 / WIN), out=scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
         w = win.transpose(1, 2, 0)
         self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
 
@@ -351,12 +397,22 @@ class ZoneFeatures:
             raise RuntimeError("these zone features were built without band profiles (bands=False)")
         return self._band_cache
 
-    def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def band_rgb(self, rows: np.ndarray | None, cols: np.ndarray | None) -> np.ndarray:
         """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
-        columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
+        columns ``cols[k, :]``, of the original pixels (before any paint suppression); all
+        (12, 320, 3) when ``rows`` is None."""
         if self._band_cache is None:
             raise RuntimeError("these zone features were built without band profiles (bands=False)")
+        if rows is None:
+            return self._raw_band  # every row and column (read only: the tracker's reused arrays)
         return self._raw_band[rows[:, None], cols]
+
+    def band_rgb_sums(self) -> np.ndarray:
+        """The sums (12, 320, 3) over each band's 10 pixel rows of the original R, G, B: integers
+        for an 8-bit zone (read only: the tracker's reused arrays)."""
+        if self._band_cache is None:
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
+        return self._raw_sums
 
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
@@ -436,6 +492,8 @@ _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column 
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
 _SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
+_SNAP_H = 3  # half width of the edge snap's step detector [px]
+_ALL_COLS = np.broadcast_to(np.arange(WIDTH), (GRID_ROWS, WIDTH))
 
 
 def _triples(n: int) -> np.ndarray:
@@ -782,7 +840,7 @@ class VergeTracker:
         reinit = False
         result = None
         self._prior_cache = None
-        self._snap_memo: dict[tuple[int, float], float] = {}
+        self._snap: tuple[np.ndarray, int] | None = None
         was_tracking = self.tracking and self.classifier.fitted
         saved = (self.rls.theta, self.rls.P, self.rls.updates)  # VergeRLS replaces its arrays, never writes into them
         if was_tracking:
@@ -986,47 +1044,21 @@ class VergeTracker:
         return tracked
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """:meth:`_edge_snap_rows`, remembered per (window row, point) for the frame: each row's
-        snap depends only on its row, its point and the frame's pixels, and the rival attempt
-        mostly finds the tracked attempt's points again. Only the rows not seen yet in the frame
-        are computed (in one call); a test compares the result with a fresh computation."""
-        memo = self._snap_memo
-        keys = list(zip(rows.tolist(), x.tolist()))
-        todo = [k for k, key in enumerate(keys) if key not in memo]
-        if todo:
-            sel = np.array(todo, dtype=np.intp) if len(todo) < len(keys) else slice(None)
-            for key, v in zip([keys[k] for k in todo], self._edge_snap_rows(rows[sel], x[sel]).tolist()):
-                memo[key] = v
-        return np.array([memo[key] for key in keys], dtype=float)
-
-    def _edge_snap_rows(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Move each verge point to a colour step of its 10-row band on the non-road side: the
         outermost step at least ``edge_snap_rel`` times the strongest within the span. The span
         grows linearly from a third of ``edge_snap_px`` at the top window row to ``edge_snap_px`` at
         the bottom one, as a strip of constant ground width does in perspective (a gutter, kerb
-        paint or a verge strip that the windows straddle)."""
+        paint or a verge strip that the windows straddle). The step strengths are read from
+        :meth:`_snap_table`, built once per frame."""
         s_max = int(self.method.edge_snap_px)
-        h = 3  # half width of the step detector [px]
+        n_b = s_max + 5  # boundaries between the span's first road column and 4 columns beyond
         span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
         start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
-        n_cols = s_max + 4 + 2 * h
-        cols = start[:, None] + np.arange(-h, s_max + 4 + h)[None, :]
-        np.minimum(np.maximum(cols, 0, out=cols), WIDTH - 1, out=cols)
-        prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
-        # running sums in float64 from 0, as the cumulative sum of [0, prof...] (identical values)
-        c = np.empty((len(rows), n_cols + 1, 3))
-        c[:, 0] = 0.0
-        np.cumsum(prof, axis=1, dtype=np.float64, out=c[:, 1:])
-        # step at boundary b = h .. M − h (between columns b-1 and b): mean of [b, b+h) minus mean
-        # of [b-h, b); the boundaries are a contiguous range, so the sums are slices of c
-        n_b = n_cols - 2 * h + 1
-        mid = c[:, h : h + n_b]
-        d = c[:, 2 * h : 2 * h + n_b] - mid
-        d -= mid - c[:, :n_b]
-        np.abs(d, out=d)
-        mag = d[..., 0] + d[..., 1]
-        mag += d[..., 2]
-        mag /= h
+        table, pad = self._snap_table()
+        # a start farther out than this reads only replicated border columns, where every step is 0
+        lo, hi = _SNAP_H - pad, table.shape[1] - _SNAP_H - pad - n_b + 1
+        idx = np.minimum(np.maximum(start, lo), hi)[:, None] + (pad + np.arange(n_b))[None, :]
+        mag = table[rows[:, None], idx]  # (K, n_b): the step at the boundary left of column start + i
         mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span
         strong = mag >= self.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
         k = strong.argmax(axis=1)  # outermost (leftmost) strong step ...
@@ -1034,7 +1066,41 @@ class VergeTracker:
         run = np.logical_and.accumulate(strong | ~after, axis=1)
         run &= after
         k = np.where(run, mag, -1.0).argmax(axis=1)  # ... at the peak of its run (a slanted edge is a ramp)
-        return (cols[np.arange(len(rows)), k + h] - 0.5).astype(float)
+        return np.minimum(np.maximum(start + k, 0), WIDTH - 1) - 0.5
+
+    def _snap_table(self) -> tuple[np.ndarray, int]:
+        """Step strength (12, 320 + 2·pad) at every column boundary of every band of the frame's
+        original pixels (tracker frame): |sum of the 3 columns right of it − sum of the 3 left of
+        it| summed over R, G, B, of the 10-row band sums, so 30 times the step of the band means
+        (the snap compares strengths only with each other). The band is extended by ``pad``
+        replicated border columns on each side, as the clipped columns of a span near the border
+        read. For an 8-bit zone every value is an integer below 2²⁴, so the float32 arithmetic is
+        exact and a boundary's strength does not depend on the span that asks for it."""
+        if self._snap is None:
+            h, pad = _SNAP_H, int(self.method.edge_snap_px) + 4 + 2 * _SNAP_H
+            band = self._zf.band_rgb_sums()  # (12, 320, 3)
+            if self._mirrored:
+                band = band[:, ::-1]
+            n = WIDTH + 2 * pad
+            work = self._scratch
+            p = work("snap_profile", (GRID_ROWS, n, 3))
+            p[:, pad : pad + WIDTH] = band
+            p[:, :pad] = band[:, :1]
+            p[:, pad + WIDTH :] = band[:, -1:]
+            pf = p.reshape(GRID_ROWS, 3 * n)  # columns interleaved with channels: contiguous slices
+            box = np.add(pf[:, :-6], pf[:, 3:-3], out=work("snap_box", (GRID_ROWS, 3 * (n - 2))))
+            box += pf[:, 6:]  # box[t] = sum of columns t .. t+2 (h = 3), per channel
+            d = np.subtract(box[:, 3 * h :], box[:, : -3 * h], out=work("snap_step", (GRID_ROWS, 3 * (n - 2 - h))))
+            np.abs(d, out=d)  # boundary left of column t = h .. : right box minus left box
+            d = d.reshape(GRID_ROWS, n - 2 - h, 3)
+            table = work("snap_table", (GRID_ROWS, n))
+            table[:, :h] = 0.0
+            table[:, h + d.shape[1] :] = 0.0
+            m = table[:, h : h + d.shape[1]]
+            np.add(d[..., 0], d[..., 1], out=m)
+            m += d[..., 2]
+            self._snap = (table, pad)
+        return self._snap
 
     def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)

@@ -227,9 +227,6 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 _RATIO_NAMES = (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad"))
-# columns -> windows: the sum over each window's 10 columns as one float32 product (exact for the
-# integer band sums of an 8-bit zone)
-_WINDOW_SUM = np.kron(np.eye(GRID_COLS, dtype=np.float32), np.ones((WIN, 1), np.float32))  # (320, 32)
 
 
 class Scratch:
@@ -249,16 +246,18 @@ class Scratch:
         return a
 
 
-def _band_sums(img: np.ndarray, out: np.ndarray) -> np.ndarray:
+def _band_sums(img: np.ndarray, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sums over each window row's 10 pixel rows of an (120, W, C) image into ``out`` (12, W, C)
-    float32. An 8-bit image is summed in 16-bit integers (exact: at most 2550)."""
+    float32, and the same sums in 16-bit integers for an 8-bit image (exact: at most 2550; else
+    ``out`` again)."""
     flat = img.reshape(GRID_ROWS, WIN, -1)
     o = out.reshape(GRID_ROWS, -1)
     if img.dtype == np.uint8:
-        np.copyto(o, flat.sum(axis=1, dtype=np.uint16))
-    else:
-        flat.sum(axis=1, dtype=np.float32, out=o)
-    return out
+        ints = flat.sum(axis=1, dtype=np.uint16)
+        np.copyto(o, ints)
+        return out, ints.reshape(out.shape)
+    flat.sum(axis=1, dtype=np.float32, out=o)
+    return out, out
 
 
 def _ratio_stack(zone: np.ndarray, names: list[str], scratch: Scratch) -> np.ndarray:
@@ -301,8 +300,8 @@ def _ratio_band_sums8(zone: np.ndarray, names: list[str], scratch: Scratch, out:
 
     hw = zone.shape[:2]
     r8, g8, b8 = cv2.split(zone)
-    s = cv2.add(r8, g8, dst=scratch("sum16", hw, np.int16), dtype=cv2.CV_16S)
-    cv2.add(s, b8, dst=s, dtype=cv2.CV_16S)
+    s = np.add(r8, g8, out=scratch("sum16", hw, np.int16), dtype=np.int16)  # numpy: OpenCV's mixed-depth add costs 2.5x
+    s += b8
     planes = scratch("ratio", (len(names),) + hw)
     sf = None
     for k, name in enumerate(names):
@@ -317,8 +316,8 @@ def _ratio_band_sums8(zone: np.ndarray, names: list[str], scratch: Scratch, out:
             gy[-1] = 0
             np.subtract(s[2:], s[:-2], out=gy[1:-1])
             np.abs(gy, out=gy)
-            g += gy  # at most 2·765
-            out[k] = g.reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, dtype=np.int32)
+            g += gy  # at most 2·765, so a band sums to at most 15300: int16 still
+            out[k] = g.reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, dtype=np.int16)
             out[k] *= np.float32(1.0 / 765.0)
             continue
         if sf is None:
@@ -368,26 +367,29 @@ class ZoneFeatures:
             f, ratio, self._names = _ratio_planes(zone, features)
             self.windows = _assemble(_area_mean(f, (GRID_COLS, GRID_ROWS)), _area_mean(ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
             return
+        import cv2
+
         scratch = scratch or Scratch()
         self._names = [n for k, n in _RATIO_NAMES if k in features]
         k = len(self._names)
-        rgb_sum = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
+        rgb_sum, rgb_ints = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
         sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
         sums[:3] = rgb_sum.transpose(2, 0, 1)
         if k and zone.dtype == np.uint8:
             _ratio_band_sums8(zone, self._names, scratch, sums[3:])
         elif k:
             _ratio_stack(zone, self._names, scratch).reshape(k, GRID_ROWS, WIN, WIDTH).sum(axis=2, out=sums[3:])
-        win = np.matmul(sums, _WINDOW_SUM, out=scratch("window_sums", (3 + k, GRID_ROWS, GRID_COLS)))
-        win *= np.float32(1.0 / (WIN * WIN))
         sums *= np.float32(1.0 / WIN)
+        # the window means as the means of 10 band means: one float area resize of the stacked bands
+        # (one call: each output is the mean of 10 adjacent columns of one band row)
+        win = cv2.resize(sums.reshape(-1, WIDTH), (GRID_COLS, (3 + k) * GRID_ROWS), dst=scratch("window_means", ((3 + k) * GRID_ROWS, GRID_COLS)), interpolation=cv2.INTER_AREA).reshape(3 + k, GRID_ROWS, GRID_COLS)
         planes = sums.transpose(1, 2, 0)  # (12, 320, 3 + K) views: R, G, B, then the ratio planes
         self._band_cache = (planes[..., :3], planes[..., 3:])
         if raw is zone:
-            self._raw_sums, self._raw_band = rgb_sum, planes[..., :3]
+            self._raw_sums, self._raw_band = rgb_ints, planes[..., :3]
         else:
-            self._raw_sums = _band_sums(raw, scratch("raw_band_sums", (GRID_ROWS, WIDTH, 3)))
-            self._raw_band = np.multiply(self._raw_sums, np.float32(1.0 / WIN), out=scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
+            raw_sums, self._raw_sums = _band_sums(raw, scratch("raw_band_sums", (GRID_ROWS, WIDTH, 3)))
+            self._raw_band = np.multiply(raw_sums, np.float32(1.0 / WIN), out=scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
         w = win.transpose(1, 2, 0)
         self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
 
@@ -408,8 +410,8 @@ class ZoneFeatures:
         return self._raw_band[rows[:, None], cols]
 
     def band_rgb_sums(self) -> np.ndarray:
-        """The sums (12, 320, 3) over each band's 10 pixel rows of the original R, G, B: integers
-        for an 8-bit zone (read only: the tracker's reused arrays)."""
+        """The sums (12, 320, 3) over each band's 10 pixel rows of the original R, G, B: uint16
+        for an 8-bit zone, else float32 (read only: the tracker's reused arrays)."""
         if self._band_cache is None:
             raise RuntimeError("these zone features were built without band profiles (bands=False)")
         return self._raw_sums
@@ -1074,8 +1076,9 @@ class VergeTracker:
         it| summed over R, G, B, of the 10-row band sums, so 30 times the step of the band means
         (the snap compares strengths only with each other). The band is extended by ``pad``
         replicated border columns on each side, as the clipped columns of a span near the border
-        read. For an 8-bit zone every value is an integer below 2²⁴, so the float32 arithmetic is
-        exact and a boundary's strength does not depend on the span that asks for it."""
+        read. For an 8-bit zone every value is an integer of at most 9·2550, so int16 arithmetic
+        is exact (and moves a quarter of the bytes of float64) and a boundary's strength does not
+        depend on the span that asks for it; a float zone is summed in float32."""
         if self._snap is None:
             h, pad = _SNAP_H, int(self.method.edge_snap_px) + 4 + 2 * _SNAP_H
             band = self._zf.band_rgb_sums()  # (12, 320, 3)
@@ -1083,17 +1086,18 @@ class VergeTracker:
                 band = band[:, ::-1]
             n = WIDTH + 2 * pad
             work = self._scratch
-            p = work("snap_profile", (GRID_ROWS, n, 3))
+            dt = np.float32 if band.dtype == np.float32 else np.int16
+            p = work("snap_profile", (GRID_ROWS, n, 3), dt)
             p[:, pad : pad + WIDTH] = band
             p[:, :pad] = band[:, :1]
             p[:, pad + WIDTH :] = band[:, -1:]
             pf = p.reshape(GRID_ROWS, 3 * n)  # columns interleaved with channels: contiguous slices
-            box = np.add(pf[:, :-6], pf[:, 3:-3], out=work("snap_box", (GRID_ROWS, 3 * (n - 2))))
+            box = np.add(pf[:, :-6], pf[:, 3:-3], out=work("snap_box", (GRID_ROWS, 3 * (n - 2)), dt))
             box += pf[:, 6:]  # box[t] = sum of columns t .. t+2 (h = 3), per channel
-            d = np.subtract(box[:, 3 * h :], box[:, : -3 * h], out=work("snap_step", (GRID_ROWS, 3 * (n - 2 - h))))
+            d = np.subtract(box[:, 3 * h :], box[:, : -3 * h], out=work("snap_step", (GRID_ROWS, 3 * (n - 2 - h)), dt))
             np.abs(d, out=d)  # boundary left of column t = h .. : right box minus left box
             d = d.reshape(GRID_ROWS, n - 2 - h, 3)
-            table = work("snap_table", (GRID_ROWS, n))
+            table = work("snap_table", (GRID_ROWS, n), dt)
             table[:, :h] = 0.0
             table[:, h + d.shape[1] :] = 0.0
             m = table[:, h : h + d.shape[1]]

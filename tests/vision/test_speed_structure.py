@@ -103,3 +103,33 @@ def test_reused_arrays_carry_nothing_from_frame_to_frame(side, rng):
         assert (a.verge is None) == (b.verge is None)
         if a.verge is not None:
             assert a.verge.coeffs == b.verge.coeffs and np.array_equal(a.verge.points, b.verge.points)
+
+
+def _reference_step_strengths(zone: np.ndarray, pad: int, mirrored: bool) -> np.ndarray:
+    """|sum of the 3 band columns right of each boundary − sum of the 3 left of it|, summed over R,
+    G, B, on float64 band sums with ``pad`` replicated columns each side; boundary t of the padded
+    band is left of padded column t (0 where the 6 columns are not all inside the padded band)."""
+    sums = zone.astype(float).reshape(12, 10, 320, 3).sum(axis=1)
+    if mirrored:
+        sums = sums[:, ::-1]
+    p = np.concatenate([np.repeat(sums[:, :1], pad, axis=1), sums, np.repeat(sums[:, -1:], pad, axis=1)], axis=1)
+    n = p.shape[1]
+    out = np.zeros((12, n))
+    for t in range(3, n - 2):
+        out[:, t] = np.abs(p[:, t : t + 3].sum(axis=1) - p[:, t - 3 : t].sum(axis=1)).sum(axis=1)
+    return out
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_step_strength_table_equals_the_float64_strengths(side, rng):
+    """Exact (integers) for an 8-bit zone, within float32 rounding for a float zone."""
+    tracker = VergeTracker(side, "enhanced")
+    for zone in _zones(rng):
+        tracker.process_zone(zone)
+        tracker._snap = None  # the table of this frame's zone, whatever the frame's outcome
+        table, pad = tracker._snap_table()
+        ref = _reference_step_strengths(zone, pad, side == "right")
+        if zone.dtype == np.uint8:
+            assert table.dtype == np.int16 and np.array_equal(table, ref)
+        else:
+            assert np.allclose(table, ref, rtol=1e-5, atol=1e-2)

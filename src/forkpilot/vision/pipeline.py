@@ -495,7 +495,6 @@ _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
 _SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
 _SNAP_H = 3  # half width of the edge snap's step detector [px]
-_ALL_COLS = np.broadcast_to(np.arange(WIDTH), (GRID_ROWS, WIDTH))
 
 
 def _triples(n: int) -> np.ndarray:
@@ -1105,9 +1104,6 @@ class VergeTracker:
             m += d[..., 2]
             self._snap = (table, pad)
         return self._snap
-
-    def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)
 
     def _band(self, zf: "ZoneFeatures", rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return zf.band(rows, (WIDTH - 1) - cols if self._mirrored else cols)

@@ -228,6 +228,46 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 _RATIO_NAMES = (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad"))
 
+_KERNELS: list = []  # [module] once loaded, [None] when numba failed: tried once per process
+
+
+def compiled_kernels():
+    """The compiled 8-bit passes (:mod:`forkpilot.vision.kernels`), imported, compiled or loaded
+    from numba's cache and run once on a small zone at the first call; None, with one logged
+    warning, when numba cannot be imported or a kernel cannot be compiled: the numpy path then
+    gives the same arrays."""
+    if not _KERNELS:
+        try:
+            from forkpilot.vision import kernels
+
+            kernels.warm_up()
+        except Exception as exc:  # any failure of an optional accelerator leaves the numpy path
+            import logging
+
+            logging.getLogger(__name__).warning("compiled vision kernels unavailable (%s: %s); using the numpy path", type(exc).__name__, exc)
+            kernels = None
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
+
+
+def _compiled_features8(kern, zone: np.ndarray, names: list[str], paint: tuple[int, float], scratch: "Scratch", sums: np.ndarray):
+    """The band means (3 + K, 12, 320) into ``sums`` of a paint-suppressed 8-bit zone, and the
+    original pixels' uint16 band sums and band means, by the compiled kernels: the same arrays as
+    the numpy path of :class:`ZoneFeatures` (tests compare them)."""
+    zone = np.ascontiguousarray(zone)
+    shape = zone.shape
+    painted = scratch("paint_out", shape, np.uint8)
+    kern.paint_open_u8(zone, int(paint[0]), int(paint[0]) // 2, float(paint[1]), painted, scratch("paint_row", (3 * shape[1],), np.uint8))
+    ints, scaled = scratch("rgb_band_ints", (GRID_ROWS, WIDTH, 3), np.uint16), scratch("rgb_band", (GRID_ROWS, WIDTH, 3))
+    kern.band_sums_u8(painted, ints, scaled)
+    sums[:3] = scaled.transpose(2, 0, 1)
+    if names:
+        codes = np.array([kern.RATIO_CODES[n] for n in names], np.int64)
+        kern.ratio_band_sums_u8(painted, codes, scratch("sum16", shape[:2], np.int16), scratch("ratio_row", (shape[1],)), sums[3:])
+    raw_sums, raw_band = scratch("raw_band_sums16", (GRID_ROWS, WIDTH, 3), np.uint16), scratch("raw_band", (GRID_ROWS, WIDTH, 3))
+    kern.band_sums_u8(zone, raw_sums, raw_band)
+    return raw_sums, raw_band
+
 
 class Scratch:
     """Arrays reused from frame to frame, one per name (reallocated when the shape or type
@@ -343,13 +383,15 @@ class ZoneFeatures:
     band columns. Interpretation: a window mean is then the mean of its band means, equal to the
     direct mean up to float32 rounding (a test compares them with float64 means)."""
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0), scratch: Scratch | None = None) -> None:
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0), scratch: Scratch | None = None, compiled: bool = False) -> None:
         """``bands`` = False: the band profiles will not be asked for, which lets the paper's
         features (R and P, which need neither G nor a band) come from a single area resize.
         ``paint`` = (kernel px, contrast): lane paint is taken out of the features and the band
         profiles first (:func:`forkpilot.vision.paint.suppress_paint`; kernel < 2: off), while
         :meth:`band_rgb` keeps the original pixels. ``scratch``: the caller's reused arrays
-        (band profiles only), which the next frame's features overwrite."""
+        (band profiles only), which the next frame's features overwrite. ``compiled``: an 8-bit
+        zone with band profiles and paint suppression goes through the compiled kernels
+        (:func:`compiled_kernels`) when they are available; the arrays are the same."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._band_feats: np.ndarray | None = None
@@ -372,6 +414,11 @@ class ZoneFeatures:
         scratch = scratch or Scratch()
         self._names = [n for k, n in _RATIO_NAMES if k in features]
         k = len(self._names)
+        if compiled and raw is not zone and raw.dtype == np.uint8 and raw.shape == (HEIGHT - ZONE_TOP, WIDTH, 3) and "i2" not in self._names and (kern := compiled_kernels()) is not None:
+            sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
+            self._raw_sums, self._raw_band = _compiled_features8(kern, raw, self._names, paint, scratch, sums)
+            self._finish(sums, k, scratch, cv2)
+            return
         rgb_sum, rgb_ints = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
         sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
         sums[:3] = rgb_sum.transpose(2, 0, 1)
@@ -380,17 +427,23 @@ class ZoneFeatures:
         elif k:
             _ratio_stack(zone, self._names, scratch).reshape(k, GRID_ROWS, WIN, WIDTH).sum(axis=2, out=sums[3:])
         sums *= np.float32(1.0 / WIN)
-        # the window means as the means of 10 band means: one float area resize of the stacked bands
-        # (one call: each output is the mean of 10 adjacent columns of one band row)
-        win = cv2.resize(sums.reshape(-1, WIDTH), (GRID_COLS, (3 + k) * GRID_ROWS), dst=scratch("window_means", ((3 + k) * GRID_ROWS, GRID_COLS)), interpolation=cv2.INTER_AREA).reshape(3 + k, GRID_ROWS, GRID_COLS)
         planes = sums.transpose(1, 2, 0)  # (12, 320, 3 + K) views: R, G, B, then the ratio planes
-        self._band_cache = (planes[..., :3], planes[..., 3:])
         if raw is zone:
             self._raw_sums, self._raw_band = rgb_ints, planes[..., :3]
         else:
             raw_sums, self._raw_sums = _band_sums(raw, scratch("raw_band_sums", (GRID_ROWS, WIDTH, 3)))
             self._raw_band = np.multiply(raw_sums, np.float32(1.0 / WIN), out=scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
+        self._finish(sums, k, scratch, cv2)
+
+    def _finish(self, sums: np.ndarray, k: int, scratch: "Scratch", cv2) -> None:
+        """The window features from the band means (3 + K, 12, 320)."""
+        # the window means as the means of 10 band means: one float area resize of the stacked bands
+        # (one call: each output is the mean of 10 adjacent columns of one band row)
+        win = cv2.resize(sums.reshape(-1, WIDTH), (GRID_COLS, (3 + k) * GRID_ROWS), dst=scratch("window_means", ((3 + k) * GRID_ROWS, GRID_COLS)), interpolation=cv2.INTER_AREA).reshape(3 + k, GRID_ROWS, GRID_COLS)
+        planes = sums.transpose(1, 2, 0)
+        self._band_cache = (planes[..., :3], planes[..., 3:])
         w = win.transpose(1, 2, 0)
+        features = self.features
         self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
 
     def _bands(self) -> tuple[np.ndarray, np.ndarray]:
@@ -565,6 +618,11 @@ class VergeTracker:
         k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
         self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
         self._scratch = Scratch()
+        # the compiled passes serve only the band profiles with paint suppression (the enhanced
+        # method); built here, so that the first frame does not pay for numba's import and compile
+        self._compiled = bool(self.method.refine_subwindow and self.method.paint_open_px >= 2)
+        if self._compiled:
+            compiled_kernels()
         self.reset()
 
     def reset(self) -> None:
@@ -827,7 +885,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast), scratch=self._scratch)
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast), scratch=self._scratch, compiled=self._compiled)
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")
@@ -1081,6 +1139,12 @@ class VergeTracker:
         if self._snap is None:
             h, pad = _SNAP_H, int(self.method.edge_snap_px) + 4 + 2 * _SNAP_H
             band = self._zf.band_rgb_sums()  # (12, 320, 3)
+            n = WIDTH + 2 * pad
+            if band.dtype == np.uint16 and self._compiled and (kern := compiled_kernels()) is not None:
+                table = self._scratch("snap_table", (GRID_ROWS, n), np.int16)
+                kern.snap_table_i16(band, self._mirrored, pad, h, table)
+                self._snap = (table, pad)
+                return self._snap
             if self._mirrored:
                 band = band[:, ::-1]
             n = WIDTH + 2 * pad

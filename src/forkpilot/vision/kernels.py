@@ -1,0 +1,188 @@
+"""Compiled per-pixel passes of the enhanced method's 8-bit path (numba, ``cache=True``).
+
+Each kernel produces exactly the arrays of the numpy/OpenCV code it replaces in
+:mod:`forkpilot.vision.pipeline` (tests compare them): integer results bit for bit, and float32
+results in the same operations and the same order (float32 products and quotients, sums over
+the 10 rows of a band from the top row down), so bit for bit as well. The numpy path stays the
+reference and the fallback when numba cannot be imported or compiled.
+
+Why compiled: after the sixth speed round the enhanced frame's cost was numpy's per-call
+dispatch on small arrays and the memory traffic of full-size temporaries, not arithmetic; one
+pass over the zone that keeps a row in cache replaces about 40 numpy and OpenCV calls.
+
+Importing this module imports numba; :func:`forkpilot.vision.pipeline.compiled_kernels` does it
+only when a tracker of a method that needs these passes is built.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+# plane codes of the ratio band sums, in the order of the tracker's ratio names
+RATIO_CODES = {"r/s": 0, "g/s": 1, "b/s": 2, "grad": 3}
+
+
+@numba.njit(cache=True, nogil=True)
+def paint_open_u8(src, kernel_px, anchor, min_contrast, out, ero):
+    """``out`` = the zone (H, W, 3) uint8 with each pixel whose white top-hat (summed over R, G,
+    B) is at least ``min_contrast`` replaced by its row-wise grey opening: the 8-bit case of
+    :func:`forkpilot.vision.paint.suppress_paint`. The opening follows OpenCV's erode-then-dilate
+    with a 1 x ``kernel_px`` kernel anchored at ``anchor``: element i reads column x + i − anchor,
+    and columns outside the image are left out of the min and the max (OpenCV's default border
+    value for morphology). ``ero``: a (W·3,) uint8 work row."""
+    h, w = src.shape[0], src.shape[1]
+    n = 3 * w
+    # the reference compares a float32 top-hat with the threshold, which numpy casts to float32
+    contrast = np.float32(min_contrast)
+    s2 = src.reshape(h, n)  # views: channels interleaved along the row, neighbours 3 apart
+    o2 = out.reshape(h, n)
+    for y in range(h):
+        # the passes read and write through re-based row views, so that every index is a range
+        # index from 0: numba then drops its negative-index handling and the loops vectorise (30x)
+        ero[:] = 255
+        for i in range(kernel_px):
+            off = 3 * (i - anchor)
+            lo, hi = max(0, -off), min(n, n - off)
+            src_v, dst_v = s2[y, lo + off : hi + off], ero[lo:hi]
+            for j in range(hi - lo):
+                v, e = src_v[j], dst_v[j]
+                dst_v[j] = v if v < e else e
+        orow, srow = o2[y], s2[y]
+        orow[:] = 0
+        for i in range(kernel_px):
+            off = 3 * (i - anchor)
+            lo, hi = max(0, -off), min(n, n - off)
+            src_v, dst_v = ero[lo + off : hi + off], orow[lo:hi]
+            for j in range(hi - lo):
+                v, e = src_v[j], dst_v[j]
+                dst_v[j] = v if v > e else e
+        # orow now holds the opening; keep it only where the pixel stands far enough above it.
+        # The top-hat, saturating as cv2.subtract (an opening with an even kernel may exceed its
+        # input), first elementwise into ero (free again), then summed per pixel
+        for j in range(n):
+            a, o = srow[j], orow[j]
+            ero[j] = a - o if a > o else 0
+        for x in range(w):
+            top = np.int32(ero[3 * x]) + np.int32(ero[3 * x + 1]) + np.int32(ero[3 * x + 2])
+            if not top >= contrast:
+                orow[3 * x] = srow[3 * x]
+                orow[3 * x + 1] = srow[3 * x + 1]
+                orow[3 * x + 2] = srow[3 * x + 2]
+
+
+@numba.njit(cache=True, nogil=True)
+def band_sums_u8(img, ints, scaled):
+    """10-row band sums (12, W, 3) uint16 of an (120, W, 3) uint8 image into ``ints`` (exact: at
+    most 2550) and ``ints`` · float32(1/10) into ``scaled`` (float32, one product each)."""
+    bands, w = ints.shape[0], ints.shape[1]
+    n = 3 * w
+    tenth = np.float32(0.1)
+    for b in range(bands):
+        acc = ints[b].ravel()
+        for j in range(n):
+            acc[j] = 0
+        for r in range(10):
+            row = img[10 * b + r].ravel()
+            for j in range(n):
+                acc[j] += row[j]
+        sc = scaled[b].ravel()
+        for j in range(n):
+            sc[j] = np.float32(acc[j]) * tenth
+
+
+@numba.njit(cache=True, nogil=True)
+def ratio_band_sums_u8(zone, codes, s16, plane, out):
+    """Band means (K, 12, W) float32 of the ratio planes of an 8-bit zone into ``out``, as
+    :func:`forkpilot.vision.pipeline._ratio_band_sums8` followed by the features' scaling by
+    float32(1/10). Codes: 0 R/S, 1 G/S, 2 B/S (S = max(R+G+B, 1) in float32, one float32
+    quotient per pixel, the band's 10 rows summed from the top down in float32), 3 the texture
+    energy: the integer band sum of |S(x+1) − S(x−1)| + |S(y+1) − S(y−1)| (0 on the border rows
+    and columns, OpenCV's reflected border), times float32(1/765) once per band. ``s16``:
+    (120, W) int16 work plane; ``plane``: a (W,) float32 work row (max(S, 1) of one row)."""
+    h, w = zone.shape[0], zone.shape[1]
+    bands = h // 10
+    tenth = np.float32(0.1)
+    k765 = np.float32(1.0 / 765.0)
+    one = np.float32(1.0)
+    z2 = zone.reshape(h, 3 * w)
+    out[:] = 0.0
+    # row views indexed from 0 (see paint_open_u8: the loops vectorise)
+    for y in range(h):
+        zr, sr = z2[y], s16[y]
+        for x in range(w):
+            sr[x] = np.int16(zr[3 * x]) + np.int16(zr[3 * x + 1]) + np.int16(zr[3 * x + 2])
+    for b in range(bands):
+        for r in range(10):
+            y = 10 * b + r
+            sr = s16[y]
+            for x in range(w):
+                sf = np.float32(sr[x])
+                plane[x] = sf if sf > one else one
+            for k in range(codes.shape[0]):
+                code = codes[k]
+                dst = out[k, b]
+                if code < 3:
+                    # the quotients of the band's rows summed from the top down in float32 (from 0:
+                    # exact, every quotient is >= 0), as numpy sums the reshaped planes' axis 1
+                    ch = z2[y, code::3]
+                    for x in range(w):
+                        dst[x] += np.float32(ch[x]) / plane[x]
+                else:
+                    # integer sums (at most 15300) held exactly in float32 until the one scaling
+                    if 0 < y < h - 1:
+                        below, above = s16[y + 1], s16[y - 1]
+                        for x in range(w):
+                            dst[x] += np.float32(abs(np.int32(below[x]) - np.int32(above[x])))
+                    right, left, mid = sr[2:], sr[: w - 2], dst[1 : w - 1]
+                    for x in range(w - 2):
+                        mid[x] += np.float32(abs(np.int32(right[x]) - np.int32(left[x])))
+    for k in range(codes.shape[0]):
+        for b in range(bands):
+            dst = out[k, b]
+            for x in range(w):
+                dst[x] = (dst[x] * k765) * tenth if codes[k] == 3 else dst[x] * tenth
+
+
+@numba.njit(cache=True, nogil=True)
+def snap_table_i16(band, mirrored, pad, h, table):
+    """The edge snap's step strengths (12, W + 2·pad) int16 of
+    :meth:`forkpilot.vision.pipeline.VergeTracker._snap_table` for the uint16 band sums (12, W,
+    3): the band extended by ``pad`` replicated border columns (mirrored: read right to left),
+    the box sums of 3 columns, |right box − left box| at every boundary summed over R, G, B,
+    0 where a box would leave the extended band. Every value is an integer of at most
+    9·2550, so the int32 arithmetic stored as int16 equals the former int16 arithmetic."""
+    rows, w = band.shape[0], band.shape[1]
+    n = table.shape[1]
+    ext = np.empty((n, 3), np.int32)
+    box = np.empty((n - 2, 3), np.int32)
+    for r in range(rows):
+        for t in range(n):
+            q = min(max(t - pad, 0), w - 1)
+            if mirrored:
+                q = w - 1 - q
+            for c in range(3):
+                ext[t, c] = band[r, q, c]
+        for t in range(n - 2):
+            for c in range(3):
+                box[t, c] = ext[t, c] + ext[t + 1, c] + ext[t + 2, c]
+        for t in range(h):
+            table[r, t] = 0
+        for t in range(n - 2, n):
+            table[r, t] = 0
+        for t in range(h, n - 2):
+            table[r, t] = abs(box[t, 0] - box[t - h, 0]) + abs(box[t, 1] - box[t - h, 1]) + abs(box[t, 2] - box[t - h, 2])
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types the tracker
+    passes, on a small zone, so that no frame pays for it."""
+    rng = np.random.default_rng(0)
+    zone = rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+    out = np.empty_like(zone)
+    paint_open_u8(zone, 7, 3, 60.0, out, np.empty(48, np.uint8))
+    ints, scaled = np.empty((2, 16, 3), np.uint16), np.empty((2, 16, 3), np.float32)
+    band_sums_u8(out, ints, scaled)
+    sums = np.empty((5, 2, 16), np.float32)
+    ratio_band_sums_u8(out, np.array([2, 0, 3], np.int64), np.empty((20, 16), np.int16), np.empty(16, np.float32), sums[2:])
+    snap_table_i16(ints, True, 20, 3, np.empty((2, 56), np.int16))

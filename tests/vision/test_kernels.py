@@ -1,0 +1,196 @@
+"""The compiled 8-bit passes (forkpilot.vision.kernels) against the numpy/OpenCV path they replace,
+which stays the reference: every array must be bit for bit the same (docs/vision.md, Speed)."""
+
+import logging
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from forkpilot.vision import pipeline
+from forkpilot.vision.paint import suppress_paint
+from forkpilot.vision.pipeline import VergeTracker, ZoneFeatures
+from forkpilot.vision.synth import RoadScene, render
+
+kernels = pytest.importorskip("forkpilot.vision.kernels", reason="numba is not installed")
+
+FEATURES = ("r", "p", "rn", "grad")
+
+
+def _frames(rng, n):
+    for k in range(n):
+        scene = RoadScene(width_m=3.5, offset_m=0.3 * np.sin(0.8 * k), curvature_1pm=0.02 * np.cos(0.5 * k), shadow=[None, (2.0, 4.0)][k % 2], shadow_gain=0.5, noise=10.0)
+        rgb = render(scene, rng)[0]
+        if k % 3 == 2:
+            # painted lines, black and saturated pixels: the top-hat, S = 0 and the int16 range
+            rgb = rgb.copy()
+            rgb[:, 40 + 7 * k : 44 + 7 * k] = 255
+            rgb[200:205, 100:110] = 0
+        yield rgb
+
+
+def _camvid_zones(shared_data, n):
+    import cv2
+
+    paths = sorted((shared_data / "camvid-dev" / "0016E5" / "images").iterdir())[:n]
+    return [pipeline.to_working(cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB))[120:] for p in paths]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), kernel_px=st.integers(2, 11), contrast=st.floats(0.0, 300.0), lines=st.booleans())
+def test_paint_kernel_equals_suppress_paint(seed, kernel_px, contrast, lines):
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 30)), int(rng.integers(1, 40))
+    zone = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    if lines:
+        zone //= 3
+        zone[:, rng.integers(0, w, 3)] = 250
+    ref = suppress_paint(zone, kernel_px, contrast)
+    out = np.empty_like(zone)
+    kernels.paint_open_u8(zone, kernel_px, kernel_px // 2, contrast, out, np.empty(3 * w, np.uint8))
+    assert np.array_equal(out, ref)
+
+
+def _features(zone, compiled, paint=(7, 60.0)):
+    zf = ZoneFeatures(zone, FEATURES, bands=True, paint=paint, compiled=compiled)
+    rgb, ratio = zf._bands()
+    return zf, [zf.windows, rgb, ratio, zf.band_rgb_sums(), zf.band_rgb(None, None)]
+
+
+def _assert_same_features(zone):
+    assert pipeline.compiled_kernels() is not None
+    _, ref = _features(zone, False)
+    zf, got = _features(zone, True)
+    assert zf._raw_sums.dtype == np.uint16
+    for a, b in zip(ref, got):
+        assert a.shape == b.shape and a.dtype == b.dtype
+        assert np.array_equal(a, b)
+
+
+def test_zone_features_compiled_equal_numpy_synthetic(rng):
+    for rgb in _frames(rng, 6):
+        _assert_same_features(rgb[120:])
+
+
+def test_zone_features_compiled_equal_numpy_camvid(shared_data):
+    for zone in _camvid_zones(shared_data, 8):
+        _assert_same_features(zone)
+
+
+def test_compiled_path_serves_only_8bit_zones_with_paint(rng):
+    # a float zone, or no paint suppression, keeps the numpy path, whose arrays are its own
+    rgb = next(_frames(rng, 1))
+    zone_f = rgb[120:].astype(np.float32) + rng.uniform(0.0, 1.0, (120, 320, 3)).astype(np.float32)
+    zf = ZoneFeatures(zone_f, FEATURES, paint=(7, 60.0), compiled=True)
+    assert zf.band_rgb_sums().dtype == np.float32
+    a = ZoneFeatures(rgb[120:], FEATURES, paint=(0, 0.0), compiled=True)
+    b = ZoneFeatures(rgb[120:], FEATURES, paint=(0, 0.0), compiled=False)
+    assert np.array_equal(a.windows, b.windows)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_snap_table_kernel_equals_numpy(side, rng):
+    for rgb in _frames(rng, 3):
+        tr = VergeTracker(side, "enhanced")
+        tr.process(rgb)
+        tr._snap = None
+        tr._compiled = True
+        got, pad = tr._snap_table()
+        got = got.copy()
+        tr._snap = None
+        tr._compiled = False  # the numpy form
+        ref, pad_ref = tr._snap_table()
+        assert pad == pad_ref and got.dtype == ref.dtype == np.int16
+        assert np.array_equal(got, ref)
+
+
+def _key(r):
+    """A frame result as bytes (bit for bit, and a NaN RMS equals itself)."""
+    v = r.verge
+    numbers = None if v is None else np.array([*v.coeffs, *v.rows, v.confidence, v.rms_px]).tobytes() + v.points.tobytes()
+    return numbers, r.windows.tobytes(), r.reason, r.reinitialised
+
+
+def _results(frames, side, kern):
+    saved = list(pipeline._KERNELS)
+    pipeline._KERNELS[:] = [kern]
+    try:
+        tr = VergeTracker(side, "enhanced")
+        out = []
+        for f in frames:
+            r = tr.process(f)
+            out.append(_key(r))
+        return out
+    finally:
+        pipeline._KERNELS[:] = saved
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_tracker_sequence_compiled_equals_numpy(side, rng):
+    frames = list(_frames(rng, 24))
+    kern = pipeline.compiled_kernels()
+    assert _results(frames, side, kern) == _results(frames, side, None)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_tracker_camvid_compiled_equals_numpy(side, shared_data):
+    zones = _camvid_zones(shared_data, 40)
+    frames = [np.concatenate([np.zeros_like(z), z]) for z in zones]  # only rows 120.. are read
+    kern = pipeline.compiled_kernels()
+    assert _results(frames, side, kern) == _results(frames, side, None)
+
+
+def test_numba_failure_falls_back_with_one_warning(monkeypatch, caplog, rng):
+    frames = list(_frames(rng, 6))
+    kern = pipeline.compiled_kernels()
+    ref = _results(frames, "right", kern)
+    # numba missing: its import fails, so the kernels module cannot load
+    monkeypatch.setitem(sys.modules, "numba", None)
+    monkeypatch.delitem(sys.modules, "forkpilot.vision.kernels")
+    monkeypatch.delattr(sys.modules["forkpilot.vision"], "kernels")
+    monkeypatch.setattr(pipeline, "_KERNELS", [])
+    with caplog.at_level(logging.WARNING, logger="forkpilot.vision.pipeline"):
+        tr1, tr2 = VergeTracker("right", "enhanced"), VergeTracker("left", "enhanced")
+        assert pipeline.compiled_kernels() is None
+    warnings = [r for r in caplog.records if "numpy path" in r.getMessage()]
+    assert len(warnings) == 1 and "numba" in warnings[0].getMessage()
+    assert tr1._compiled and tr2._compiled  # they ask, and get the numpy path
+    tr = VergeTracker("right", "enhanced")
+    got = []
+    for f in frames:
+        r = tr.process(f)
+        got.append(_key(r))
+    assert got == ref
+
+
+def test_cli_and_paper_method_do_not_import_numba():
+    import subprocess
+
+    code = (
+        "import sys, numpy as np\n"
+        "import forkpilot.cli\n"
+        "from forkpilot.vision.pipeline import VergeTracker\n"
+        "tr = VergeTracker('right', 'paper')\n"
+        "tr.process(np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8))\n"
+        "print('numba' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_compile_failure_falls_back(monkeypatch, caplog, rng):
+    frames = list(_frames(rng, 4))
+    ref = _results(frames, "left", pipeline.compiled_kernels())
+
+    def broken():
+        raise RuntimeError("no LLVM target")  # what a failed compile raises is numba's; any error counts
+
+    monkeypatch.setattr(kernels, "warm_up", broken)
+    monkeypatch.setattr(pipeline, "_KERNELS", [])
+    with caplog.at_level(logging.WARNING, logger="forkpilot.vision.pipeline"):
+        assert pipeline.compiled_kernels() is None
+        assert pipeline.compiled_kernels() is None  # tried once
+    assert sum("no LLVM target" in r.getMessage() for r in caplog.records) == 1
+    assert _results(frames, "left", None) == ref

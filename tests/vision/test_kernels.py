@@ -194,3 +194,35 @@ def test_compile_failure_falls_back(monkeypatch, caplog, rng):
         assert pipeline.compiled_kernels() is None  # tried once
     assert sum("no LLVM target" in r.getMessage() for r in caplog.records) == 1
     assert _results(frames, "left", None) == ref
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_edge_snap_kernel_equals_numpy(side, rng):
+    for rgb in _frames(rng, 3):
+        tr = VergeTracker(side, "enhanced")
+        tr.process(rgb)
+        rows = rng.integers(0, 12, 40)
+        x = np.concatenate([rng.uniform(-30.0, 350.0, 30), [-0.5, 319.5, 0.0, 5.5, 312.5, -200.0, 600.0, 159.5, 9.5, 300.0]])
+        tr._compiled = True
+        got = tr._edge_snap(rows, x)
+        tr._compiled = False
+        ref = tr._edge_snap(rows, x)
+        assert got.dtype == ref.dtype and np.array_equal(got, ref)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.floats(0.0, 1.0), tracking=st.booleans(), beyond=st.booleans(), nan_rows=st.integers(0, 3))
+def test_step_candidates_kernel_equals_numpy(seed, density, tracking, beyond, nan_rows):
+    rng = np.random.default_rng(seed)
+    comp = rng.random((12, 32)) < density
+    tr = VergeTracker("left", "enhanced")
+    tr.method = tr.method.model_copy(update={"beyond_border": beyond})
+    predicted = None
+    if tracking:
+        # predictions on and between the step positions, so that equal distances occur
+        predicted = 5.0 * rng.integers(-4, 70, 12).astype(float) - 0.5
+        predicted[rng.integers(0, 12, nan_rows)] = np.nan
+    ref_rows, ref_jj = tr._steps(comp, predicted)
+    rows, jj = np.empty(12, np.int64), np.empty(12, np.int64)
+    n = kernels.step_candidates(comp, beyond, tracking, np.zeros(12) if predicted is None else predicted, float(tr.config.tracker.margin_px), rows, jj)
+    assert np.array_equal(rows[:n], ref_rows) and np.array_equal(jj[:n], ref_jj)

@@ -174,9 +174,83 @@ def snap_table_i16(band, mirrored, pad, h, table):
             table[r, t] = abs(box[t, 0] - box[t - h, 0]) + abs(box[t, 1] - box[t - h, 1]) + abs(box[t, 2] - box[t - h, 2])
 
 
+@numba.njit(cache=True, nogil=True)
+def edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, rel, out):
+    """The edge snap of :meth:`forkpilot.vision.pipeline.VergeTracker._edge_snap` from its int16
+    step table, per point k: the strengths at the ``n_b`` boundaries from the clipped start (0
+    beyond the row's span + 4), the first at least ``rel`` times the strongest (float64
+    comparison, as numpy's), and the first maximum of the run of strong steps that begins
+    there; ``out`` = the column clipped to the image, − 0.5 (float64)."""
+    width = table.shape[1] - 2 * pad
+    for k in range(rows.shape[0]):
+        st = min(max(start[k], lo), hi)
+        base = st + pad
+        row = rows[k]
+        limit = span[k] + 4
+        mx = 0
+        for t in range(n_b):
+            if t <= limit:
+                v = np.int64(table[row, base + t])
+                if v > mx:
+                    mx = v
+        thr = rel * np.float64(mx)
+        first = -1
+        for t in range(n_b):
+            v = np.int64(table[row, base + t]) if t <= limit else 0
+            if np.float64(v) >= thr:
+                first = t
+                break
+        best = 0
+        if first >= 0:
+            # numpy's argmax of the run's strengths (−1 elsewhere): the first maximum of the run
+            best_v = -1
+            for t in range(first, n_b):
+                v = np.int64(table[row, base + t]) if t <= limit else 0
+                if not np.float64(v) >= thr:
+                    break
+                if v > best_v:
+                    best_v = v
+                    best = t
+        out[k] = np.float64(min(max(start[k] + best, 0), width - 1)) - 0.5
+
+
+@numba.njit(cache=True, nogil=True)
+def step_candidates(comp, beyond_border, tracking, predicted, margin_px, rows_out, jj_out):
+    """The verge candidates of :meth:`forkpilot.vision.pipeline.VergeTracker._candidates` before
+    their refinement: per window row, the non-road -> road steps of the (12, 32) component (none
+    in a row whose road reaches column 0 when ``beyond_border``); the first step (not
+    ``tracking``) or the step nearest the prediction within ``margin_px`` (the first of equals;
+    a NaN prediction finds none). Writes the rows that have one and the window column where
+    the road starts; returns their number."""
+    n_rows, n_cols = comp.shape
+    count = 0
+    for r in range(n_rows):
+        if beyond_border and comp[r, 0]:
+            continue
+        best_j = -1
+        best_d = np.inf
+        for j in range(n_cols - 1):
+            if comp[r, j + 1] and not comp[r, j]:
+                if not tracking:
+                    best_j = j
+                    break
+                d = abs((10.0 * (j + 1) - 0.5) - predicted[r])
+                if d <= margin_px and d < best_d:
+                    best_d = d
+                    best_j = j
+        if best_j >= 0:
+            rows_out[count] = r
+            jj_out[count] = best_j + 1
+            count += 1
+    return count
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
+    comp = np.zeros((12, 32), np.bool_)
+    comp[:, 10:] = True
+    step_candidates(comp, True, True, np.full(12, 95.0), 30.0, np.empty(12, np.int64), np.empty(12, np.int64))
     rng = np.random.default_rng(0)
     zone = rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
     out = np.empty_like(zone)
@@ -185,4 +259,6 @@ def warm_up() -> None:
     band_sums_u8(out, ints, scaled)
     sums = np.empty((5, 2, 16), np.float32)
     ratio_band_sums_u8(out, np.array([2, 0, 3], np.int64), np.empty((20, 16), np.int16), np.empty(16, np.float32), sums[2:])
-    snap_table_i16(ints, True, 20, 3, np.empty((2, 56), np.int16))
+    table = np.zeros((2, 56), np.int16)
+    snap_table_i16(ints, True, 20, 3, table)
+    edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))

@@ -396,6 +396,15 @@ class ZoneFeatures:
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._band_feats: np.ndarray | None = None
         raw = zone
+        if compiled and bands and paint[0] >= 2 and zone.dtype == np.uint8 and zone.shape == (HEIGHT - ZONE_TOP, WIDTH, 3) and "std" not in features and (kern := compiled_kernels()) is not None:
+            import cv2
+
+            scratch = scratch or Scratch()
+            self._names = [n for k, n in _RATIO_NAMES if k in features]
+            sums = scratch("band_sums", (3 + len(self._names), GRID_ROWS, WIDTH))
+            self._raw_sums, self._raw_band = _compiled_features8(kern, zone, self._names, paint, scratch, sums)
+            self._finish(sums, len(self._names), scratch, cv2)
+            return
         if paint[0] >= 2:
             from forkpilot.vision.paint import suppress_paint
 
@@ -414,11 +423,6 @@ class ZoneFeatures:
         scratch = scratch or Scratch()
         self._names = [n for k, n in _RATIO_NAMES if k in features]
         k = len(self._names)
-        if compiled and raw is not zone and raw.dtype == np.uint8 and raw.shape == (HEIGHT - ZONE_TOP, WIDTH, 3) and "i2" not in self._names and (kern := compiled_kernels()) is not None:
-            sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
-            self._raw_sums, self._raw_band = _compiled_features8(kern, raw, self._names, paint, scratch, sums)
-            self._finish(sums, k, scratch, cv2)
-            return
         rgb_sum, rgb_ints = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
         sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
         sums[:3] = rgb_sum.transpose(2, 0, 1)
@@ -548,6 +552,7 @@ _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
 _SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
 _SNAP_H = 3  # half width of the edge snap's step detector [px]
+_NO_PREDICTION = np.zeros(GRID_ROWS)  # the compiled step search's argument when it takes the first step
 
 
 def _triples(n: int) -> np.ndarray:
@@ -691,6 +696,20 @@ class VergeTracker:
     def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None, min_rows: int = 0):
         """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image;
         None when fewer than ``min_rows`` window rows have a candidate (before any refinement)."""
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            rows, jj = np.empty(GRID_ROWS, np.int64), np.empty(GRID_ROWS, np.int64)
+            n = kern.step_candidates(np.ascontiguousarray(comp), bool(self.method.beyond_border), predicted is not None, _NO_PREDICTION if predicted is None else predicted, float(self.config.tracker.margin_px), rows, jj)
+            if n < min_rows:
+                return None
+            rows, jj = rows[:n], jj[:n]
+        else:
+            rows, jj = self._steps(comp, predicted)
+            if len(rows) < min_rows:
+                return None
+        return self._refined(rows, jj, score, band_score)
+
+    def _steps(self, comp: np.ndarray, predicted: np.ndarray | None):
+        """The numpy form of the step search (the reference of the compiled one)."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
         if self.method.beyond_border:
             # a row whose ego road reaches the border on the verge's side has its verge at or
@@ -708,9 +727,9 @@ class VergeTracker:
             j = dist.argmin(axis=1)
             valid = steps.any(axis=1)
         rows = np.nonzero(valid)[0]
-        if len(rows) < min_rows:
-            return None
-        jj = j[rows] + 1  # window column where the road starts
+        return rows, j[rows] + 1  # window column where the road starts
+
+    def _refined(self, rows: np.ndarray, jj: np.ndarray, score: np.ndarray, band_score):
         x = WIN * jj - 0.5
         if band_score is not None and len(rows):
             # place the step inside the 20 px span around the window boundary: the number of
@@ -1116,6 +1135,10 @@ class VergeTracker:
         table, pad = self._snap_table()
         # a start farther out than this reads only replicated border columns, where every step is 0
         lo, hi = _SNAP_H - pad, table.shape[1] - _SNAP_H - pad - n_b + 1
+        if table.dtype == np.int16 and self._compiled and (kern := compiled_kernels()) is not None:
+            out = np.empty(len(rows))
+            kern.edge_snap_i16(table, rows.astype(np.int64, copy=False), start, span, pad, lo, hi, n_b, float(self.method.edge_snap_rel), out)
+            return out
         idx = np.minimum(np.maximum(start, lo), hi)[:, None] + (pad + np.arange(n_b))[None, :]
         mag = table[rows[:, None], idx]  # (K, n_b): the step at the boundary left of column start + i
         mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span

@@ -23,7 +23,7 @@ import numpy as np
 RATIO_CODES = {"r/s": 0, "g/s": 1, "b/s": 2, "grad": 3}
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def paint_open_u8(src, kernel_px, anchor, min_contrast, out, ero):
     """``out`` = the zone (H, W, 3) uint8 with each pixel whose white top-hat (summed over R, G,
     B) is at least ``min_contrast`` replaced by its row-wise grey opening: the 8-bit case of
@@ -71,7 +71,7 @@ def paint_open_u8(src, kernel_px, anchor, min_contrast, out, ero):
                 orow[3 * x + 2] = srow[3 * x + 2]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def band_sums_u8(img, ints, scaled):
     """10-row band sums (12, W, 3) uint16 of an (120, W, 3) uint8 image into ``ints`` (exact: at
     most 2550) and ``ints`` · float32(1/10) into ``scaled`` (float32, one product each)."""
@@ -91,7 +91,7 @@ def band_sums_u8(img, ints, scaled):
             sc[j] = np.float32(acc[j]) * tenth
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def ratio_band_sums_u8(zone, codes, s16, plane, out):
     """Band means (K, 12, W) float32 of the ratio planes of an 8-bit zone into ``out``, as
     :func:`forkpilot.vision.pipeline._ratio_band_sums8` followed by the features' scaling by
@@ -144,7 +144,7 @@ def ratio_band_sums_u8(zone, codes, s16, plane, out):
                 dst[x] = (dst[x] * k765) * tenth if codes[k] == 3 else dst[x] * tenth
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def snap_table_i16(band, mirrored, pad, h, table):
     """The edge snap's step strengths (12, W + 2·pad) int16 of
     :meth:`forkpilot.vision.pipeline.VergeTracker._snap_table` for the uint16 band sums (12, W,
@@ -174,7 +174,7 @@ def snap_table_i16(band, mirrored, pad, h, table):
             table[r, t] = abs(box[t, 0] - box[t - h, 0]) + abs(box[t, 1] - box[t - h, 1]) + abs(box[t, 2] - box[t - h, 2])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, rel, out):
     """The edge snap of :meth:`forkpilot.vision.pipeline.VergeTracker._edge_snap` from its int16
     step table, per point k: the strengths at the ``n_b`` boundaries from the clipped start (0
@@ -214,7 +214,7 @@ def edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, rel, out):
         out[k] = np.float64(min(max(start[k] + best, 0), width - 1)) - 0.5
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def step_candidates(comp, beyond_border, tracking, predicted, margin_px, rows_out, jj_out):
     """The verge candidates of :meth:`forkpilot.vision.pipeline.VergeTracker._candidates` before
     their refinement: per window row, the non-road -> road steps of the (12, 32) component (none

@@ -226,3 +226,20 @@ def test_step_candidates_kernel_equals_numpy(seed, density, tracking, beyond, na
     rows, jj = np.empty(12, np.int64), np.empty(12, np.int64)
     n = kernels.step_candidates(comp, beyond, tracking, np.zeros(12) if predicted is None else predicted, float(tr.config.tracker.margin_px), rows, jj)
     assert np.array_equal(rows[:n], ref_rows) and np.array_equal(jj[:n], ref_jj)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), density=st.floats(0.0, 1.0), fill_holes=st.booleans(), tracker_seed=st.booleans())
+def test_ego_component_kernel_equals_connected_components(seed, density, fill_holes, tracker_seed):
+    # the reference labels with cv2.connectedComponents; ties between components of equal seed
+    # counts (small random seed sets) check that both number the labels alike
+    rng = np.random.default_rng(seed)
+    road = rng.random((12, 32)) < density
+    if tracker_seed:
+        prior = VergeTracker("left", "enhanced")._seed[0]
+    else:
+        prior = rng.choice(384, int(rng.integers(0, 6)), replace=False).astype(np.int64)
+    ref = pipeline._ego_component(road, prior, fill_holes)
+    got = np.empty((12, 32), bool)
+    kernels.ego_component(road, prior, fill_holes, got)
+    assert np.array_equal(got, ref)

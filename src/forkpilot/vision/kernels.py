@@ -245,12 +245,95 @@ def step_candidates(comp, beyond_border, tracking, predicted, margin_px, rows_ou
     return count
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _label4(mask, labels, stack):
+    """4-connected components of a bool grid, labelled 1, 2, ... in the raster order of their
+    first cell (0 outside the mask), as ``cv2.connectedComponents`` numbers them; returns the
+    number of labels including 0, as it does."""
+    h, w = mask.shape
+    labels[:] = 0
+    n = 1
+    for r0 in range(h):
+        for c0 in range(w):
+            if mask[r0, c0] and labels[r0, c0] == 0:
+                labels[r0, c0] = n
+                stack[0] = r0 * w + c0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    r, c = divmod(stack[top], w)
+                    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < h and 0 <= cc < w and mask[rr, cc] and labels[rr, cc] == 0:
+                            labels[rr, cc] = n
+                            stack[top] = rr * w + cc
+                            top += 1
+                n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def ego_component(road, seed, fill_holes, out):
+    """:func:`forkpilot.vision.pipeline._ego_component` for flat seed indices: the road component
+    holding most seed cells (the first label of equals), else the one with most cells in the
+    3 bottom rows, else none; with ``fill_holes``, when the non-road cells form at least two
+    components, those not touching the border become road."""
+    h, w = road.shape
+    labels = np.empty((h, w), np.int64)
+    stack = np.empty(h * w, np.int64)
+    n = _label4(road, labels, stack)
+    out[:] = False
+    if n <= 1:
+        return
+    counts = np.zeros(n, np.int64)
+    flat = labels.ravel()
+    for i in range(seed.shape[0]):
+        counts[flat[seed[i]]] += 1
+    counts[0] = 0
+    best = 0
+    for k in range(1, n):
+        if counts[k] > counts[best]:
+            best = k
+    if counts[best] == 0:
+        counts[:] = 0
+        for r in range(max(h - 3, 0), h):
+            for c in range(w):
+                counts[labels[r, c]] += 1
+        counts[0] = 0
+        best = 0
+        for k in range(1, n):
+            if counts[k] > counts[best]:
+                best = k
+        if counts[best] == 0:
+            return
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = labels[r, c] == best
+    if fill_holes:
+        other = ~out
+        nh = _label4(other, labels, stack)
+        if nh > 2:
+            inner = np.ones(nh, np.bool_)
+            inner[0] = False
+            for c in range(w):
+                inner[labels[0, c]] = False
+                inner[labels[h - 1, c]] = False
+            for r in range(h):
+                inner[labels[r, 0]] = False
+                inner[labels[r, w - 1]] = False
+            for r in range(h):
+                for c in range(w):
+                    if inner[labels[r, c]]:
+                        out[r, c] = True
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
     comp = np.zeros((12, 32), np.bool_)
     comp[:, 10:] = True
     step_candidates(comp, True, True, np.full(12, 95.0), 30.0, np.empty(12, np.int64), np.empty(12, np.int64))
+    ego_component(comp, np.arange(300, 310, dtype=np.int64), True, np.empty((12, 32), np.bool_))
     rng = np.random.default_rng(0)
     zone = rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
     out = np.empty_like(zone)

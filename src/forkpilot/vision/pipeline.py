@@ -688,6 +688,10 @@ class VergeTracker:
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
         score = classifier.score(feats)
         road = score > 0
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            comp = np.empty((GRID_ROWS, GRID_COLS), bool)
+            kern.ego_component(np.ascontiguousarray(road), self._seed[0], bool(self.method.fill_holes), comp)
+            return comp, score
         comp = _ego_component(road, self._seed[0], self.method.fill_holes)
         return comp, score
 

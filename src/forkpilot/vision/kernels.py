@@ -1,4 +1,6 @@
-"""Compiled per-pixel passes of the enhanced method's 8-bit path (numba, ``cache=True``).
+"""Compiled passes of the enhanced method (numba, ``cache=True``): the per-pixel passes of an
+8-bit zone (paint suppression, band sums, ratio band sums, the edge snap's step table) and the
+per-window loops of the step search, the edge snap and the ego component.
 
 Each kernel produces exactly the arrays of the numpy/OpenCV code it replaces in
 :mod:`forkpilot.vision.pipeline` (tests compare them): integer results bit for bit, and float32
@@ -7,8 +9,8 @@ the 10 rows of a band from the top row down), so bit for bit as well. The numpy 
 reference and the fallback when numba cannot be imported or compiled.
 
 Why compiled: after the sixth speed round the enhanced frame's cost was numpy's per-call
-dispatch on small arrays and the memory traffic of full-size temporaries, not arithmetic; one
-pass over the zone that keeps a row in cache replaces about 40 numpy and OpenCV calls.
+dispatch on small arrays and the memory traffic of full-size temporaries, not arithmetic
+(docs/vision.md, seventh speed round).
 
 Importing this module imports numba; :func:`forkpilot.vision.pipeline.compiled_kernels` does it
 only when a tracker of a method that needs these passes is built.

@@ -56,7 +56,8 @@ def test_paint_kernel_equals_suppress_paint(seed, kernel_px, contrast, lines):
 def _features(zone, compiled, paint=(7, 60.0)):
     zf = ZoneFeatures(zone, FEATURES, bands=True, paint=paint, compiled=compiled)
     rgb, ratio = zf._bands()
-    return zf, [zf.windows, rgb, ratio, zf.band_rgb_sums(), zf.band_rgb(None, None)]
+    every = zf.band(np.arange(12), np.tile(np.arange(320), (12, 1)))  # the band features of every column
+    return zf, [zf.windows, rgb, ratio, zf.band_rgb_sums(), zf.band_rgb(None, None), every]
 
 
 def _assert_same_features(zone):
@@ -77,6 +78,27 @@ def test_zone_features_compiled_equal_numpy_synthetic(rng):
 def test_zone_features_compiled_equal_numpy_camvid(shared_data):
     for zone in _camvid_zones(shared_data, 8):
         _assert_same_features(zone)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), features=st.lists(st.sampled_from(["r", "g", "b", "p", "rn", "gn", "grad"]), min_size=1, max_size=6, unique=True))
+def test_assemble_kernel_equals_assemble(seed, features):
+    # any feature list without "std" (which keeps the numpy path), on float32 means with
+    # values whose float32 products by 1/255 round differently from float64 ones
+    rng = np.random.default_rng(seed)
+    names = [n for k, n in pipeline._RATIO_NAMES if k in features]
+    h, w = int(rng.integers(1, 13)), int(rng.integers(1, 33))
+    sums = np.empty((3 + len(names), h, w), np.float32)
+    sums[:3] = rng.uniform(0.0, 255.0, (3, h, w))
+    sums[3:] = rng.uniform(0.0, 3.0, (len(names), h, w))
+    planes = sums.transpose(1, 2, 0)
+    ref = pipeline._assemble(planes[..., :3], planes[..., 3:], names, tuple(features))
+    ratio = dict(pipeline._RATIO_NAMES)
+    codes = np.array([kernels.ASSEMBLE_CODES[n] for n in features], np.int64)
+    idx = np.array([names.index(ratio[n]) if n in ratio else 0 for n in features], np.int64)
+    out = np.empty((h, w, len(features)))
+    kernels.assemble_bands(sums, codes, idx, out)
+    assert np.array_equal(out, ref)
 
 
 def test_compiled_path_serves_only_8bit_zones_with_paint(rng):

@@ -110,6 +110,18 @@ def _reinit_fraction(method: str, frames: list[np.ndarray]) -> float:
     return round(sum(tracker.process(f).reinitialised for f in frames) / len(frames), 3)
 
 
+def _jit_note(tracker) -> str:
+    """What the timed calls include of numba's compile: nothing, since the kernels were compiled
+    or loaded and run once on a small zone (``kernels.warm_up``) before any timing."""
+    from forkpilot.vision.pipeline import _KERNELS
+
+    if not tracker._compiled:
+        return "none: this method runs no compiled kernels"
+    if _KERNELS and _KERNELS[0] is not None:
+        return "excluded: numba kernels compiled or loaded from cache and warmed up before timing"
+    return "none: numba unavailable, numpy path timed"
+
+
 def run(quick: bool) -> list[BenchRow]:
     import cv2
 
@@ -122,10 +134,13 @@ def run(quick: bool) -> list[BenchRow]:
     rows: list[BenchRow] = []
     for method in ("enhanced", "paper"):
         tracker = VergeTracker("right", method)
+        # the constructor of an enhanced tracker compiles (or loads from numba's cache) and warms up
+        # the kernels; the bench says so, and checks it, so that no reader takes the compile as timed
+        jit = _jit_note(tracker)
         fo, fb = _cycle(tracker.process, frames), _cycle(lambda f: hough_verge(f, "right"), frames)
         ours, base = _interleaved(fo, fb, rounds, repeat)
         t, tb = median(ours), median(base)
-        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat), "reinitialised_fraction": _reinit_fraction(method, frames)}
+        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat), "reinitialised_fraction": _reinit_fraction(method, frames), "jit_compile": jit}
         rows.append(BenchRow(
             stage="vision", case=f"320x240 frame -> verge ({method}, {origin})", median_s=t, p99_s=percentile(ours, 99),
             baseline="OpenCV Canny+Hough", baseline_median_s=tb,
@@ -138,7 +153,7 @@ def run(quick: bool) -> list[BenchRow]:
         fo, fb = _cycle(tracker.process_scaled, big), _cycle(lambda f: hough_verge(to_working(f), "right"), big)
         ours, base = _interleaved(fo, fb, rounds, repeat)
         t, tb = median(ours), median(base)
-        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat)}
+        extra = {**_extra(fo, fb, quick), **_one_thread(fo, fb, rounds, repeat), "jit_compile": jit}
         rows.append(BenchRow(
             stage="vision", case=f"480x360 frame incl. scaling -> verge ({method}, {origin})", median_s=t,
             p99_s=percentile(ours, 99), baseline="OpenCV Canny+Hough (same scaling)", baseline_median_s=tb,

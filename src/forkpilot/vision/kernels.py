@@ -329,6 +329,31 @@ def ego_component(road, seed, fill_holes, out):
                         out[r, c] = True
 
 
+# feature codes of :func:`assemble_bands`: one of R, G, B scaled to [0, 1], P, or a ratio plane
+ASSEMBLE_CODES = {"r": 0, "g": 1, "b": 2, "p": 3, "rn": 4, "gn": 4, "grad": 4}
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def assemble_bands(sums, codes, planes, out):
+    """``pipeline._assemble`` of the band or window means ``sums`` (3 + K, H, W) float32 into
+    ``out`` (H, W, D) float64: feature d is R, G or B (code 0-2) times 1/255 as numpy computes
+    it (a float32 product, then widened), P (code 3: B times 1/255 in float32, widened, plus the
+    ratio plane ``planes[d]``), or the ratio plane ``planes[d]`` widened (code 4)."""
+    k255 = np.float32(1.0 / 255.0)
+    h, w = sums.shape[1], sums.shape[2]
+    for d in range(codes.shape[0]):
+        code = codes[d]
+        q = 3 + planes[d]
+        for r in range(h):
+            for c in range(w):
+                if code < 3:
+                    out[r, c, d] = np.float64(sums[code, r, c] * k255)
+                elif code == 3:
+                    out[r, c, d] = np.float64(sums[2, r, c] * k255) + np.float64(sums[q, r, c])
+                else:
+                    out[r, c, d] = np.float64(sums[q, r, c])
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -347,3 +372,4 @@ def warm_up() -> None:
     table = np.zeros((2, 56), np.int16)
     snap_table_i16(ints, True, 20, 3, table)
     edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))
+    assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))

@@ -395,12 +395,14 @@ class ZoneFeatures:
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._band_feats: np.ndarray | None = None
+        self._kern = False  # True when this zone went through the compiled kernels (a flag: a module does not copy)
         raw = zone
         if compiled and bands and paint[0] >= 2 and zone.dtype == np.uint8 and zone.shape == (HEIGHT - ZONE_TOP, WIDTH, 3) and "std" not in features and (kern := compiled_kernels()) is not None:
             import cv2
 
             scratch = scratch or Scratch()
             self._names = [n for k, n in _RATIO_NAMES if k in features]
+            self._kern = True
             sums = scratch("band_sums", (3 + len(self._names), GRID_ROWS, WIDTH))
             self._raw_sums, self._raw_band = _compiled_features8(kern, zone, self._names, paint, scratch, sums)
             self._finish(sums, len(self._names), scratch, cv2)
@@ -446,9 +448,23 @@ class ZoneFeatures:
         win = cv2.resize(sums.reshape(-1, WIDTH), (GRID_COLS, (3 + k) * GRID_ROWS), dst=scratch("window_means", ((3 + k) * GRID_ROWS, GRID_COLS)), interpolation=cv2.INTER_AREA).reshape(3 + k, GRID_ROWS, GRID_COLS)
         planes = sums.transpose(1, 2, 0)
         self._band_cache = (planes[..., :3], planes[..., 3:])
+        self._band_stack = sums
+        if self._kern:
+            self.windows = self._assemble_compiled(win)
+            return
         w = win.transpose(1, 2, 0)
         features = self.features
         self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
+
+    def _assemble_compiled(self, sums: np.ndarray) -> np.ndarray:
+        """:func:`_assemble` of the means (3 + K, H, W) by the compiled kernel: the same array."""
+        kern = compiled_kernels()
+        codes = np.array([kern.ASSEMBLE_CODES[n] for n in self.features], np.int64)
+        ratio = {k: n for k, n in _RATIO_NAMES}
+        planes = np.array([self._names.index(ratio[n]) if n in ratio else 0 for n in self.features], np.int64)
+        out = np.empty(sums.shape[1:] + (len(self.features),))
+        kern.assemble_bands(sums, codes, planes, out)
+        return out
 
     def _bands(self) -> tuple[np.ndarray, np.ndarray]:
         """Band means (12, 320, ·) of the RGB and ratio planes, computed once per frame."""
@@ -481,7 +497,10 @@ class ZoneFeatures:
             # it equals _assemble of the gathered means (a test compares them), and the tracked
             # attempt and the rival gather from one array
             rgb, ratio = self._bands()
-            self._band_feats = _assemble(rgb, ratio, self._names, self.features)
+            if self._kern:
+                self._band_feats = self._assemble_compiled(self._band_stack)
+            else:
+                self._band_feats = _assemble(rgb, ratio, self._names, self.features)
         return self._band_feats[rows[:, None], cols]
 
 

@@ -101,6 +101,30 @@ def test_assemble_kernel_equals_assemble(seed, features):
     assert np.array_equal(out, ref)
 
 
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), dim=st.integers(1, 6), mirrored=st.booleans())
+def test_refine_kernel_equals_numpy(seed, dim, mirrored):
+    # the linear band scores x·w + k of the gathered span columns, and the refined columns,
+    # against the numpy form of VergeTracker._refined (spans cross both image borders)
+    rng = np.random.default_rng(seed)
+    feats = rng.normal(0.0, 1.0, (12, 320, dim)) * rng.uniform(0.01, 100.0, dim)
+    w, k = rng.normal(0.0, 50.0, dim), float(rng.normal(0.0, 10.0))
+    n = int(rng.integers(1, 13))
+    rows = np.sort(rng.choice(12, n, replace=False)).astype(np.int64)
+    jj = rng.integers(1, 32, n).astype(np.int64)
+    jj[0] = 1 if rng.random() < 0.5 else 31
+    span = np.minimum(np.maximum((10 * jj - 10)[:, None] + np.arange(20)[None, :], 0), 319)
+    cols = 319 - span if mirrored else span
+    ref_score = feats[rows[:, None], cols] @ w + k
+    ref_x = (10 * jj - 10).astype(float) + (ref_score <= 0).sum(axis=1) - 0.5
+    x, score = np.empty(n), np.empty((n, 20))
+    kernels.refine_points(np.ascontiguousarray(feats), w, k, rows, jj, mirrored, 10, x, score)
+    np.testing.assert_allclose(score, ref_score, rtol=1e-9, atol=1e-9 * np.abs(feats).max() * np.abs(w).max() * dim)
+    if dim == 4:
+        assert np.array_equal(score, ref_score)  # the order of the enhanced method's 4 features is kept
+    assert np.array_equal((score <= 0), (ref_score <= 0)) and np.array_equal(x, ref_x)
+
+
 def test_compiled_path_serves_only_8bit_zones_with_paint(rng):
     # a float zone, or no paint suppression, keeps the numpy path, whose arrays are its own
     rgb = next(_frames(rng, 1))

@@ -354,6 +354,41 @@ def assemble_bands(sums, codes, planes, out):
                     out[r, c, d] = np.float64(sums[q, r, c])
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def refine_points(feats, w, k, rows, jj, mirrored, win, out_x, out_score):
+    """The sub-window refinement of ``VergeTracker._refined`` with a linear classifier: for point
+    i, the 2·win band columns from ``win``·(jj[i] − 1) on (clipped to the image; read mirrored
+    when the tracker's frame is), each scored x·w + k on the band features ``feats`` (12, W, D)
+    float64 into ``out_score`` (K, 2·win), and ``out_x[i]`` = the span's first column + the
+    number of non-road (score ≤ 0) columns − 0.5.
+
+    Interpretation of the dot product's order: numpy's product of the gathered (K, 2·win, D)
+    features with w goes through BLAS, which here sums the even and the odd terms in two lanes
+    and adds the lanes; the same order is kept, so the scores are bit-identical on this build
+    (a test checks them to 1e-9 relative against numpy, and the points bit for bit)."""
+    n_w = feats.shape[1]
+    d_n = w.shape[0]
+    for i in range(rows.shape[0]):
+        base = win * jj[i] - win
+        r = rows[i]
+        nonroad = 0
+        for o in range(2 * win):
+            c = min(max(base + o, 0), n_w - 1)
+            if mirrored:
+                c = n_w - 1 - c
+            even = feats[r, c, 0] * w[0]
+            odd = feats[r, c, 1] * w[1] if d_n > 1 else 0.0
+            for d in range(2, d_n, 2):
+                even += feats[r, c, d] * w[d]
+            for d in range(3, d_n, 2):
+                odd += feats[r, c, d] * w[d]
+            sc = (even + odd if d_n > 1 else even) + k
+            out_score[i, o] = sc
+            if sc <= 0:
+                nonroad += 1
+        out_x[i] = np.float64(base) + np.float64(nonroad) - 0.5
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -373,3 +408,4 @@ def warm_up() -> None:
     snap_table_i16(ints, True, 20, 3, table)
     edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))
     assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))
+    refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

@@ -492,6 +492,10 @@ class ZoneFeatures:
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
         ``cols[k, :]``, each the mean over the band's 10 pixel rows of one pixel column."""
+        return self.band_features()[rows[:, None], cols]
+
+    def band_features(self) -> np.ndarray:
+        """Features (12, 320, D) of every band column (read only)."""
         if self._band_feats is None:
             # the features of every band column at once: _assemble is elementwise, so a gather from
             # it equals _assemble of the gathered means (a test compares them), and the tracked
@@ -501,7 +505,7 @@ class ZoneFeatures:
                 self._band_feats = self._assemble_compiled(self._band_stack)
             else:
                 self._band_feats = _assemble(rgb, ratio, self._names, self.features)
-        return self._band_feats[rows[:, None], cols]
+        return self._band_feats
 
 
 def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
@@ -754,7 +758,9 @@ class VergeTracker:
 
     def _refined(self, rows: np.ndarray, jj: np.ndarray, score: np.ndarray, band_score):
         x = WIN * jj - 0.5
-        if band_score is not None and len(rows):
+        if band_score is not None and len(rows) and (fast := self._refined_compiled(rows, jj, band_score)) is not None:
+            x = fast
+        elif band_score is not None and len(rows):
             # place the step inside the 20 px span around the window boundary: the number of
             # non-road columns of the 10-row band profile in that span (a robust step fit)
             span = (WIN * jj - WIN)[:, None] + _SPAN_OFFS  # np.clip's dispatch costs more than the two ufuncs
@@ -772,6 +778,20 @@ class VergeTracker:
         np.abs(w, out=w)
         w *= 0.5
         return ROW_CENTRES[rows], x, np.where(w >= 0.1, w, 0.1)  # also for a NaN contrast
+
+    def _refined_compiled(self, rows: np.ndarray, jj: np.ndarray, band_score) -> np.ndarray | None:
+        """The sub-window step positions of :meth:`_refined` by the compiled kernel, for a linear
+        classifier; None (the numpy form runs) otherwise or without the kernels."""
+        source = getattr(band_score, "source", None)
+        if source is None or not self._compiled or (kern := compiled_kernels()) is None:
+            return None
+        classifier, zf = source
+        c = classifier._prepared()
+        if c[0] != "linear":
+            return None
+        x = np.empty(len(rows))
+        kern.refine_points(zf.band_features(), c[1], float(c[2]), rows.astype(np.int64, copy=False), jj.astype(np.int64, copy=False), bool(self._mirrored), WIN, x, np.empty((len(rows), 2 * WIN)))
+        return x
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray, phi: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Indices of the points that agree with the best quadratic through any three of them
@@ -869,6 +889,8 @@ class VergeTracker:
         if not comp.any():
             return comp, score, None, "no road region found", float("nan"), classifier
         band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols))) if band is not None else None
+        if band_score is not None:
+            band_score.source = (classifier, band)  # for the compiled refinement (_refined_compiled)
         t = self.config.tracker
         # the regressor of the points, computed once for the consensus, the update and the check
         if tracking:

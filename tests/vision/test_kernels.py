@@ -125,6 +125,21 @@ def test_refine_kernel_equals_numpy(seed, dim, mirrored):
     assert np.array_equal((score <= 0), (ref_score <= 0)) and np.array_equal(x, ref_x)
 
 
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), s_max=st.integers(1, 60), halves=st.booleans())
+def test_snap_spans_kernel_equals_numpy(seed, s_max, halves):
+    # the span and start of VergeTracker._edge_snap, with x on half and whole pixels (ties of
+    # the half-to-even rounding) or anywhere
+    rng = np.random.default_rng(seed)
+    rows = np.arange(12, dtype=np.int64)
+    x = rng.integers(-40, 360, 12) * 0.5 if halves else rng.uniform(-40.0, 360.0, 12)
+    ref_span = np.round(s_max * (1.0 + 2.0 * rows / 11) / 3.0).astype(int)
+    ref_start = np.round(x + 0.5).astype(int) - ref_span
+    span, start = np.empty(12, np.int64), np.empty(12, np.int64)
+    kernels.snap_spans(rows, x, s_max, 12, span, start)
+    assert np.array_equal(span, ref_span) and np.array_equal(start, ref_start)
+
+
 def test_compiled_path_serves_only_8bit_zones_with_paint(rng):
     # a float zone, or no paint suppression, keeps the numpy path, whose arrays are its own
     rgb = next(_frames(rng, 1))

@@ -389,6 +389,17 @@ def refine_points(feats, w, k, rows, jj, mirrored, win, out_x, out_score):
         out_x[i] = np.float64(base) + np.float64(nonroad) - 0.5
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def snap_spans(rows, x, s_max, grid_rows, span, start):
+    """The per-point span and start of ``VergeTracker._edge_snap``: span = round(s_max·(1 + 2·row
+    /(grid_rows − 1))/3), start = round(x + 0.5) − span, both rounded half to even as
+    ``np.round`` does, in numpy's operation order."""
+    for k in range(rows.shape[0]):
+        sp = np.int64(np.rint(s_max * (1.0 + 2.0 * rows[k] / (grid_rows - 1)) / 3.0))
+        span[k] = sp
+        start[k] = np.int64(np.rint(x[k] + 0.5)) - sp
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -408,4 +419,5 @@ def warm_up() -> None:
     snap_table_i16(ints, True, 20, 3, table)
     edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))
     assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))
+    snap_spans(np.array([0, 11], np.int64), np.array([3.5, 200.5]), 30, 12, np.empty(2, np.int64), np.empty(2, np.int64))
     refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

@@ -1175,15 +1175,18 @@ class VergeTracker:
         :meth:`_snap_table`, built once per frame."""
         s_max = int(self.method.edge_snap_px)
         n_b = s_max + 5  # boundaries between the span's first road column and 4 columns beyond
-        span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
-        start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
         table, pad = self._snap_table()
         # a start farther out than this reads only replicated border columns, where every step is 0
         lo, hi = _SNAP_H - pad, table.shape[1] - _SNAP_H - pad - n_b + 1
         if table.dtype == np.int16 and self._compiled and (kern := compiled_kernels()) is not None:
+            rows = rows.astype(np.int64, copy=False)
+            span, start = np.empty(len(rows), np.int64), np.empty(len(rows), np.int64)
+            kern.snap_spans(rows, np.ascontiguousarray(x, dtype=np.float64), s_max, GRID_ROWS, span, start)
             out = np.empty(len(rows))
-            kern.edge_snap_i16(table, rows.astype(np.int64, copy=False), start, span, pad, lo, hi, n_b, float(self.method.edge_snap_rel), out)
+            kern.edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, float(self.method.edge_snap_rel), out)
             return out
+        span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
+        start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
         idx = np.minimum(np.maximum(start, lo), hi)[:, None] + (pad + np.arange(n_b))[None, :]
         mag = table[rows[:, None], idx]  # (K, n_b): the step at the boundary left of column start + i
         mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span

@@ -228,6 +228,7 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 _RATIO_NAMES = (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad"))
 
+_ASSEMBLE_ARGS: dict = {}  # the feature codes and ratio planes of assemble_bands per (features, ratio names)
 _KERNELS: list = []  # [module] once loaded, [None] when numba failed: tried once per process
 
 
@@ -459,9 +460,11 @@ class ZoneFeatures:
     def _assemble_compiled(self, sums: np.ndarray) -> np.ndarray:
         """:func:`_assemble` of the means (3 + K, H, W) by the compiled kernel: the same array."""
         kern = compiled_kernels()
-        codes = np.array([kern.ASSEMBLE_CODES[n] for n in self.features], np.int64)
-        ratio = {k: n for k, n in _RATIO_NAMES}
-        planes = np.array([self._names.index(ratio[n]) if n in ratio else 0 for n in self.features], np.int64)
+        key = (tuple(self.features), tuple(self._names))
+        if (args := _ASSEMBLE_ARGS.get(key)) is None:
+            ratio = dict(_RATIO_NAMES)
+            args = _ASSEMBLE_ARGS[key] = (np.array([kern.ASSEMBLE_CODES[n] for n in self.features], np.int64), np.array([self._names.index(ratio[n]) if n in ratio else 0 for n in self.features], np.int64))
+        codes, planes = args
         out = np.empty(sums.shape[1:] + (len(self.features),))
         kern.assemble_bands(sums, codes, planes, out)
         return out

@@ -226,62 +226,289 @@ def _area_mean(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return out[..., None] if out.ndim == 2 else out
 
 
-class ZoneFeatures:
-    """Window features of one active zone, and (lazily) the 10-row band profile at given columns."""
+_RATIO_NAMES = (("p", "b/s"), ("rn", "r/s"), ("gn", "g/s"), ("std", "i2"), ("grad", "grad"))
 
-    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0)) -> None:
+_ASSEMBLE_ARGS: dict = {}  # the feature codes and ratio planes of assemble_bands per (features, ratio names)
+_KERNELS: list = []  # [module] once loaded, [None] when numba failed: tried once per process
+
+
+def compiled_kernels():
+    """The compiled 8-bit passes (:mod:`forkpilot.vision.kernels`), imported, compiled or loaded
+    from numba's cache and run once on a small zone at the first call; None, with one logged
+    warning, when numba cannot be imported or a kernel cannot be compiled: the numpy path then
+    gives the same arrays."""
+    if not _KERNELS:
+        try:
+            from forkpilot.vision import kernels
+
+            kernels.warm_up()
+        except Exception as exc:  # any failure of an optional accelerator leaves the numpy path
+            import logging
+
+            logging.getLogger(__name__).warning("compiled vision kernels unavailable (%s: %s); using the numpy path", type(exc).__name__, exc)
+            kernels = None
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
+
+
+def _compiled_features8(kern, zone: np.ndarray, names: list[str], paint: tuple[int, float], scratch: "Scratch", sums: np.ndarray):
+    """The band means (3 + K, 12, 320) into ``sums`` of a paint-suppressed 8-bit zone, and the
+    original pixels' uint16 band sums and band means, by the compiled kernels: the same arrays as
+    the numpy path of :class:`ZoneFeatures` (tests compare them)."""
+    zone = np.ascontiguousarray(zone)
+    shape = zone.shape
+    painted = scratch("paint_out", shape, np.uint8)
+    kern.paint_open_u8(zone, int(paint[0]), int(paint[0]) // 2, float(paint[1]), painted, scratch("paint_row", (3 * shape[1],), np.uint8))
+    ints, scaled = scratch("rgb_band_ints", (GRID_ROWS, WIDTH, 3), np.uint16), scratch("rgb_band", (GRID_ROWS, WIDTH, 3))
+    kern.band_sums_u8(painted, ints, scaled)
+    sums[:3] = scaled.transpose(2, 0, 1)
+    if names:
+        codes = np.array([kern.RATIO_CODES[n] for n in names], np.int64)
+        kern.ratio_band_sums_u8(painted, codes, scratch("sum16", shape[:2], np.int16), scratch("ratio_row", (shape[1],)), sums[3:])
+    raw_sums, raw_band = scratch("raw_band_sums16", (GRID_ROWS, WIDTH, 3), np.uint16), scratch("raw_band", (GRID_ROWS, WIDTH, 3))
+    kern.band_sums_u8(zone, raw_sums, raw_band)
+    return raw_sums, raw_band
+
+
+class Scratch:
+    """Arrays reused from frame to frame, one per name (reallocated when the shape or type
+    changes). A fresh 0.15-0.5 MB plane per frame is fresh memory from the allocator, and the
+    page faults of its first touch cost more than the arithmetic on it (the ratio planes: 724
+    against 157 µs per frame); the tracker keeps one of these and nothing read from a frame's
+    planes outlives that frame."""
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def __call__(self, name: str, shape: tuple[int, ...], dtype=np.float32) -> np.ndarray:
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = self._arrays[name] = np.empty(shape, dtype)
+        return a
+
+
+def _band_sums(img: np.ndarray, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sums over each window row's 10 pixel rows of an (120, W, C) image into ``out`` (12, W, C)
+    float32, and the same sums in 16-bit integers for an 8-bit image (exact: at most 2550; else
+    ``out`` again)."""
+    flat = img.reshape(GRID_ROWS, WIN, -1)
+    o = out.reshape(GRID_ROWS, -1)
+    if img.dtype == np.uint8:
+        ints = flat.sum(axis=1, dtype=np.uint16)
+        np.copyto(o, ints)
+        return out, ints.reshape(out.shape)
+    flat.sum(axis=1, dtype=np.float32, out=o)
+    return out, out
+
+
+def _ratio_stack(zone: np.ndarray, names: list[str], scratch: Scratch) -> np.ndarray:
+    """The non-linear planes of :func:`_ratio_planes` (B/S, R/S, G/S, (S/765)², texture energy) of
+    a float32 zone as one planar float32 stack (K, 120, 320), each plane written in place."""
+    import cv2
+
+    hw = zone.shape[:2]
+    out = scratch("ratio", (len(names),) + hw)
+    if not names:
+        return out
+    if zone.dtype == np.float32:
+        f = zone
+    else:
+        f = scratch("f32", zone.shape)
+        np.copyto(f, zone)
+    s = cv2.transform(f, np.ones((1, 3), np.float32), dst=scratch("sum", hw))
+    for k, name in enumerate(names):
+        if name == "i2":
+            cv2.multiply(s, s, dst=out[k], scale=1.0 / (765.0 * 765.0))
+        elif name == "grad":
+            gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, dst=scratch("gx", hw), ksize=1, scale=1.0 / 765.0)
+            gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, dst=scratch("gy", hw), ksize=1, scale=1.0 / 765.0)
+            np.abs(gx, out=out[k])
+            out[k] += np.abs(gy, out=gy)
+    cv2.max(s, 1.0, dst=s)  # a black pixel: its ratios are 0 (B = 0), not NaN
+    ch = scratch("channel", hw)
+    for k, name in enumerate(names):
+        if name in ("r/s", "g/s", "b/s"):
+            np.divide(cv2.extractChannel(f, {"r/s": 0, "g/s": 1, "b/s": 2}[name], dst=ch), s, out=out[k])
+    return out
+
+
+def _ratio_band_sums8(zone: np.ndarray, names: list[str], scratch: Scratch, out: np.ndarray) -> None:
+    """10-row band sums (K, 12, 320) of the planes of :func:`_ratio_stack` for an 8-bit zone, in
+    integers where they are integers: S = R+G+B in int16, the texture energy as the integer
+    |ΔS| sums scaled by 1/765 once per band (not per pixel), the ratios divided from the 8-bit
+    planes without a float copy of the zone."""
+    import cv2
+
+    hw = zone.shape[:2]
+    r8, g8, b8 = cv2.split(zone)
+    s = np.add(r8, g8, out=scratch("sum16", hw, np.int16), dtype=np.int16)  # numpy: OpenCV's mixed-depth add costs 2.5x
+    s += b8
+    planes = scratch("ratio", (len(names),) + hw)
+    sf = None
+    for k, name in enumerate(names):
+        if name == "grad":
+            # central differences with OpenCV's default reflected border: 0 on the border rows and columns
+            g, gy = scratch("grad16", hw, np.int16), scratch("grad16y", hw, np.int16)
+            g[:, 0] = 0
+            g[:, -1] = 0
+            np.subtract(s[:, 2:], s[:, :-2], out=g[:, 1:-1])
+            np.abs(g, out=g)
+            gy[0] = 0
+            gy[-1] = 0
+            np.subtract(s[2:], s[:-2], out=gy[1:-1])
+            np.abs(gy, out=gy)
+            g += gy  # at most 2·765, so a band sums to at most 15300: int16 still
+            out[k] = g.reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, dtype=np.int16)
+            out[k] *= np.float32(1.0 / 765.0)
+            continue
+        if sf is None:
+            sf = scratch("sum", hw)
+            np.copyto(sf, s)
+        if name == "i2":
+            cv2.multiply(sf, sf, dst=planes[k], scale=1.0 / (765.0 * 765.0))
+    if any(n in ("r/s", "g/s", "b/s") for n in names):
+        cv2.max(sf, 1.0, dst=sf)  # a black pixel: its ratios are 0 (B = 0), not NaN
+        for k, name in enumerate(names):
+            if name in ("r/s", "g/s", "b/s"):
+                np.divide({"r/s": r8, "g/s": g8, "b/s": b8}[name], sf, out=planes[k])
+    for k, name in enumerate(names):
+        if name != "grad":
+            planes[k].reshape(GRID_ROWS, WIN, hw[1]).sum(axis=1, out=out[k])
+
+
+class ZoneFeatures:
+    """Window features of one active zone, and (lazily) the 10-row band profile at given columns.
+
+    With band profiles (the enhanced method) every mean comes from one pass of row sums: the
+    10-row band sums of R, G, B and of the ratio planes, and the window sums as the sums of 10
+    band columns. Interpretation: a window mean is then the mean of its band means, equal to the
+    direct mean up to float32 rounding (a test compares them with float64 means)."""
+
+    def __init__(self, zone: np.ndarray, features: tuple[str, ...], bands: bool = True, paint: tuple[int, float] = (0, 0.0), scratch: Scratch | None = None, compiled: bool = False) -> None:
         """``bands`` = False: the band profiles will not be asked for, which lets the paper's
         features (R and P, which need neither G nor a band) come from a single area resize.
         ``paint`` = (kernel px, contrast): lane paint is taken out of the features and the band
         profiles first (:func:`forkpilot.vision.paint.suppress_paint`; kernel < 2: off), while
-        :meth:`band_rgb` keeps the original pixels."""
+        :meth:`band_rgb` keeps the original pixels. ``scratch``: the caller's reused arrays
+        (band profiles only), which the next frame's features overwrite. ``compiled``: an 8-bit
+        zone with band profiles and paint suppression goes through the compiled kernels
+        (:func:`compiled_kernels`) when they are available; the arrays are the same."""
         self.features = features
         self._band_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._band_feats: np.ndarray | None = None
-        self._raw_rgb: np.ndarray | None = None
-        self._raw_band: np.ndarray | None = None
+        self._kern = False  # True when this zone went through the compiled kernels (a flag: a module does not copy)
+        raw = zone
+        if compiled and bands and paint[0] >= 2 and zone.dtype == np.uint8 and zone.shape == (HEIGHT - ZONE_TOP, WIDTH, 3) and "std" not in features and (kern := compiled_kernels()) is not None:
+            import cv2
+
+            scratch = scratch or Scratch()
+            self._names = [n for k, n in _RATIO_NAMES if k in features]
+            self._kern = True
+            sums = scratch("band_sums", (3 + len(self._names), GRID_ROWS, WIDTH))
+            self._raw_sums, self._raw_band = _compiled_features8(kern, zone, self._names, paint, scratch, sums)
+            self._finish(sums, len(self._names), scratch, cv2)
+            return
         if paint[0] >= 2:
             from forkpilot.vision.paint import suppress_paint
 
-            self._raw_rgb = zone
-            zone = suppress_paint(zone, paint[0], paint[1])
+            zone = suppress_paint(zone, paint[0], paint[1], scratch if bands else None)
         if not bands and "p" in features and set(features) <= {"r", "b", "p"}:
-            self._f = None
             self._names = ["b/s"]
             m = _area_mean(_rb_ratio_planes(zone), (GRID_COLS, GRID_ROWS))  # R, B/S, B
             self.windows = _assemble(m, m[..., 1:2], self._names, features)
             return
-        self._f, self._ratio, self._names = _ratio_planes(zone, features)
-        self.windows = _assemble(_area_mean(self._f, (GRID_COLS, GRID_ROWS)), _area_mean(self._ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
+        if not bands:
+            f, ratio, self._names = _ratio_planes(zone, features)
+            self.windows = _assemble(_area_mean(f, (GRID_COLS, GRID_ROWS)), _area_mean(ratio, (GRID_COLS, GRID_ROWS)), self._names, features)
+            return
+        import cv2
+
+        scratch = scratch or Scratch()
+        self._names = [n for k, n in _RATIO_NAMES if k in features]
+        k = len(self._names)
+        rgb_sum, rgb_ints = _band_sums(zone, scratch("rgb_band", (GRID_ROWS, WIDTH, 3)))
+        sums = scratch("band_sums", (3 + k, GRID_ROWS, WIDTH))
+        sums[:3] = rgb_sum.transpose(2, 0, 1)
+        if k and zone.dtype == np.uint8:
+            _ratio_band_sums8(zone, self._names, scratch, sums[3:])
+        elif k:
+            _ratio_stack(zone, self._names, scratch).reshape(k, GRID_ROWS, WIN, WIDTH).sum(axis=2, out=sums[3:])
+        sums *= np.float32(1.0 / WIN)
+        planes = sums.transpose(1, 2, 0)  # (12, 320, 3 + K) views: R, G, B, then the ratio planes
+        if raw is zone:
+            self._raw_sums, self._raw_band = rgb_ints, planes[..., :3]
+        else:
+            raw_sums, self._raw_sums = _band_sums(raw, scratch("raw_band_sums", (GRID_ROWS, WIDTH, 3)))
+            self._raw_band = np.multiply(raw_sums, np.float32(1.0 / WIN), out=scratch("raw_band", (GRID_ROWS, WIDTH, 3)))
+        self._finish(sums, k, scratch, cv2)
+
+    def _finish(self, sums: np.ndarray, k: int, scratch: "Scratch", cv2) -> None:
+        """The window features from the band means (3 + K, 12, 320)."""
+        # the window means as the means of 10 band means: one float area resize of the stacked bands
+        # (one call: each output is the mean of 10 adjacent columns of one band row)
+        win = cv2.resize(sums.reshape(-1, WIDTH), (GRID_COLS, (3 + k) * GRID_ROWS), dst=scratch("window_means", ((3 + k) * GRID_ROWS, GRID_COLS)), interpolation=cv2.INTER_AREA).reshape(3 + k, GRID_ROWS, GRID_COLS)
+        planes = sums.transpose(1, 2, 0)
+        self._band_cache = (planes[..., :3], planes[..., 3:])
+        self._band_stack = sums
+        if self._kern:
+            self.windows = self._assemble_compiled(win)
+            return
+        w = win.transpose(1, 2, 0)
+        features = self.features
+        self.windows = _assemble(w[..., :3], w[..., 3:], self._names, features)
+
+    def _assemble_compiled(self, sums: np.ndarray) -> np.ndarray:
+        """:func:`_assemble` of the means (3 + K, H, W) by the compiled kernel: the same array."""
+        kern = compiled_kernels()
+        key = (tuple(self.features), tuple(self._names))
+        if (args := _ASSEMBLE_ARGS.get(key)) is None:
+            ratio = dict(_RATIO_NAMES)
+            args = _ASSEMBLE_ARGS[key] = (np.array([kern.ASSEMBLE_CODES[n] for n in self.features], np.int64), np.array([self._names.index(ratio[n]) if n in ratio else 0 for n in self.features], np.int64))
+        codes, planes = args
+        out = np.empty(sums.shape[1:] + (len(self.features),))
+        kern.assemble_bands(sums, codes, planes, out)
+        return out
 
     def _bands(self) -> tuple[np.ndarray, np.ndarray]:
         """Band means (12, 320, ·) of the RGB and ratio planes, computed once per frame."""
-        if self._f is None:
-            raise RuntimeError("these zone features were built without band profiles (bands=False)")
         if self._band_cache is None:
-            self._band_cache = (_area_mean(self._f, (WIDTH, GRID_ROWS)), _area_mean(self._ratio, (WIDTH, GRID_ROWS)))
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
         return self._band_cache
 
-    def band_rgb(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def band_rgb(self, rows: np.ndarray | None, cols: np.ndarray | None) -> np.ndarray:
         """Mean R, G, B [0, 255] (K, M, 3) over the 10 pixel rows of window row ``rows[k]`` at pixel
-        columns ``cols[k, :]``, of the original pixels (before any paint suppression)."""
-        if self._raw_rgb is not None:
-            if self._raw_band is None:
-                raw = self._raw_rgb
-                self._raw_band = _area_mean(raw if raw.dtype == np.float32 else raw.astype(np.float32), (WIDTH, GRID_ROWS))
-            return self._raw_band[rows[:, None], cols]
-        return self._bands()[0][rows[:, None], cols]
+        columns ``cols[k, :]``, of the original pixels (before any paint suppression); all
+        (12, 320, 3) when ``rows`` is None."""
+        if self._band_cache is None:
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
+        if rows is None:
+            return self._raw_band  # every row and column (read only: the tracker's reused arrays)
+        return self._raw_band[rows[:, None], cols]
+
+    def band_rgb_sums(self) -> np.ndarray:
+        """The sums (12, 320, 3) over each band's 10 pixel rows of the original R, G, B: uint16
+        for an 8-bit zone, else float32 (read only: the tracker's reused arrays)."""
+        if self._band_cache is None:
+            raise RuntimeError("these zone features were built without band profiles (bands=False)")
+        return self._raw_sums
 
     def band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Features (K, M, D) of the 10-row band of window row ``rows[k]`` at pixel columns
         ``cols[k, :]``, each the mean over the band's 10 pixel rows of one pixel column."""
+        return self.band_features()[rows[:, None], cols]
+
+    def band_features(self) -> np.ndarray:
+        """Features (12, 320, D) of every band column (read only)."""
         if self._band_feats is None:
             # the features of every band column at once: _assemble is elementwise, so a gather from
             # it equals _assemble of the gathered means (a test compares them), and the tracked
             # attempt and the rival gather from one array
             rgb, ratio = self._bands()
-            self._band_feats = _assemble(rgb, ratio, self._names, self.features)
-        return self._band_feats[rows[:, None], cols]
+            if self._kern:
+                self._band_feats = self._assemble_compiled(self._band_stack)
+            else:
+                self._band_feats = _assemble(rgb, ratio, self._names, self.features)
+        return self._band_feats
 
 
 def window_features(zone: np.ndarray, features: tuple[str, ...]) -> np.ndarray:
@@ -350,6 +577,8 @@ _X_STEP = WIN * np.arange(1, GRID_COLS) - 0.5  # boundary left of window column 
 _GRID_ROW_INDEX = np.arange(GRID_ROWS)
 _STEP_PAIR = np.array([[0], [1]])  # flat offsets of the two windows across a step
 _SPAN_OFFS = np.arange(2 * WIN)[None, :]  # the 20 columns around a window boundary
+_SNAP_H = 3  # half width of the edge snap's step detector [px]
+_NO_PREDICTION = np.zeros(GRID_ROWS)  # the compiled step search's argument when it takes the first step
 
 
 def _triples(n: int) -> np.ndarray:
@@ -419,6 +648,12 @@ class VergeTracker:
         others = np.nonzero(~prior.ravel())[0]
         k = max(self.config.classifier.min_samples, int(round(p.nonroad_fraction * len(others))))
         self._seed = (np.nonzero(prior.ravel())[0], others, min(k, len(others) - 1))
+        self._scratch = Scratch()
+        # the compiled passes serve only the band profiles with paint suppression (the enhanced
+        # method); built here, so that the first frame does not pay for numba's import and compile
+        self._compiled = bool(self.method.refine_subwindow and self.method.paint_open_px >= 2)
+        if self._compiled:
+            compiled_kernels()
         self.reset()
 
     def reset(self) -> None:
@@ -479,6 +714,10 @@ class VergeTracker:
     def _segment(self, feats: np.ndarray, classifier: GaussianBayes) -> tuple[np.ndarray, np.ndarray]:
         score = classifier.score(feats)
         road = score > 0
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            comp = np.empty((GRID_ROWS, GRID_COLS), bool)
+            kern.ego_component(np.ascontiguousarray(road), self._seed[0], bool(self.method.fill_holes), comp)
+            return comp, score
         comp = _ego_component(road, self._seed[0], self.method.fill_holes)
         return comp, score
 
@@ -487,6 +726,20 @@ class VergeTracker:
     def _candidates(self, comp: np.ndarray, score: np.ndarray, band_score: np.ndarray | None, predicted: np.ndarray | None, min_rows: int = 0):
         """Verge points (rows y, columns x, weights) from the high-pass filtered segmented image;
         None when fewer than ``min_rows`` window rows have a candidate (before any refinement)."""
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            rows, jj = np.empty(GRID_ROWS, np.int64), np.empty(GRID_ROWS, np.int64)
+            n = kern.step_candidates(np.ascontiguousarray(comp), bool(self.method.beyond_border), predicted is not None, _NO_PREDICTION if predicted is None else predicted, float(self.config.tracker.margin_px), rows, jj)
+            if n < min_rows:
+                return None
+            rows, jj = rows[:n], jj[:n]
+        else:
+            rows, jj = self._steps(comp, predicted)
+            if len(rows) < min_rows:
+                return None
+        return self._refined(rows, jj, score, band_score)
+
+    def _steps(self, comp: np.ndarray, predicted: np.ndarray | None):
+        """The numpy form of the step search (the reference of the compiled one)."""
         steps = comp[:, 1:] & ~comp[:, :-1]  # [-1, +1] along each row: non-road -> road at column j+1
         if self.method.beyond_border:
             # a row whose ego road reaches the border on the verge's side has its verge at or
@@ -504,11 +757,13 @@ class VergeTracker:
             j = dist.argmin(axis=1)
             valid = steps.any(axis=1)
         rows = np.nonzero(valid)[0]
-        if len(rows) < min_rows:
-            return None
-        jj = j[rows] + 1  # window column where the road starts
+        return rows, j[rows] + 1  # window column where the road starts
+
+    def _refined(self, rows: np.ndarray, jj: np.ndarray, score: np.ndarray, band_score):
         x = WIN * jj - 0.5
-        if band_score is not None and len(rows):
+        if band_score is not None and len(rows) and (fast := self._refined_compiled(rows, jj, band_score)) is not None:
+            x = fast
+        elif band_score is not None and len(rows):
             # place the step inside the 20 px span around the window boundary: the number of
             # non-road columns of the 10-row band profile in that span (a robust step fit)
             span = (WIN * jj - WIN)[:, None] + _SPAN_OFFS  # np.clip's dispatch costs more than the two ufuncs
@@ -526,6 +781,20 @@ class VergeTracker:
         np.abs(w, out=w)
         w *= 0.5
         return ROW_CENTRES[rows], x, np.where(w >= 0.1, w, 0.1)  # also for a NaN contrast
+
+    def _refined_compiled(self, rows: np.ndarray, jj: np.ndarray, band_score) -> np.ndarray | None:
+        """The sub-window step positions of :meth:`_refined` by the compiled kernel, for a linear
+        classifier; None (the numpy form runs) otherwise or without the kernels."""
+        source = getattr(band_score, "source", None)
+        if source is None or not self._compiled or (kern := compiled_kernels()) is None:
+            return None
+        classifier, zf = source
+        c = classifier._prepared()
+        if c[0] != "linear":
+            return None
+        x = np.empty(len(rows))
+        kern.refine_points(zf.band_features(), c[1], float(c[2]), rows.astype(np.int64, copy=False), jj.astype(np.int64, copy=False), bool(self._mirrored), WIN, x, np.empty((len(rows), 2 * WIN)))
+        return x
 
     def _consensus(self, y: np.ndarray, x: np.ndarray, w: np.ndarray, phi: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Indices of the points that agree with the best quadratic through any three of them
@@ -623,6 +892,8 @@ class VergeTracker:
         if not comp.any():
             return comp, score, None, "no road region found", float("nan"), classifier
         band_score = (lambda rows, cols: classifier.score(self._band(band, rows, cols))) if band is not None else None
+        if band_score is not None:
+            band_score.source = (classifier, band)  # for the compiled refinement (_refined_compiled)
         t = self.config.tracker
         # the regressor of the points, computed once for the consensus, the update and the check
         if tracking:
@@ -681,7 +952,7 @@ class VergeTracker:
             problem = f"expected a {WIDTH}x{HEIGHT - ZONE_TOP} active zone, got {zone.shape[1]}x{zone.shape[0]}"
         if problem is not None:
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), problem)
-        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast))
+        zf = ZoneFeatures(zone, self.method.features, bands=self.method.refine_subwindow, paint=(self.method.paint_open_px, self.method.paint_min_contrast), scratch=self._scratch, compiled=self._compiled)
         feats = zf.windows
         if not math.isfinite(feats.sum()):  # defence in depth: features are finite (and below 3) by construction
             return FrameResult(None, np.zeros((GRID_ROWS, GRID_COLS), dtype=bool), "non-finite window features")
@@ -695,7 +966,7 @@ class VergeTracker:
         reinit = False
         result = None
         self._prior_cache = None
-        self._snap_memo: dict[tuple[int, float], float] = {}
+        self._snap: tuple[np.ndarray, int] | None = None
         was_tracking = self.tracking and self.classifier.fitted
         saved = (self.rls.theta, self.rls.P, self.rls.updates)  # VergeRLS replaces its arrays, never writes into them
         if was_tracking:
@@ -899,47 +1170,28 @@ class VergeTracker:
         return tracked
 
     def _edge_snap(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """:meth:`_edge_snap_rows`, remembered per (window row, point) for the frame: each row's
-        snap depends only on its row, its point and the frame's pixels, and the rival attempt
-        mostly finds the tracked attempt's points again. Only the rows not seen yet in the frame
-        are computed (in one call); a test compares the result with a fresh computation."""
-        memo = self._snap_memo
-        keys = list(zip(rows.tolist(), x.tolist()))
-        todo = [k for k, key in enumerate(keys) if key not in memo]
-        if todo:
-            sel = np.array(todo, dtype=np.intp) if len(todo) < len(keys) else slice(None)
-            for key, v in zip([keys[k] for k in todo], self._edge_snap_rows(rows[sel], x[sel]).tolist()):
-                memo[key] = v
-        return np.array([memo[key] for key in keys], dtype=float)
-
-    def _edge_snap_rows(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Move each verge point to a colour step of its 10-row band on the non-road side: the
         outermost step at least ``edge_snap_rel`` times the strongest within the span. The span
         grows linearly from a third of ``edge_snap_px`` at the top window row to ``edge_snap_px`` at
         the bottom one, as a strip of constant ground width does in perspective (a gutter, kerb
-        paint or a verge strip that the windows straddle)."""
+        paint or a verge strip that the windows straddle). The step strengths are read from
+        :meth:`_snap_table`, built once per frame."""
         s_max = int(self.method.edge_snap_px)
-        h = 3  # half width of the step detector [px]
+        n_b = s_max + 5  # boundaries between the span's first road column and 4 columns beyond
+        table, pad = self._snap_table()
+        # a start farther out than this reads only replicated border columns, where every step is 0
+        lo, hi = _SNAP_H - pad, table.shape[1] - _SNAP_H - pad - n_b + 1
+        if table.dtype == np.int16 and self._compiled and (kern := compiled_kernels()) is not None:
+            rows = rows.astype(np.int64, copy=False)
+            span, start = np.empty(len(rows), np.int64), np.empty(len(rows), np.int64)
+            kern.snap_spans(rows, np.ascontiguousarray(x, dtype=np.float64), s_max, GRID_ROWS, span, start)
+            out = np.empty(len(rows))
+            kern.edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, float(self.method.edge_snap_rel), out)
+            return out
         span = np.round(s_max * (1.0 + 2.0 * rows / (GRID_ROWS - 1)) / 3.0).astype(int)  # (K,)
         start = np.round(x + 0.5).astype(int) - span  # first road column minus the span
-        n_cols = s_max + 4 + 2 * h
-        cols = start[:, None] + np.arange(-h, s_max + 4 + h)[None, :]
-        np.minimum(np.maximum(cols, 0, out=cols), WIDTH - 1, out=cols)
-        prof = self._zf_rgb_band(rows, cols)  # (K, M, 3)
-        # running sums in float64 from 0, as the cumulative sum of [0, prof...] (identical values)
-        c = np.empty((len(rows), n_cols + 1, 3))
-        c[:, 0] = 0.0
-        np.cumsum(prof, axis=1, dtype=np.float64, out=c[:, 1:])
-        # step at boundary b = h .. M − h (between columns b-1 and b): mean of [b, b+h) minus mean
-        # of [b-h, b); the boundaries are a contiguous range, so the sums are slices of c
-        n_b = n_cols - 2 * h + 1
-        mid = c[:, h : h + n_b]
-        d = c[:, 2 * h : 2 * h + n_b] - mid
-        d -= mid - c[:, :n_b]
-        np.abs(d, out=d)
-        mag = d[..., 0] + d[..., 1]
-        mag += d[..., 2]
-        mag /= h
+        idx = np.minimum(np.maximum(start, lo), hi)[:, None] + (pad + np.arange(n_b))[None, :]
+        mag = table[rows[:, None], idx]  # (K, n_b): the step at the boundary left of column start + i
         mag[np.arange(n_b)[None, :] > (span + 4)[:, None]] = 0.0  # only boundaries within this row's span
         strong = mag >= self.method.edge_snap_rel * mag.max(axis=1, keepdims=True)
         k = strong.argmax(axis=1)  # outermost (leftmost) strong step ...
@@ -947,10 +1199,49 @@ class VergeTracker:
         run = np.logical_and.accumulate(strong | ~after, axis=1)
         run &= after
         k = np.where(run, mag, -1.0).argmax(axis=1)  # ... at the peak of its run (a slanted edge is a ramp)
-        return (cols[np.arange(len(rows)), k + h] - 0.5).astype(float)
+        return np.minimum(np.maximum(start + k, 0), WIDTH - 1) - 0.5
 
-    def _zf_rgb_band(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        return self._zf.band_rgb(rows, (WIDTH - 1) - cols if self._mirrored else cols)
+    def _snap_table(self) -> tuple[np.ndarray, int]:
+        """Step strength (12, 320 + 2·pad) at every column boundary of every band of the frame's
+        original pixels (tracker frame): |sum of the 3 columns right of it − sum of the 3 left of
+        it| summed over R, G, B, of the 10-row band sums, so 30 times the step of the band means
+        (the snap compares strengths only with each other). The band is extended by ``pad``
+        replicated border columns on each side, as the clipped columns of a span near the border
+        read. For an 8-bit zone every value is an integer of at most 9·2550, so int16 arithmetic
+        is exact (and moves a quarter of the bytes of float64) and a boundary's strength does not
+        depend on the span that asks for it; a float zone is summed in float32."""
+        if self._snap is None:
+            h, pad = _SNAP_H, int(self.method.edge_snap_px) + 4 + 2 * _SNAP_H
+            band = self._zf.band_rgb_sums()  # (12, 320, 3)
+            n = WIDTH + 2 * pad
+            if band.dtype == np.uint16 and self._compiled and (kern := compiled_kernels()) is not None:
+                table = self._scratch("snap_table", (GRID_ROWS, n), np.int16)
+                kern.snap_table_i16(band, self._mirrored, pad, h, table)
+                self._snap = (table, pad)
+                return self._snap
+            if self._mirrored:
+                band = band[:, ::-1]
+            n = WIDTH + 2 * pad
+            work = self._scratch
+            dt = np.float32 if band.dtype == np.float32 else np.int16
+            p = work("snap_profile", (GRID_ROWS, n, 3), dt)
+            p[:, pad : pad + WIDTH] = band
+            p[:, :pad] = band[:, :1]
+            p[:, pad + WIDTH :] = band[:, -1:]
+            pf = p.reshape(GRID_ROWS, 3 * n)  # columns interleaved with channels: contiguous slices
+            box = np.add(pf[:, :-6], pf[:, 3:-3], out=work("snap_box", (GRID_ROWS, 3 * (n - 2)), dt))
+            box += pf[:, 6:]  # box[t] = sum of columns t .. t+2 (h = 3), per channel
+            d = np.subtract(box[:, 3 * h :], box[:, : -3 * h], out=work("snap_step", (GRID_ROWS, 3 * (n - 2 - h)), dt))
+            np.abs(d, out=d)  # boundary left of column t = h .. : right box minus left box
+            d = d.reshape(GRID_ROWS, n - 2 - h, 3)
+            table = work("snap_table", (GRID_ROWS, n), dt)
+            table[:, :h] = 0.0
+            table[:, h + d.shape[1] :] = 0.0
+            m = table[:, h : h + d.shape[1]]
+            np.add(d[..., 0], d[..., 1], out=m)
+            m += d[..., 2]
+            self._snap = (table, pad)
+        return self._snap
 
     def _band(self, zf: "ZoneFeatures", rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         return zf.band(rows, (WIDTH - 1) - cols if self._mirrored else cols)

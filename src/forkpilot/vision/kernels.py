@@ -1,0 +1,423 @@
+"""Compiled passes of the enhanced method (numba, ``cache=True``): the per-pixel passes of an
+8-bit zone (paint suppression, band sums, ratio band sums, the edge snap's step table) and the
+per-window loops of the step search, the edge snap and the ego component.
+
+Each kernel produces exactly the arrays of the numpy/OpenCV code it replaces in
+:mod:`forkpilot.vision.pipeline` (tests compare them): integer results bit for bit, and float32
+results in the same operations and the same order (float32 products and quotients, sums over
+the 10 rows of a band from the top row down), so bit for bit as well. The numpy path stays the
+reference and the fallback when numba cannot be imported or compiled.
+
+Why compiled: after the sixth speed round the enhanced frame's cost was numpy's per-call
+dispatch on small arrays and the memory traffic of full-size temporaries, not arithmetic
+(docs/vision.md, seventh speed round).
+
+Importing this module imports numba; :func:`forkpilot.vision.pipeline.compiled_kernels` does it
+only when a tracker of a method that needs these passes is built.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+# plane codes of the ratio band sums, in the order of the tracker's ratio names
+RATIO_CODES = {"r/s": 0, "g/s": 1, "b/s": 2, "grad": 3}
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def paint_open_u8(src, kernel_px, anchor, min_contrast, out, ero):
+    """``out`` = the zone (H, W, 3) uint8 with each pixel whose white top-hat (summed over R, G,
+    B) is at least ``min_contrast`` replaced by its row-wise grey opening: the 8-bit case of
+    :func:`forkpilot.vision.paint.suppress_paint`. The opening follows OpenCV's erode-then-dilate
+    with a 1 x ``kernel_px`` kernel anchored at ``anchor``: element i reads column x + i − anchor,
+    and columns outside the image are left out of the min and the max (OpenCV's default border
+    value for morphology). ``ero``: a (W·3,) uint8 work row."""
+    h, w = src.shape[0], src.shape[1]
+    n = 3 * w
+    # the reference compares a float32 top-hat with the threshold, which numpy casts to float32
+    contrast = np.float32(min_contrast)
+    s2 = src.reshape(h, n)  # views: channels interleaved along the row, neighbours 3 apart
+    o2 = out.reshape(h, n)
+    for y in range(h):
+        # the passes read and write through re-based row views, so that every index is a range
+        # index from 0: numba then drops its negative-index handling and the loops vectorise (30x)
+        ero[:] = 255
+        for i in range(kernel_px):
+            off = 3 * (i - anchor)
+            lo, hi = max(0, -off), min(n, n - off)
+            src_v, dst_v = s2[y, lo + off : hi + off], ero[lo:hi]
+            for j in range(hi - lo):
+                v, e = src_v[j], dst_v[j]
+                dst_v[j] = v if v < e else e
+        orow, srow = o2[y], s2[y]
+        orow[:] = 0
+        for i in range(kernel_px):
+            off = 3 * (i - anchor)
+            lo, hi = max(0, -off), min(n, n - off)
+            src_v, dst_v = ero[lo + off : hi + off], orow[lo:hi]
+            for j in range(hi - lo):
+                v, e = src_v[j], dst_v[j]
+                dst_v[j] = v if v > e else e
+        # orow now holds the opening; keep it only where the pixel stands far enough above it.
+        # The top-hat, saturating as cv2.subtract (an opening with an even kernel may exceed its
+        # input), first elementwise into ero (free again), then summed per pixel
+        for j in range(n):
+            a, o = srow[j], orow[j]
+            ero[j] = a - o if a > o else 0
+        for x in range(w):
+            top = np.int32(ero[3 * x]) + np.int32(ero[3 * x + 1]) + np.int32(ero[3 * x + 2])
+            if not top >= contrast:
+                orow[3 * x] = srow[3 * x]
+                orow[3 * x + 1] = srow[3 * x + 1]
+                orow[3 * x + 2] = srow[3 * x + 2]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def band_sums_u8(img, ints, scaled):
+    """10-row band sums (12, W, 3) uint16 of an (120, W, 3) uint8 image into ``ints`` (exact: at
+    most 2550) and ``ints`` · float32(1/10) into ``scaled`` (float32, one product each)."""
+    bands, w = ints.shape[0], ints.shape[1]
+    n = 3 * w
+    tenth = np.float32(0.1)
+    for b in range(bands):
+        acc = ints[b].ravel()
+        for j in range(n):
+            acc[j] = 0
+        for r in range(10):
+            row = img[10 * b + r].ravel()
+            for j in range(n):
+                acc[j] += row[j]
+        sc = scaled[b].ravel()
+        for j in range(n):
+            sc[j] = np.float32(acc[j]) * tenth
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def ratio_band_sums_u8(zone, codes, s16, plane, out):
+    """Band means (K, 12, W) float32 of the ratio planes of an 8-bit zone into ``out``, as
+    :func:`forkpilot.vision.pipeline._ratio_band_sums8` followed by the features' scaling by
+    float32(1/10). Codes: 0 R/S, 1 G/S, 2 B/S (S = max(R+G+B, 1) in float32, one float32
+    quotient per pixel, the band's 10 rows summed from the top down in float32), 3 the texture
+    energy: the integer band sum of |S(x+1) − S(x−1)| + |S(y+1) − S(y−1)| (0 on the border rows
+    and columns, OpenCV's reflected border), times float32(1/765) once per band. ``s16``:
+    (120, W) int16 work plane; ``plane``: a (W,) float32 work row (max(S, 1) of one row)."""
+    h, w = zone.shape[0], zone.shape[1]
+    bands = h // 10
+    tenth = np.float32(0.1)
+    k765 = np.float32(1.0 / 765.0)
+    one = np.float32(1.0)
+    z2 = zone.reshape(h, 3 * w)
+    out[:] = 0.0
+    # row views indexed from 0 (see paint_open_u8: the loops vectorise)
+    for y in range(h):
+        zr, sr = z2[y], s16[y]
+        for x in range(w):
+            sr[x] = np.int16(zr[3 * x]) + np.int16(zr[3 * x + 1]) + np.int16(zr[3 * x + 2])
+    for b in range(bands):
+        for r in range(10):
+            y = 10 * b + r
+            sr = s16[y]
+            for x in range(w):
+                sf = np.float32(sr[x])
+                plane[x] = sf if sf > one else one
+            for k in range(codes.shape[0]):
+                code = codes[k]
+                dst = out[k, b]
+                if code < 3:
+                    # the quotients of the band's rows summed from the top down in float32 (from 0:
+                    # exact, every quotient is >= 0), as numpy sums the reshaped planes' axis 1
+                    ch = z2[y, code::3]
+                    for x in range(w):
+                        dst[x] += np.float32(ch[x]) / plane[x]
+                else:
+                    # integer sums (at most 15300) held exactly in float32 until the one scaling
+                    if 0 < y < h - 1:
+                        below, above = s16[y + 1], s16[y - 1]
+                        for x in range(w):
+                            dst[x] += np.float32(abs(np.int32(below[x]) - np.int32(above[x])))
+                    right, left, mid = sr[2:], sr[: w - 2], dst[1 : w - 1]
+                    for x in range(w - 2):
+                        mid[x] += np.float32(abs(np.int32(right[x]) - np.int32(left[x])))
+    for k in range(codes.shape[0]):
+        for b in range(bands):
+            dst = out[k, b]
+            for x in range(w):
+                dst[x] = (dst[x] * k765) * tenth if codes[k] == 3 else dst[x] * tenth
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def snap_table_i16(band, mirrored, pad, h, table):
+    """The edge snap's step strengths (12, W + 2·pad) int16 of
+    :meth:`forkpilot.vision.pipeline.VergeTracker._snap_table` for the uint16 band sums (12, W,
+    3): the band extended by ``pad`` replicated border columns (mirrored: read right to left),
+    the box sums of 3 columns, |right box − left box| at every boundary summed over R, G, B,
+    0 where a box would leave the extended band. Every value is an integer of at most
+    9·2550, so the int32 arithmetic stored as int16 equals the former int16 arithmetic."""
+    rows, w = band.shape[0], band.shape[1]
+    n = table.shape[1]
+    ext = np.empty((n, 3), np.int32)
+    box = np.empty((n - 2, 3), np.int32)
+    for r in range(rows):
+        for t in range(n):
+            q = min(max(t - pad, 0), w - 1)
+            if mirrored:
+                q = w - 1 - q
+            for c in range(3):
+                ext[t, c] = band[r, q, c]
+        for t in range(n - 2):
+            for c in range(3):
+                box[t, c] = ext[t, c] + ext[t + 1, c] + ext[t + 2, c]
+        for t in range(h):
+            table[r, t] = 0
+        for t in range(n - 2, n):
+            table[r, t] = 0
+        for t in range(h, n - 2):
+            table[r, t] = abs(box[t, 0] - box[t - h, 0]) + abs(box[t, 1] - box[t - h, 1]) + abs(box[t, 2] - box[t - h, 2])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def edge_snap_i16(table, rows, start, span, pad, lo, hi, n_b, rel, out):
+    """The edge snap of :meth:`forkpilot.vision.pipeline.VergeTracker._edge_snap` from its int16
+    step table, per point k: the strengths at the ``n_b`` boundaries from the clipped start (0
+    beyond the row's span + 4), the first at least ``rel`` times the strongest (float64
+    comparison, as numpy's), and the first maximum of the run of strong steps that begins
+    there; ``out`` = the column clipped to the image, − 0.5 (float64)."""
+    width = table.shape[1] - 2 * pad
+    for k in range(rows.shape[0]):
+        st = min(max(start[k], lo), hi)
+        base = st + pad
+        row = rows[k]
+        limit = span[k] + 4
+        mx = 0
+        for t in range(n_b):
+            if t <= limit:
+                v = np.int64(table[row, base + t])
+                if v > mx:
+                    mx = v
+        thr = rel * np.float64(mx)
+        first = -1
+        for t in range(n_b):
+            v = np.int64(table[row, base + t]) if t <= limit else 0
+            if np.float64(v) >= thr:
+                first = t
+                break
+        best = 0
+        if first >= 0:
+            # numpy's argmax of the run's strengths (−1 elsewhere): the first maximum of the run
+            best_v = -1
+            for t in range(first, n_b):
+                v = np.int64(table[row, base + t]) if t <= limit else 0
+                if not np.float64(v) >= thr:
+                    break
+                if v > best_v:
+                    best_v = v
+                    best = t
+        out[k] = np.float64(min(max(start[k] + best, 0), width - 1)) - 0.5
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def step_candidates(comp, beyond_border, tracking, predicted, margin_px, rows_out, jj_out):
+    """The verge candidates of :meth:`forkpilot.vision.pipeline.VergeTracker._candidates` before
+    their refinement: per window row, the non-road -> road steps of the (12, 32) component (none
+    in a row whose road reaches column 0 when ``beyond_border``); the first step (not
+    ``tracking``) or the step nearest the prediction within ``margin_px`` (the first of equals;
+    a NaN prediction finds none). Writes the rows that have one and the window column where
+    the road starts; returns their number."""
+    n_rows, n_cols = comp.shape
+    count = 0
+    for r in range(n_rows):
+        if beyond_border and comp[r, 0]:
+            continue
+        best_j = -1
+        best_d = np.inf
+        for j in range(n_cols - 1):
+            if comp[r, j + 1] and not comp[r, j]:
+                if not tracking:
+                    best_j = j
+                    break
+                d = abs((10.0 * (j + 1) - 0.5) - predicted[r])
+                if d <= margin_px and d < best_d:
+                    best_d = d
+                    best_j = j
+        if best_j >= 0:
+            rows_out[count] = r
+            jj_out[count] = best_j + 1
+            count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _label4(mask, labels, stack):
+    """4-connected components of a bool grid, labelled 1, 2, ... in the raster order of their
+    first cell (0 outside the mask), as ``cv2.connectedComponents`` numbers them; returns the
+    number of labels including 0, as it does."""
+    h, w = mask.shape
+    labels[:] = 0
+    n = 1
+    for r0 in range(h):
+        for c0 in range(w):
+            if mask[r0, c0] and labels[r0, c0] == 0:
+                labels[r0, c0] = n
+                stack[0] = r0 * w + c0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    r, c = divmod(stack[top], w)
+                    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                        rr, cc = r + dr, c + dc
+                        if 0 <= rr < h and 0 <= cc < w and mask[rr, cc] and labels[rr, cc] == 0:
+                            labels[rr, cc] = n
+                            stack[top] = rr * w + cc
+                            top += 1
+                n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def ego_component(road, seed, fill_holes, out):
+    """:func:`forkpilot.vision.pipeline._ego_component` for flat seed indices: the road component
+    holding most seed cells (the first label of equals), else the one with most cells in the
+    3 bottom rows, else none; with ``fill_holes``, when the non-road cells form at least two
+    components, those not touching the border become road."""
+    h, w = road.shape
+    labels = np.empty((h, w), np.int64)
+    stack = np.empty(h * w, np.int64)
+    n = _label4(road, labels, stack)
+    out[:] = False
+    if n <= 1:
+        return
+    counts = np.zeros(n, np.int64)
+    flat = labels.ravel()
+    for i in range(seed.shape[0]):
+        counts[flat[seed[i]]] += 1
+    counts[0] = 0
+    best = 0
+    for k in range(1, n):
+        if counts[k] > counts[best]:
+            best = k
+    if counts[best] == 0:
+        counts[:] = 0
+        for r in range(max(h - 3, 0), h):
+            for c in range(w):
+                counts[labels[r, c]] += 1
+        counts[0] = 0
+        best = 0
+        for k in range(1, n):
+            if counts[k] > counts[best]:
+                best = k
+        if counts[best] == 0:
+            return
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = labels[r, c] == best
+    if fill_holes:
+        other = ~out
+        nh = _label4(other, labels, stack)
+        if nh > 2:
+            inner = np.ones(nh, np.bool_)
+            inner[0] = False
+            for c in range(w):
+                inner[labels[0, c]] = False
+                inner[labels[h - 1, c]] = False
+            for r in range(h):
+                inner[labels[r, 0]] = False
+                inner[labels[r, w - 1]] = False
+            for r in range(h):
+                for c in range(w):
+                    if inner[labels[r, c]]:
+                        out[r, c] = True
+
+
+# feature codes of :func:`assemble_bands`: one of R, G, B scaled to [0, 1], P, or a ratio plane
+ASSEMBLE_CODES = {"r": 0, "g": 1, "b": 2, "p": 3, "rn": 4, "gn": 4, "grad": 4}
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def assemble_bands(sums, codes, planes, out):
+    """``pipeline._assemble`` of the band or window means ``sums`` (3 + K, H, W) float32 into
+    ``out`` (H, W, D) float64: feature d is R, G or B (code 0-2) times 1/255 as numpy computes
+    it (a float32 product, then widened), P (code 3: B times 1/255 in float32, widened, plus the
+    ratio plane ``planes[d]``), or the ratio plane ``planes[d]`` widened (code 4)."""
+    k255 = np.float32(1.0 / 255.0)
+    h, w = sums.shape[1], sums.shape[2]
+    for d in range(codes.shape[0]):
+        code = codes[d]
+        q = 3 + planes[d]
+        for r in range(h):
+            for c in range(w):
+                if code < 3:
+                    out[r, c, d] = np.float64(sums[code, r, c] * k255)
+                elif code == 3:
+                    out[r, c, d] = np.float64(sums[2, r, c] * k255) + np.float64(sums[q, r, c])
+                else:
+                    out[r, c, d] = np.float64(sums[q, r, c])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def refine_points(feats, w, k, rows, jj, mirrored, win, out_x, out_score):
+    """The sub-window refinement of ``VergeTracker._refined`` with a linear classifier: for point
+    i, the 2·win band columns from ``win``·(jj[i] − 1) on (clipped to the image; read mirrored
+    when the tracker's frame is), each scored x·w + k on the band features ``feats`` (12, W, D)
+    float64 into ``out_score`` (K, 2·win), and ``out_x[i]`` = the span's first column + the
+    number of non-road (score ≤ 0) columns − 0.5.
+
+    Interpretation of the dot product's order: numpy's product of the gathered (K, 2·win, D)
+    features with w goes through BLAS, which here sums the even and the odd terms in two lanes
+    and adds the lanes; the same order is kept, so the scores are bit-identical on this build
+    (a test checks them to 1e-9 relative against numpy, and the points bit for bit)."""
+    n_w = feats.shape[1]
+    d_n = w.shape[0]
+    for i in range(rows.shape[0]):
+        base = win * jj[i] - win
+        r = rows[i]
+        nonroad = 0
+        for o in range(2 * win):
+            c = min(max(base + o, 0), n_w - 1)
+            if mirrored:
+                c = n_w - 1 - c
+            even = feats[r, c, 0] * w[0]
+            odd = feats[r, c, 1] * w[1] if d_n > 1 else 0.0
+            for d in range(2, d_n, 2):
+                even += feats[r, c, d] * w[d]
+            for d in range(3, d_n, 2):
+                odd += feats[r, c, d] * w[d]
+            sc = (even + odd if d_n > 1 else even) + k
+            out_score[i, o] = sc
+            if sc <= 0:
+                nonroad += 1
+        out_x[i] = np.float64(base) + np.float64(nonroad) - 0.5
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def snap_spans(rows, x, s_max, grid_rows, span, start):
+    """The per-point span and start of ``VergeTracker._edge_snap``: span = round(s_max·(1 + 2·row
+    /(grid_rows − 1))/3), start = round(x + 0.5) − span, both rounded half to even as
+    ``np.round`` does, in numpy's operation order."""
+    for k in range(rows.shape[0]):
+        sp = np.int64(np.rint(s_max * (1.0 + 2.0 * rows[k] / (grid_rows - 1)) / 3.0))
+        span[k] = sp
+        start[k] = np.int64(np.rint(x[k] + 0.5)) - sp
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel for the argument types the tracker
+    passes, on a small zone, so that no frame pays for it."""
+    comp = np.zeros((12, 32), np.bool_)
+    comp[:, 10:] = True
+    step_candidates(comp, True, True, np.full(12, 95.0), 30.0, np.empty(12, np.int64), np.empty(12, np.int64))
+    ego_component(comp, np.arange(300, 310, dtype=np.int64), True, np.empty((12, 32), np.bool_))
+    rng = np.random.default_rng(0)
+    zone = rng.integers(0, 256, (20, 16, 3), dtype=np.uint8)
+    out = np.empty_like(zone)
+    paint_open_u8(zone, 7, 3, 60.0, out, np.empty(48, np.uint8))
+    ints, scaled = np.empty((2, 16, 3), np.uint16), np.empty((2, 16, 3), np.float32)
+    band_sums_u8(out, ints, scaled)
+    sums = np.empty((5, 2, 16), np.float32)
+    ratio_band_sums_u8(out, np.array([2, 0, 3], np.int64), np.empty((20, 16), np.int16), np.empty(16, np.float32), sums[2:])
+    table = np.zeros((2, 56), np.int16)
+    snap_table_i16(ints, True, 20, 3, table)
+    edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))
+    assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))
+    snap_spans(np.array([0, 11], np.int64), np.array([3.5, 200.5]), 30, 12, np.empty(2, np.int64), np.empty(2, np.int64))
+    refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

@@ -275,6 +275,18 @@ def _label4(mask, labels, stack):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _first_max_label(counts):
+    """The road label (1..) with the most counts, the first of equals; label 0 (not road) is
+    cleared first. ``counts[best]`` is 0 when no road label counted."""
+    counts[0] = 0
+    best = 0
+    for k in range(1, counts.shape[0]):
+        if counts[k] > counts[best]:
+            best = k
+    return best
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def ego_component(road, seed, fill_holes, out):
     """:func:`forkpilot.vision.pipeline._ego_component` for flat seed indices: the road component
     holding most seed cells (the first label of equals), else the one with most cells in the
@@ -291,21 +303,13 @@ def ego_component(road, seed, fill_holes, out):
     flat = labels.ravel()
     for i in range(seed.shape[0]):
         counts[flat[seed[i]]] += 1
-    counts[0] = 0
-    best = 0
-    for k in range(1, n):
-        if counts[k] > counts[best]:
-            best = k
+    best = _first_max_label(counts)
     if counts[best] == 0:
         counts[:] = 0
         for r in range(max(h - 3, 0), h):
             for c in range(w):
                 counts[labels[r, c]] += 1
-        counts[0] = 0
-        best = 0
-        for k in range(1, n):
-            if counts[k] > counts[best]:
-                best = k
+        best = _first_max_label(counts)
         if counts[best] == 0:
             return
     for r in range(h):

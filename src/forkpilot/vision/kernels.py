@@ -1,6 +1,7 @@
 """Compiled passes of the enhanced method (numba, ``cache=True``): the per-pixel passes of an
 8-bit zone (paint suppression, band sums, ratio band sums, the edge snap's step table) and the
-per-window loops of the step search, the edge snap and the ego component.
+per-window loops of the step search, the edge snap and the ego component; and the 3:2 area
+shrink that gives a 480x360 frame's 8-bit zone.
 
 Each kernel produces exactly the arrays of the numpy/OpenCV code it replaces in
 :mod:`forkpilot.vision.pipeline` (tests compare them): integer results bit for bit, and float32
@@ -333,6 +334,36 @@ def ego_component(road, seed, fill_holes, out):
                         out[r, c] = True
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def area_3to2_u8(src, out, v0, v1):
+    """OpenCV's 8-bit ``INTER_AREA`` shrink by 3:2 of ``src`` (3·H/2, 3·W/2, 3) uint8 into ``out``
+    (H, W, 3): each output pixel covers 1.5 x 1.5 source pixels, so a block of 3 x 3 source pixels
+    gives 2 x 2 outputs with the area weights 4, 2, 2, 1 (/9). The exact mean t/9 of integer
+    levels is never half way between two levels, so rounding it, (2t + 9) // 18, gives OpenCV's
+    result whatever the float error of its weights (a test compares them). Vertical pairs first
+    (2a + b and b + 2c into the (3·W,) uint16 rows ``v0``, ``v1``), then the horizontal ones."""
+    ho, wo = out.shape[0], out.shape[1]
+    n = 3 * src.shape[1]
+    m = wo // 2
+    two, four, nine, k18 = np.uint32(2), np.uint32(4), np.uint32(9), np.uint32(18)
+    for yp in range(ho // 2):
+        a, b, c = src[3 * yp].ravel(), src[3 * yp + 1].ravel(), src[3 * yp + 2].ravel()
+        for j in range(n):
+            bj = np.uint16(b[j])
+            v0[j] = np.uint16(2) * np.uint16(a[j]) + bj
+            v1[j] = bj + np.uint16(2) * np.uint16(c[j])
+        for r in range(2):
+            v = (v0 if r == 0 else v1).reshape(m, 9)
+            o = out[2 * yp + r].reshape(m, 6)
+            # unsigned division by a constant: a multiply and a shift, no sign fix-up
+            for k in range(m):
+                vk, ok = v[k], o[k]
+                for ch in range(3):
+                    p0, p1, p2 = np.uint32(vk[ch]), np.uint32(vk[3 + ch]), np.uint32(vk[6 + ch])
+                    ok[ch] = (four * p0 + two * p1 + nine) // k18
+                    ok[3 + ch] = (two * p1 + four * p2 + nine) // k18
+
+
 # feature codes of :func:`assemble_bands`: one of R, G, B scaled to [0, 1], P, or a ratio plane
 ASSEMBLE_CODES = {"r": 0, "g": 1, "b": 2, "p": 3, "rn": 4, "gn": 4, "grad": 4}
 
@@ -424,4 +455,5 @@ def warm_up() -> None:
     edge_snap_i16(table, np.array([0, 1], np.int64), np.array([3, 30], np.int64), np.array([2, 3], np.int64), 20, 3, 40, 8, 0.5, np.empty(2))
     assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))
     snap_spans(np.array([0, 11], np.int64), np.array([3.5, 200.5]), 30, 12, np.empty(2, np.int64), np.empty(2, np.int64))
+    area_3to2_u8(rng.integers(0, 256, (6, 12, 3), dtype=np.uint8), np.empty((4, 8, 3), np.uint8), np.empty(36, np.uint16), np.empty(36, np.uint16))
     refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

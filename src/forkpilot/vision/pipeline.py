@@ -131,6 +131,30 @@ def to_working_zone(rgb: np.ndarray) -> np.ndarray:
     return to_working(rgb)[ZONE_TOP:]
 
 
+def to_working_zone_u8(rgb: np.ndarray, kern=None, scratch: "Scratch | None" = None) -> np.ndarray:
+    """The active zone of :func:`to_working` (uint8, bit for bit ``to_working(rgb)[120:]``),
+    scaling only the lower half of a frame of even height that is shrunk. Interpretation: the
+    enhanced method's compiled passes take 8-bit zones, so a 480x360 frame goes through them
+    rounded to 8 bits, as ``detect`` and ``eval`` feed it, instead of through the float path of
+    :func:`to_working_zone`. A 3:2 shrink (480x360) runs the compiled
+    :func:`forkpilot.vision.kernels.area_3to2_u8` when ``kern`` is given (OpenCV's 8-bit area
+    resampling of the half frame costs about 0.36 ms there); ``scratch`` holds its zone."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if (w, h) == (WIDTH, HEIGHT):
+        return rgb[ZONE_TOP:]
+    if not (w >= WIDTH and h >= HEIGHT and h % 2 == 0):
+        return to_working(rgb)[ZONE_TOP:]
+    half = rgb[h // 2 :]
+    if kern is not None and 2 * w == 3 * WIDTH and 2 * h == 3 * HEIGHT and rgb.dtype == np.uint8:
+        scratch = scratch or Scratch()
+        out = scratch("zone_u8", (HEIGHT - ZONE_TOP, WIDTH, 3), np.uint8)
+        kern.area_3to2_u8(np.ascontiguousarray(half), out, scratch("area_v0", (3 * w,), np.uint16), scratch("area_v1", (3 * w,), np.uint16))
+        return out
+    return cv2.resize(half, (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
+
+
 def preprocess(rgb: np.ndarray) -> np.ndarray:
     """The paper's P = B/255 + B/(R+G+B) per pixel, float32 in [0, 2]."""
     f = rgb.astype(np.float32)
@@ -941,7 +965,11 @@ class VergeTracker:
     def process_scaled(self, rgb: np.ndarray) -> FrameResult:
         """Track the verge in an RGB uint8 frame of any size, scaling only its active zone
         (:func:`to_working_zone`). This is ``process(to_working(rgb))`` without rounding the
-        scaled levels to 8 bits."""
+        scaled levels to 8 bits; for a method that runs the compiled passes it is exactly
+        ``process(to_working(rgb))`` (:func:`to_working_zone_u8`), since those passes take 8-bit
+        zones only."""
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            return self.process_zone(to_working_zone_u8(rgb, kern, self._scratch))
         return self.process_zone(to_working_zone(rgb))
 
     def process_zone(self, zone: np.ndarray) -> FrameResult:

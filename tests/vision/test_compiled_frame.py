@@ -1,0 +1,79 @@
+"""The enhanced method's compiled frame path beyond the feature passes: the 3:2 zone scaling of
+480x360 frames (against OpenCV's 8-bit area resampling, the reference) and the tracker's
+results through it (docs/vision.md, Speed)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from forkpilot.vision import pipeline
+from forkpilot.vision.pipeline import VergeTracker, to_working, to_working_zone_u8
+from forkpilot.vision.synth import RoadScene, render
+
+kernels = pytest.importorskip("forkpilot.vision.kernels", reason="numba is not installed")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), half_w=st.integers(1, 40), half_h=st.integers(1, 20), levels=st.sampled_from([256, 2, 5]))
+def test_area_kernel_equals_opencv_inter_area(seed, half_w, half_h, levels):
+    """Bit for bit OpenCV's 8-bit INTER_AREA at 3:2, on random levels and on few-level images
+    (0/255 and steps of 64), where a float rounding would show first."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    w, h = 2 * half_w, 2 * half_h
+    img = (rng.integers(0, levels, (3 * h // 2, 3 * w // 2, 3)) * (255 // (levels - 1))).astype(np.uint8)
+    out = np.empty((h, w, 3), np.uint8)
+    kernels.area_3to2_u8(img, out, np.empty(3 * img.shape[1], np.uint16), np.empty(3 * img.shape[1], np.uint16))
+    assert np.array_equal(out, cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA))
+
+
+@pytest.mark.parametrize("size", [(480, 360), (640, 480), (1280, 720), (400, 300), (321, 241), (200, 150), (355, 262), (320, 240)])
+def test_zone_u8_is_the_zone_of_the_working_frame(size, rng):
+    w, h = size
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    ref = to_working(img)[120:]
+    for kern in (None, kernels):
+        zone = to_working_zone_u8(img, kern)
+        assert zone.dtype == np.uint8 and np.array_equal(zone, ref)
+    # a strided view (the lower half of a cropped frame) as well
+    big = rng.integers(0, 256, (h, w + 8, 3), dtype=np.uint8)
+    assert np.array_equal(to_working_zone_u8(big[:, 4 : 4 + w], kernels), to_working(np.ascontiguousarray(big[:, 4 : 4 + w]))[120:])
+
+
+def _results_equal(ra, rb) -> bool:
+    if ra.reason != rb.reason or ra.reinitialised != rb.reinitialised or not np.array_equal(ra.windows, rb.windows):
+        return False
+    if (ra.verge is None) != (rb.verge is None):
+        return False
+    return ra.verge is None or (ra.verge.coeffs == rb.verge.coeffs and np.array_equal(ra.verge.points, rb.verge.points) and ra.verge.confidence == rb.verge.confidence)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_enhanced_process_scaled_is_process_of_the_working_frame(side, rng):
+    """For the enhanced method a 480x360 frame through ``process_scaled`` gives bit for bit the
+    results of ``process(to_working(frame))``; the paper method keeps the unrounded float zone."""
+    import cv2
+
+    frames = []
+    for k in range(10):
+        scene = RoadScene(width_m=3.5, offset_m=0.3 * np.sin(0.8 * k), curvature_1pm=0.02 * np.cos(0.5 * k), shadow=[None, (2.0, 4.0)][k % 2], shadow_gain=0.5, noise=10.0)
+        frames.append(cv2.resize(render(scene, rng)[0], (480, 360), interpolation=cv2.INTER_CUBIC))
+    a, b = VergeTracker(side, "enhanced"), VergeTracker(side, "enhanced")
+    found = 0
+    for f in frames:
+        ra, rb = a.process(to_working(f)), b.process_scaled(f)
+        assert _results_equal(ra, rb)
+        found += ra.verge is not None
+    assert found >= 5
+    assert pipeline.to_working_zone(frames[0]).dtype == np.float32  # what the paper method reads
+
+
+def test_enhanced_process_scaled_camvid(shared_data):
+    import cv2
+
+    paths = sorted((shared_data / "camvid-dev" / "0006R0" / "images").iterdir())[:30]
+    frames = [cv2.resize(cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB), (480, 360), interpolation=cv2.INTER_AREA) for p in paths]
+    a, b = VergeTracker("left", "enhanced"), VergeTracker("left", "enhanced")
+    assert all(_results_equal(a.process(to_working(f)), b.process_scaled(f)) for f in frames)

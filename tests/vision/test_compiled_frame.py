@@ -77,3 +77,19 @@ def test_enhanced_process_scaled_camvid(shared_data):
     frames = [cv2.resize(cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB), (480, 360), interpolation=cv2.INTER_AREA) for p in paths]
     a, b = VergeTracker("left", "enhanced"), VergeTracker("left", "enhanced")
     assert all(_results_equal(a.process(to_working(f)), b.process_scaled(f)) for f in frames)
+
+
+@pytest.mark.parametrize("contrast", [-5.0, 0.0, 0.5, 59.5, 60.0, 60.2, 764.9, 765.0, 766.0, 1e6])
+@pytest.mark.parametrize("kernel_px", [2, 7, 8, 16])
+def test_paint_kernel_thresholds_and_windows(contrast, kernel_px, rng):
+    """The compiled paint suppression's integer threshold (ceil of the float32 one) and its
+    power-of-two windows, against the OpenCV form, at the threshold's edges and for kernels up to
+    wider than a power of two (16: one window, no overlap)."""
+    from forkpilot.vision.paint import suppress_paint
+
+    zone = rng.integers(0, 256, (12, 37, 3), dtype=np.uint8)
+    zone[:, 5:8] = 255  # narrow bright lines: a top-hat up to 765
+    zone[3, 20:22] = (250, 10, 0)
+    out = np.empty_like(zone)
+    kernels.paint_open_u8(zone, kernel_px, kernel_px // 2, contrast, out, np.empty(3 * 37, np.uint8))
+    assert np.array_equal(out, suppress_paint(zone, kernel_px, contrast))

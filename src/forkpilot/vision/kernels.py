@@ -27,51 +27,105 @@ RATIO_CODES = {"r/s": 0, "g/s": 1, "b/s": 2, "grad": 3}
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _min_run(a, b, d):
+    """``d`` = the elementwise minimum of ``a`` and ``b`` (views of equal length, indexed from 0)."""
+    for j in range(d.shape[0]):
+        x, y = a[j], b[j]
+        d[j] = x if x < y else y
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _max_run(a, b, d):
+    """``d`` = the elementwise maximum of ``a`` and ``b``."""
+    for j in range(d.shape[0]):
+        x, y = a[j], b[j]
+        d[j] = x if x > y else y
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def paint_open_u8(src, kernel_px, anchor, min_contrast, out, ero):
     """``out`` = the zone (H, W, 3) uint8 with each pixel whose white top-hat (summed over R, G,
     B) is at least ``min_contrast`` replaced by its row-wise grey opening: the 8-bit case of
     :func:`forkpilot.vision.paint.suppress_paint`. The opening follows OpenCV's erode-then-dilate
     with a 1 x ``kernel_px`` kernel anchored at ``anchor``: element i reads column x + i − anchor,
     and columns outside the image are left out of the min and the max (OpenCV's default border
-    value for morphology). ``ero``: a (W·3,) uint8 work row."""
+    value for morphology). ``ero``: a (W·3,) uint8 work row.
+
+    How: each row is padded with ``kernel_px`` pixels of 255 (erosion) or 0 (dilation), which
+    leave the outside columns out exactly; the minimum (maximum) over windows of 1, 2, 4 ...
+    pixels by doubling, and over ``kernel_px`` pixels as that of two overlapping power-of-two
+    windows (min and max are idempotent, so the overlap changes nothing): 3 passes a row for
+    7 px instead of 7. Every loop reads and writes contiguous views indexed from 0, so that
+    numba vectorises it; a slice assignment (``a[i:j] = b``) is not, and a copy loop is."""
     h, w = src.shape[0], src.shape[1]
     n = 3 * w
-    # the reference compares a float32 top-hat with the threshold, which numpy casts to float32
-    contrast = np.float32(min_contrast)
+    pad = 3 * kernel_px
+    size = n + 2 * pad
     s2 = src.reshape(h, n)  # views: channels interleaved along the row, neighbours 3 apart
     o2 = out.reshape(h, n)
+    row = np.empty(size, np.uint8)  # the source row padded with 255
+    eroded = np.empty(size, np.uint8)  # the eroded row padded with 0
+    work = (np.empty(size, np.uint8), np.empty(size, np.uint8))
+    row[:pad] = 255
+    row[pad + n :] = 255
+    eroded[:pad] = 0
+    eroded[pad + n :] = 0
+    # the reference compares a float32 top-hat with the threshold, which numpy casts to float32;
+    # the top-hat is an integer of at most 765, so that is top >= ceil(threshold) (none for NaN)
+    c32 = np.float32(min_contrast)
+    thr = np.uint16(0) if c32 <= 0 else (np.uint16(766) if not c32 <= 765 else np.uint16(np.ceil(c32)))
+    top3 = np.empty(n, np.uint16)
+    flag = np.zeros(n + 2, np.uint8)  # 1 at the first byte of a paint pixel, behind two zeros
+    first = np.zeros(n, np.uint8)
+    for x in range(w):
+        first[3 * x] = 1
+    lo = pad - 3 * anchor  # the window of column x starts at x − anchor
+    width = 1
+    while 2 * width <= kernel_px:
+        width *= 2
+    last = 3 * (kernel_px - width)  # the second power-of-two window starts this far after the first
     for y in range(h):
-        # the passes read and write through re-based row views, so that every index is a range
-        # index from 0: numba then drops its negative-index handling and the loops vectorise (30x)
-        ero[:] = 255
-        for i in range(kernel_px):
-            off = 3 * (i - anchor)
-            lo, hi = max(0, -off), min(n, n - off)
-            src_v, dst_v = s2[y, lo + off : hi + off], ero[lo:hi]
-            for j in range(hi - lo):
-                v, e = src_v[j], dst_v[j]
-                dst_v[j] = v if v < e else e
-        orow, srow = o2[y], s2[y]
-        orow[:] = 0
-        for i in range(kernel_px):
-            off = 3 * (i - anchor)
-            lo, hi = max(0, -off), min(n, n - off)
-            src_v, dst_v = ero[lo + off : hi + off], orow[lo:hi]
-            for j in range(hi - lo):
-                v, e = src_v[j], dst_v[j]
-                dst_v[j] = v if v > e else e
+        srow, orow = s2[y], o2[y]
+        mid = row[pad : pad + n]
+        for j in range(n):
+            mid[j] = srow[j]
+        for op in range(2):
+            cur = row if op == 0 else eroded
+            span, k = 1, 0
+            while 2 * span <= kernel_px:
+                cnt = size - 3 * (2 * span - 1)
+                nxt = work[k]
+                if op == 0:
+                    _min_run(cur[:cnt], cur[3 * span : 3 * span + cnt], nxt[:cnt])
+                else:
+                    _max_run(cur[:cnt], cur[3 * span : 3 * span + cnt], nxt[:cnt])
+                cur = nxt
+                k ^= 1
+                span *= 2
+            if op == 0:
+                _min_run(cur[lo : lo + n], cur[lo + last : lo + last + n], eroded[pad : pad + n])
+            else:
+                _max_run(cur[lo : lo + n], cur[lo + last : lo + last + n], orow)
         # orow now holds the opening; keep it only where the pixel stands far enough above it.
         # The top-hat, saturating as cv2.subtract (an opening with an even kernel may exceed its
-        # input), first elementwise into ero (free again), then summed per pixel
+        # input), elementwise into ero, summed over each byte and the next two (a pixel's sum at
+        # its first byte), flagged there and spread to the pixel's other two bytes
         for j in range(n):
             a, o = srow[j], orow[j]
             ero[j] = a - o if a > o else 0
-        for x in range(w):
-            top = np.int32(ero[3 * x]) + np.int32(ero[3 * x + 1]) + np.int32(ero[3 * x + 2])
-            if not top >= contrast:
-                orow[3 * x] = srow[3 * x]
-                orow[3 * x + 1] = srow[3 * x + 1]
-                orow[3 * x + 2] = srow[3 * x + 2]
+        e0, e1, e2 = ero[: n - 2], ero[1 : n - 1], ero[2:n]
+        for j in range(n - 2):
+            top3[j] = np.uint16(e0[j]) + np.uint16(e1[j]) + np.uint16(e2[j])
+        top3[n - 2] = 0
+        top3[n - 1] = 0
+        f2 = flag[2:]
+        for j in range(n):
+            f2[j] = first[j] if top3[j] >= thr else np.uint8(0)
+        f0, f1 = flag[:n], flag[1 : n + 1]
+        # a select as a byte mask (0 or 255): the branch-free form vectorises
+        for j in range(n):
+            m = np.uint8(0) - (f2[j] | f1[j] | f0[j])
+            orow[j] = (orow[j] & m) | (srow[j] & ~m)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

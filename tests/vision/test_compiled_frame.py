@@ -93,3 +93,4 @@ def test_paint_kernel_thresholds_and_windows(contrast, kernel_px, rng):
     out = np.empty_like(zone)
     kernels.paint_open_u8(zone, kernel_px, kernel_px // 2, contrast, out, np.empty(3 * 37, np.uint8))
     assert np.array_equal(out, suppress_paint(zone, kernel_px, contrast))
+

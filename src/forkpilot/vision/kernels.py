@@ -163,28 +163,40 @@ def ratio_band_sums_u8(zone, codes, s16, plane, out):
     k765 = np.float32(1.0 / 765.0)
     one = np.float32(1.0)
     z2 = zone.reshape(h, 3 * w)
-    out[:] = 0.0
-    # row views indexed from 0 (see paint_open_u8: the loops vectorise)
+    n_k = codes.shape[0]
+    # one row's R, G, B as float32 and each plane's band sum: contiguous rows, indexed from 0 (see
+    # paint_open_u8: the loops vectorise), accumulated here and scaled into ``out`` once per band
+    chans = np.empty((3, w), np.float32)
+    acc = np.empty((n_k, w), np.float32)
     for y in range(h):
         zr, sr = z2[y], s16[y]
         for x in range(w):
             sr[x] = np.int16(zr[3 * x]) + np.int16(zr[3 * x + 1]) + np.int16(zr[3 * x + 2])
     for b in range(bands):
+        for k in range(n_k):
+            a = acc[k]
+            for x in range(w):
+                a[x] = 0.0
         for r in range(10):
             y = 10 * b + r
-            sr = s16[y]
+            sr, zr = s16[y], z2[y]
+            c0, c1, c2 = chans[0], chans[1], chans[2]
+            for x in range(w):
+                c0[x] = np.float32(zr[3 * x])
+                c1[x] = np.float32(zr[3 * x + 1])
+                c2[x] = np.float32(zr[3 * x + 2])
             for x in range(w):
                 sf = np.float32(sr[x])
                 plane[x] = sf if sf > one else one
-            for k in range(codes.shape[0]):
+            for k in range(n_k):
                 code = codes[k]
-                dst = out[k, b]
+                dst = acc[k]
                 if code < 3:
                     # the quotients of the band's rows summed from the top down in float32 (from 0:
                     # exact, every quotient is >= 0), as numpy sums the reshaped planes' axis 1
-                    ch = z2[y, code::3]
+                    ch = chans[code]
                     for x in range(w):
-                        dst[x] += np.float32(ch[x]) / plane[x]
+                        dst[x] += ch[x] / plane[x]
                 else:
                     # integer sums (at most 15300) held exactly in float32 until the one scaling
                     if 0 < y < h - 1:
@@ -194,11 +206,14 @@ def ratio_band_sums_u8(zone, codes, s16, plane, out):
                     right, left, mid = sr[2:], sr[: w - 2], dst[1 : w - 1]
                     for x in range(w - 2):
                         mid[x] += np.float32(abs(np.int32(right[x]) - np.int32(left[x])))
-    for k in range(codes.shape[0]):
-        for b in range(bands):
-            dst = out[k, b]
-            for x in range(w):
-                dst[x] = (dst[x] * k765) * tenth if codes[k] == 3 else dst[x] * tenth
+        for k in range(n_k):
+            src, dst = acc[k], out[k, b]
+            if codes[k] == 3:
+                for x in range(w):
+                    dst[x] = (src[x] * k765) * tenth
+            else:
+                for x in range(w):
+                    dst[x] = src[x] * tenth
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -211,24 +226,41 @@ def snap_table_i16(band, mirrored, pad, h, table):
     9·2550, so the int32 arithmetic stored as int16 equals the former int16 arithmetic."""
     rows, w = band.shape[0], band.shape[1]
     n = table.shape[1]
-    ext = np.empty((n, 3), np.int32)
-    box = np.empty((n - 2, 3), np.int32)
+    m = 3 * n
+    # one row at a time on the interleaved columns (channels 3 apart), in views indexed from 0
+    ext = np.empty(m, np.int32)
+    box = np.empty(m, np.int32)
+    dif = np.empty(m, np.int32)
     for r in range(rows):
-        for t in range(n):
-            q = min(max(t - pad, 0), w - 1)
-            if mirrored:
-                q = w - 1 - q
+        src = band[r].ravel()
+        mid = ext[3 * pad : 3 * (pad + w)]
+        if mirrored:
+            for q in range(w):
+                for c in range(3):
+                    mid[3 * q + c] = src[3 * (w - 1 - q) + c]
+        else:
+            for j in range(3 * w):
+                mid[j] = src[j]
+        for t in range(pad):
             for c in range(3):
-                ext[t, c] = band[r, q, c]
-        for t in range(n - 2):
-            for c in range(3):
-                box[t, c] = ext[t, c] + ext[t + 1, c] + ext[t + 2, c]
+                ext[3 * t + c] = mid[c]
+                ext[3 * (pad + w + t) + c] = mid[3 * (w - 1) + c]
+        cnt = m - 6
+        e0, e1, e2, bx = ext[:cnt], ext[3 : 3 + cnt], ext[6 : 6 + cnt], box[:cnt]
+        for j in range(cnt):
+            bx[j] = e0[j] + e1[j] + e2[j]
+        cnt2 = cnt - 3 * h
+        right, left, d = box[3 * h : 3 * h + cnt2], box[:cnt2], dif[:cnt2]
+        for j in range(cnt2):
+            d[j] = abs(right[j] - left[j])
+        trow = table[r]
         for t in range(h):
-            table[r, t] = 0
+            trow[t] = 0
         for t in range(n - 2, n):
-            table[r, t] = 0
+            trow[t] = 0
         for t in range(h, n - 2):
-            table[r, t] = abs(box[t, 0] - box[t - h, 0]) + abs(box[t, 1] - box[t - h, 1]) + abs(box[t, 2] - box[t - h, 2])
+            j = 3 * (t - h)
+            trow[t] = dif[j] + dif[j + 1] + dif[j + 2]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -94,3 +94,63 @@ def test_paint_kernel_thresholds_and_windows(contrast, kernel_px, rng):
     kernels.paint_open_u8(zone, kernel_px, kernel_px // 2, contrast, out, np.empty(3 * 37, np.uint8))
     assert np.array_equal(out, suppress_paint(zone, kernel_px, contrast))
 
+
+def _close(a, b, rel=1e-9):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return a.shape == b.shape and bool(np.all(np.abs(a - b) <= rel * np.maximum(np.abs(b), np.abs(b).max() * 1e-3 + 1e-300)))
+
+
+def _numpy_tracker(side="right"):
+    """An enhanced tracker that runs the numpy forms (the reference)."""
+    t = VergeTracker(side, "enhanced")
+    t._compiled = False
+    return t
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), spread=st.sampled_from([1e-3, 0.05, 0.3]))
+def test_prior_stats_kernel_close_to_numpy(seed, spread):
+    """The road-prior statistics, compiled (row-order sums, a stable sort for the k farthest)
+    against the numpy form (BLAS sums, argpartition): the same to 1e-9 relative."""
+    rng = np.random.default_rng(seed)
+    feats = rng.normal(0.5, spread, (12, 32, 4))
+    feats[9:, 10:22] += 0.4 * spread  # a road seed that stands apart
+    compiled, ref = VergeTracker("right", "enhanced"), _numpy_tracker()
+    a, b = compiled._prior_classifier(feats), ref._prior_classifier(feats)
+    assert _close(a.means, b.means) and _close(a.covs, b.covs) and np.array_equal(a.priors, b.priors)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), gate=st.sampled_from([0.0, 1.0, 9.0]), fitted=st.booleans(), road_fraction=st.sampled_from([0.005, 0.5, 0.995]))
+def test_adapt_stats_kernel_close_to_numpy(seed, gate, fitted, road_fraction):
+    """The per-frame adaptation, compiled against the numpy form: the gate's road windows and the
+    blended statistics to 1e-9 relative; too few windows in a class keep the old statistics."""
+    from forkpilot.vision.classifier import GaussianBayes
+
+    rng = np.random.default_rng(seed)
+    feats = rng.normal(0.5, 0.1, (12, 32, 4))
+    comp = rng.random((12, 32)) < road_fraction
+    compiled, ref = VergeTracker("right", "enhanced"), _numpy_tracker()
+    theta = np.array([60.0 + 40.0 * rng.random(), -20.0, 3.0])
+    for t in (compiled, ref):
+        t.method = t.method.model_copy(update={"adapt_gate": gate})
+        t.rls.theta = theta
+    clf = GaussianBayes("linear", 1e-4)
+    if fitted:
+        clf.set_stats(rng.normal(0.5, 0.1, (2, 4)), np.stack([np.cov(rng.normal(0, 0.1, (4, 40))) for _ in range(2)]), np.array([0.4, 0.6]))
+    a, b = compiled._adapted(clf, feats, comp), ref._adapted(clf, feats, comp)
+    assert a.fitted == b.fitted
+    if a.fitted:
+        assert _close(a.means, b.means) and _close(a.covs, b.covs) and _close(a.priors, b.priors)
+
+
+def test_inverse_kernel_close_to_opencv(rng):
+    from forkpilot.vision.classifier import inverse
+
+    for d in range(1, 7):
+        for _ in range(20):
+            m = rng.normal(0, 1, (d, d + 3))
+            a = m @ m.T + 1e-4 * np.eye(d)
+            out = np.empty((d, d))
+            kernels._inverse_into(a, out)
+            assert np.allclose(out, inverse(a), rtol=1e-9, atol=1e-9 * np.abs(inverse(a)).max())

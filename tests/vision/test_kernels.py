@@ -168,10 +168,25 @@ def test_snap_table_kernel_equals_numpy(side, rng):
 
 
 def _key(r):
-    """A frame result as bytes (bit for bit, and a NaN RMS equals itself)."""
+    """A frame result: the points, rows, windows, reason and re-initialisation as bytes (bit for
+    bit), and the coefficients, confidence and RMS. Those come through the classifier statistics,
+    which the compiled path sums in row order and BLAS in its own (docs/vision.md, ninth speed
+    round), so they are compared to 1e-9 relative (:func:`_same`)."""
     v = r.verge
-    numbers = None if v is None else np.array([*v.coeffs, *v.rows, v.confidence, v.rms_px]).tobytes() + v.points.tobytes()
-    return numbers, r.windows.tobytes(), r.reason, r.reinitialised
+    exact = None if v is None else np.array(v.rows).tobytes() + v.points.tobytes()
+    numbers = None if v is None else np.array([*v.coeffs, v.confidence, v.rms_px])
+    return (exact, r.windows.tobytes(), r.reason, r.reinitialised), numbers
+
+
+def _same(a, b) -> bool:
+    if [k for k, _ in a] != [k for k, _ in b]:
+        return False
+    for (_, x), (_, y) in zip(a, b):
+        if (x is None) != (y is None):
+            return False
+        if x is not None and not np.allclose(x, y, rtol=1e-9, atol=0.0, equal_nan=True):
+            return False
+    return True
 
 
 def _results(frames, side, kern):
@@ -192,7 +207,7 @@ def _results(frames, side, kern):
 def test_tracker_sequence_compiled_equals_numpy(side, rng):
     frames = list(_frames(rng, 24))
     kern = pipeline.compiled_kernels()
-    assert _results(frames, side, kern) == _results(frames, side, None)
+    assert _same(_results(frames, side, kern), _results(frames, side, None))
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
@@ -200,7 +215,7 @@ def test_tracker_camvid_compiled_equals_numpy(side, shared_data):
     zones = _camvid_zones(shared_data, 40)
     frames = [np.concatenate([np.zeros_like(z), z]) for z in zones]  # only rows 120.. are read
     kern = pipeline.compiled_kernels()
-    assert _results(frames, side, kern) == _results(frames, side, None)
+    assert _same(_results(frames, side, kern), _results(frames, side, None))
 
 
 def test_numba_failure_falls_back_with_one_warning(monkeypatch, caplog, rng):
@@ -223,7 +238,7 @@ def test_numba_failure_falls_back_with_one_warning(monkeypatch, caplog, rng):
     for f in frames:
         r = tr.process(f)
         got.append(_key(r))
-    assert got == ref
+    assert _same(got, ref)
 
 
 def test_cli_and_paper_method_do_not_import_numba():
@@ -254,7 +269,7 @@ def test_compile_failure_falls_back(monkeypatch, caplog, rng):
         assert pipeline.compiled_kernels() is None
         assert pipeline.compiled_kernels() is None  # tried once
     assert sum("no LLVM target" in r.getMessage() for r in caplog.records) == 1
-    assert _results(frames, "left", None) == ref
+    assert _same(_results(frames, "left", None), ref)
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

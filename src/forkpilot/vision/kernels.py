@@ -521,6 +521,153 @@ def snap_spans(rows, x, s_max, grid_rows, span, start):
         start[k] = np.int64(np.rint(x[k] + 0.5)) - sp
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _inverse_into(a, out):
+    """``out`` = the inverse of the small square matrix ``a`` by Gauss-Jordan elimination with
+    partial pivoting (the classifier's regularised covariances, never singular; a singular one
+    gives non-finite entries, as a zero pivot divides)."""
+    d = a.shape[0]
+    m = np.empty((d, 2 * d))
+    for i in range(d):
+        for j in range(d):
+            m[i, j] = a[i, j]
+            m[i, d + j] = 1.0 if i == j else 0.0
+    for c in range(d):
+        p = c
+        for r in range(c + 1, d):
+            if abs(m[r, c]) > abs(m[p, c]):
+                p = r
+        if p != c:
+            for j in range(2 * d):
+                m[c, j], m[p, j] = m[p, j], m[c, j]
+        piv = m[c, c]
+        for j in range(2 * d):
+            m[c, j] /= piv
+        for r in range(d):
+            if r != c:
+                f = m[r, c]
+                if f != 0.0:
+                    for j in range(2 * d):
+                        m[r, j] -= f * m[c, j]
+    for i in range(d):
+        for j in range(d):
+            out[i, j] = m[i, d + j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _row_stats(x, idx, mean, cov):
+    """Mean and unbiased covariance (divisor max(n − 1, 1)) of the rows ``x[idx]``, summed in
+    the order of ``idx``: :meth:`forkpilot.vision.classifier.GaussianBayes.class_stats`."""
+    n, d = idx.shape[0], x.shape[1]
+    for j in range(d):
+        mean[j] = 0.0
+    for i in range(n):
+        for j in range(d):
+            mean[j] += x[idx[i], j]
+    for j in range(d):
+        mean[j] /= n
+    for j in range(d):
+        for l in range(d):
+            cov[j, l] = 0.0
+    for i in range(n):
+        r = idx[i]
+        for j in range(d):
+            dj = x[r, j] - mean[j]
+            for l in range(j, d):
+                cov[j, l] += dj * (x[r, l] - mean[l])
+    div = max(n - 1, 1)
+    for j in range(d):
+        for l in range(j, d):
+            cov[j, l] /= div
+            cov[l, j] = cov[j, l]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _mahalanobis(x, r, mean, inv):
+    """(x[r] − mean)ᵀ inv (x[r] − mean), as ((d @ inv) * d).sum() orders it."""
+    d = x.shape[1]
+    total = 0.0
+    for l in range(d):
+        acc = 0.0
+        for j in range(d):
+            acc += (x[r, j] - mean[j]) * inv[j, l]
+        total += acc * (x[r, l] - mean[l])
+    return total
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def prior_stats(x, seed, others, k, reg, means, covs):
+    """``VergeTracker._prior_classifier`` of the window features ``x`` (N, D): the road class
+    from the ``seed`` rows, the non-road class from the ``k`` rows of ``others`` farthest
+    (Mahalanobis, covariance + ``reg``·I) from it, into ``means`` (2, D) and ``covs`` (2, D, D)
+    (index 0 non-road). The k farthest are taken by a stable sort, so of equal distances the
+    first; numpy's ``argpartition`` leaves that order open and sums the k in its own order, and
+    BLAS sums in its own: the statistics agree to rounding (tests: 1e-9 relative)."""
+    d = x.shape[1]
+    _row_stats(x, seed, means[1], covs[1])
+    a = covs[1].copy()
+    for j in range(d):
+        a[j, j] += reg
+    inv = np.empty((d, d))
+    _inverse_into(a, inv)
+    maha = np.empty(others.shape[0])
+    for i in range(others.shape[0]):
+        maha[i] = -_mahalanobis(x, others[i], means[1], inv)
+    far = others[np.argsort(maha, kind="mergesort")[:k]]
+    _row_stats(x, far, means[0], covs[0])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def adapt_stats(x, road, gate, road_mean, road_cov, reg, min_samples, rate, old_means, old_covs, old_priors, blend, means, covs, priors):
+    """The adaptation of ``VergeTracker._adapted`` after the road side of the verge: with
+    ``gate`` > 0, road rows farther than ``gate`` (squared Mahalanobis from ``road_mean`` with
+    ``road_cov`` + ``reg``·I) leave the road class (``road`` is written); then
+    :meth:`forkpilot.vision.classifier.GaussianBayes.fit` at ``rate``, blended with the old
+    statistics when ``blend``. Returns False (outputs unset) when a class has fewer than
+    ``min_samples`` rows. Sums in row order (BLAS's order differs: tests, 1e-9 relative)."""
+    n, d = x.shape[0], x.shape[1]
+    if gate > 0:
+        a = road_cov.copy()
+        for j in range(d):
+            a[j, j] += reg
+        inv = np.empty((d, d))
+        _inverse_into(a, inv)
+        for i in range(n):
+            if road[i] and not _mahalanobis(x, i, road_mean, inv) <= gate:
+                road[i] = False
+    n1 = 0
+    for i in range(n):
+        if road[i]:
+            n1 += 1
+    n0 = n - n1
+    if n1 < min_samples or n0 < min_samples:
+        return False
+    idx1 = np.empty(n1, np.int64)
+    idx0 = np.empty(n0, np.int64)
+    i0 = i1 = 0
+    for i in range(n):
+        if road[i]:
+            idx1[i1] = i
+            i1 += 1
+        else:
+            idx0[i0] = i
+            i0 += 1
+    _row_stats(x, idx0, means[0], covs[0])
+    _row_stats(x, idx1, means[1], covs[1])
+    priors[0] = n0 / n
+    priors[1] = n1 / n
+    if blend:
+        # (1 − rate)·old + rate·new, as GaussianBayes.fit does in place
+        keep = 1 - rate
+        for c in range(2):
+            for j in range(d):
+                means[c, j] = means[c, j] * rate + keep * old_means[c, j]
+                for l in range(d):
+                    covs[c, j, l] = covs[c, j, l] * rate + keep * old_covs[c, j, l]
+            priors[c] = priors[c] * rate + keep * old_priors[c]
+    return True
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -542,4 +689,9 @@ def warm_up() -> None:
     assemble_bands(sums, np.array([0, 3, 4, 4], np.int64), np.array([0, 0, 1, 2], np.int64), np.empty((2, 16, 4)))
     snap_spans(np.array([0, 11], np.int64), np.array([3.5, 200.5]), 30, 12, np.empty(2, np.int64), np.empty(2, np.int64))
     area_3to2_u8(rng.integers(0, 256, (6, 12, 3), dtype=np.uint8), np.empty((4, 8, 3), np.uint8), np.empty(36, np.uint16), np.empty(36, np.uint16))
+    feats = rng.random((40, 4))
+    means, covs = np.empty((2, 4)), np.empty((2, 4, 4))
+    prior_stats(feats, np.arange(10, dtype=np.int64), np.arange(10, 40, dtype=np.int64), 8, 1e-4, means, covs)
+    road = np.arange(40) % 3 == 0
+    adapt_stats(feats, road, 9.0, means[1], covs[1], 1e-4, 4, 0.7, means.copy(), covs.copy(), np.array([0.5, 0.5]), True, np.empty((2, 4)), np.empty((2, 4, 4)), np.empty(2))
     refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

@@ -718,12 +718,17 @@ class VergeTracker:
         c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
         x = feats.reshape(-1, feats.shape[-1])
         seed, others, k = self._seed
+        n1 = len(seed)
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            means, covs = np.empty((2, x.shape[1])), np.empty((2, x.shape[1], x.shape[1]))
+            kern.prior_stats(np.ascontiguousarray(x), seed, others, k, float(self.config.classifier.regularisation), means, covs)
+            c.set_stats(means, covs, np.array([k / (k + n1), n1 / (k + n1)]))
+            return c
         m1, c1 = GaussianBayes.class_stats(x.take(seed, axis=0))
         d = x.take(others, axis=0)
         d -= m1
         maha = ((d @ inverse(c1 + self.config.classifier.regularisation * np.eye(len(m1)))) * d) @ np.ones(len(m1))
         m0, c0 = GaussianBayes.class_stats(x.take(others[np.argpartition(-maha, k)[:k]], axis=0))
-        n1 = len(seed)
         # what fit() would give on the seed (road) and the k farthest windows (non-road)
         c.set_stats(np.array([m0, m1]), np.array([c0, c1]), np.array([k / (k + n1), n1 / (k + n1)]))
         return c
@@ -1282,6 +1287,8 @@ class VergeTracker:
         road = (comp & road_side).ravel()
         x = feats.reshape(-1, feats.shape[-1])
         gate = self.method.adapt_gate
+        if not self.method.adapt_clear_px and self._compiled and (kern := compiled_kernels()) is not None:
+            return self._adapted_compiled(kern, classifier, x, road, gate)
         if gate > 0 and classifier.fitted and road.any():
             # only windows that the current road model explains: a shadow band or a vehicle inside
             # the road component must not drag the road statistics towards it
@@ -1296,4 +1303,19 @@ class VergeTracker:
             clear = (np.abs(COL_CENTRES[None, :] - x_verge[:, None]) >= m_clear).ravel()
             x, road = x[clear], road[clear]
         c.fit(x, road, cc.min_samples, cc.adapt_rate)
+        return c
+
+    def _adapted_compiled(self, kern, classifier: GaussianBayes, x: np.ndarray, road: np.ndarray, gate: float) -> GaussianBayes:
+        """:meth:`_adapted` (without ``adapt_clear_px``) by the compiled kernel: the gate and
+        :meth:`GaussianBayes.fit` in one call, the same statistics to rounding."""
+        cc = self.config.classifier
+        c = classifier.successor()
+        d = x.shape[1]
+        gated = gate > 0 and classifier.fitted and road.any()
+        m_road, c_road = (classifier.means[1], classifier.covs[1]) if gated else (np.zeros(d), np.zeros((d, d)))
+        old = (classifier.means, classifier.covs, classifier.priors) if classifier.fitted else (np.zeros((2, d)), np.zeros((2, d, d)), np.zeros(2))
+        means, covs, priors = np.empty((2, d)), np.empty((2, d, d)), np.empty(2)
+        blend = classifier.fitted and cc.adapt_rate < 1.0
+        if kern.adapt_stats(np.ascontiguousarray(x), road, float(gate * d) if gated else 0.0, m_road, c_road, float(cc.regularisation), int(cc.min_samples), float(cc.adapt_rate), *old, bool(blend), means, covs, priors):
+            c.set_stats(means, covs, priors)
         return c

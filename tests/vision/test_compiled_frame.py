@@ -154,3 +154,55 @@ def test_inverse_kernel_close_to_opencv(rng):
             out = np.empty((d, d))
             kernels._inverse_into(a, out)
             assert np.allclose(out, inverse(a), rtol=1e-9, atol=1e-9 * np.abs(inverse(a)).max())
+
+
+def _random_classifier(rng, d, kern):
+    from forkpilot.vision.classifier import GaussianBayes
+
+    c = GaussianBayes("linear", 1e-4)
+    c.kern = kern
+    covs = np.stack([np.cov(rng.normal(0, rng.uniform(0.01, 0.3), (d, 3 * d + 5))) for _ in range(2)])
+    c.set_stats(rng.normal(0.5, 0.2, (2, d)), covs, np.array([0.3, 0.7]))
+    return c
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), d=st.integers(3, 6))
+def test_discriminant_and_separation_kernels_close_to_numpy(seed, d):
+    """The linear discriminant (w, k), the scores and the Bhattacharyya separation, compiled
+    against the OpenCV/BLAS forms: 1e-9 relative (two features keep their closed form)."""
+    rng = np.random.default_rng(seed)
+    a = _random_classifier(rng, d, pipeline._compiled_ref())
+    b = a.copy()
+    b.kern = None
+    pa, pb = a._prepared(), b._prepared()
+    assert pa[0] == pb[0] == "linear"
+    assert _close(pa[1], pb[1]) and abs(pa[2] - pb[2]) <= 1e-9 * max(abs(pb[2]), np.abs(pb[1]).max())
+    x = rng.normal(0.5, 0.2, (12, 32, d))
+    sa, sb = a.score(x), b.score(x)
+    assert np.allclose(sa, sb, rtol=1e-9, atol=1e-9 * np.abs(sb).max())
+    assert abs(a.separation() - b.separation()) <= 1e-9 * abs(b.separation())
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12), straight=st.sampled_from([0.0, 1.0]), lam=st.sampled_from([0.35, 0.6, 1.0]), given_phi=st.booleans())
+def test_rls_update_kernel_close_to_numpy(seed, n, straight, lam, given_phi):
+    """The RLS block update, compiled (Cholesky in loop order) against the OpenCV/BLAS form,
+    over a few frames from the prior: θ and P to 1e-9 of their largest entry."""
+    from forkpilot.vision.rls import VergeRLS, regressor
+
+    rng = np.random.default_rng(seed)
+    a, b = VergeRLS(lam, (1e4, 1e4, 100.0)), VergeRLS(lam, (1e4, 1e4, 100.0))
+    a.kern = pipeline._compiled_ref()
+    for _ in range(3):
+        y = 124.5 + 10.0 * rng.choice(12, n, replace=False)
+        x = 100.0 + 0.5 * (y - 120.0) + rng.normal(0, 3, n)
+        w = rng.uniform(0.05, 0.5, n)
+        phi = regressor(y) if given_phi else None
+        a.update(y, x, w, straight_weight=straight, phi=phi)
+        b.update(y, x, w, straight_weight=straight, phi=phi)
+        assert a.updates == b.updates
+        # relative to the largest entry: P0's prior scale (1e4) against its small off-diagonal
+        # entries makes an entry-wise relative figure meaningless for those
+        for got, ref in ((a.theta, b.theta), (a.P, b.P)):
+            assert np.abs(got - ref).max() <= 1e-9 * np.abs(ref).max()

@@ -56,6 +56,9 @@ class GaussianBayes:
         self.covs: np.ndarray | None = None  # (2, D, D)
         self.priors = np.array([0.5, 0.5])
         self._cache: tuple | None = None
+        # the compiled kernels (forkpilot.vision.kernels) when the tracker runs them: the linear
+        # discriminant and the separation of more than two features then come from one call each
+        self.kern = None
 
     @property
     def fitted(self) -> bool:
@@ -63,6 +66,7 @@ class GaussianBayes:
 
     def copy(self) -> "GaussianBayes":
         other = GaussianBayes(self.kind, self.reg)
+        other.kern = self.kern
         if self.fitted:
             other.set_stats(self.means.copy(), self.covs.copy(), self.priors.copy())
         return other
@@ -124,6 +128,7 @@ class GaussianBayes:
         """A classifier that starts from this one's statistics without copying them: every update
         (:meth:`fit`, :meth:`set_stats`) replaces the arrays rather than writing into them."""
         other = GaussianBayes(self.kind, self.reg)
+        other.kern = self.kern
         if self.fitted:
             other.set_stats(self.means, self.covs, self.priors)
         return other
@@ -131,6 +136,7 @@ class GaussianBayes:
     def blended(self, other: "GaussianBayes", rate: float) -> "GaussianBayes":
         """Statistics (1 − rate)·self + rate·other, as a new classifier."""
         out = GaussianBayes(self.kind, self.reg)
+        out.kern = self.kern
         out.set_stats((1 - rate) * self.means + rate * other.means, (1 - rate) * self.covs + rate * other.covs, (1 - rate) * self.priors + rate * other.priors)
         return out
 
@@ -163,6 +169,11 @@ class GaussianBayes:
                 self._cache = self._linear2()
                 if self._cache is not None:
                     return self._cache
+            if self.kind == "linear" and self.kern is not None:
+                w = np.empty(self.means.shape[1])
+                k = self.kern.linear_discriminant(self.means, self.covs, self.priors, self.reg, w)
+                self._cache = ("linear", w, k)
+                return self._cache
             eye = self._eye()
             if self.kind == "linear":
                 pooled = self.priors[0] * self.covs[0] + self.priors[1] * self.covs[1] + eye
@@ -211,6 +222,8 @@ class GaussianBayes:
                 dm0, dm1 = m10 - m00, m11 - m01
                 quad = (d * dm0 * dm0 - (b + e) * dm0 * dm1 + a * dm1 * dm1) / det
                 return 0.125 * quad + 0.5 * (math.log(det) - 0.5 * (math.log(det0) + math.log(det1)))
+        if self.kern is not None:
+            return float(self.kern.bhattacharyya(self.means, self.covs, self.reg))
         eye = self._eye()
         c0, c1 = self.covs[0] + eye, self.covs[1] + eye
         c = 0.5 * (c0 + c1)

@@ -668,6 +668,175 @@ def adapt_stats(x, road, gate, road_mean, road_cov, reg, min_samples, rate, old_
     return True
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _log_det(a):
+    """log |a| of a small symmetric positive-definite matrix, from the pivots of an LU
+    decomposition with partial pivoting (NaN when the determinant is not positive)."""
+    d = a.shape[0]
+    m = a.copy()
+    det = 1.0
+    for c in range(d):
+        p = c
+        for r in range(c + 1, d):
+            if abs(m[r, c]) > abs(m[p, c]):
+                p = r
+        if p != c:
+            for j in range(d):
+                m[c, j], m[p, j] = m[p, j], m[c, j]
+            det = -det
+        piv = m[c, c]
+        det *= piv
+        if piv == 0.0:
+            break
+        for r in range(c + 1, d):
+            f = m[r, c] / piv
+            for j in range(c, d):
+                m[r, j] -= f * m[c, j]
+    return np.log(det) if det > 0 else np.nan
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def linear_discriminant(means, covs, priors, reg, w):
+    """The linear classifier of :meth:`forkpilot.vision.classifier.GaussianBayes._prepared`:
+    ``w`` = C⁻¹ (m1 − m0) for the pooled C = p0·C0 + p1·C1 + reg·I (the same elementwise
+    operations), returns k = −½ wᵀ(m1 + m0). The inverse and the products are summed in loop
+    order, not OpenCV's and BLAS's: the same to rounding (tests: 1e-9 relative)."""
+    d = means.shape[1]
+    pooled = np.empty((d, d))
+    for i in range(d):
+        for j in range(d):
+            pooled[i, j] = priors[0] * covs[0, i, j] + priors[1] * covs[1, i, j] + (reg if i == j else 0.0)
+    inv = np.empty((d, d))
+    _inverse_into(pooled, inv)
+    for i in range(d):
+        acc = 0.0
+        for j in range(d):
+            acc += inv[i, j] * (means[1, j] - means[0, j])
+        w[i] = acc
+    k = 0.0
+    for i in range(d):
+        k += w[i] * (means[1, i] + means[0, i])
+    return -0.5 * k
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def bhattacharyya(means, covs, reg):
+    """The Bhattacharyya distance of :meth:`forkpilot.vision.classifier.GaussianBayes._bhattacharyya`
+    (covariances + reg·I): ⅛ Δmᵀ C⁻¹ Δm + ½ (log|C| − ½ (log|C0| + log|C1|)), C = ½ (C0 + C1)."""
+    d = means.shape[1]
+    c0, c1, c = np.empty((d, d)), np.empty((d, d)), np.empty((d, d))
+    for i in range(d):
+        for j in range(d):
+            e = reg if i == j else 0.0
+            c0[i, j] = covs[0, i, j] + e
+            c1[i, j] = covs[1, i, j] + e
+            c[i, j] = 0.5 * (c0[i, j] + c1[i, j])
+    inv = np.empty((d, d))
+    _inverse_into(c, inv)
+    quad = 0.0
+    for j in range(d):
+        acc = 0.0
+        for i in range(d):
+            acc += 0.125 * (means[1, i] - means[0, i]) * inv[i, j]
+        quad += acc * (means[1, j] - means[0, j])
+    return quad + 0.5 * (_log_det(c) - 0.5 * (_log_det(c0) + _log_det(c1)))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _cholesky_solve(s, b, out):
+    """``out`` = s⁻¹ b for a symmetric positive-definite ``s`` (m, m) and ``b`` (m, q) by the
+    Cholesky factor; returns False (``out`` unset) when ``s`` is not positive definite."""
+    m, q = s.shape[0], b.shape[1]
+    low = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = s[i, j]
+            for t in range(j):
+                acc -= low[i, t] * low[j, t]
+            if i == j:
+                if not acc > 0.0:
+                    return False
+                low[i, i] = np.sqrt(acc)
+            else:
+                low[i, j] = acc / low[j, j]
+    for c in range(q):
+        for i in range(m):
+            acc = b[i, c]
+            for t in range(i):
+                acc -= low[i, t] * out[t, c]
+            out[i, c] = acc / low[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = out[i, c]
+            for t in range(i + 1, m):
+                acc -= low[t, i] * out[t, c]
+            out[i, c] = acc / low[i, i]
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def rls_update(phi_pts, x, w, straight_weight, lam, theta, p_old, theta_out, p_out):
+    """:meth:`forkpilot.vision.rls.VergeRLS.update` for the block of points with regressor
+    ``phi_pts`` (3, n), targets ``x``, weights ``w`` (floored at 1e-6) and, with
+    ``straight_weight`` > 0, the pseudo-measurement α = 0 last: equations (a)-(c), the gain by
+    a Cholesky solve, P symmetrised. Writes ``theta_out`` and ``p_out``; returns False (outputs
+    unset) when the innovation matrix is not positive definite (the numpy form then takes the
+    least-squares solution). Loop-order sums: the same to rounding (tests: 1e-9 relative)."""
+    n = x.shape[0]
+    m = n + 1 if straight_weight > 0 else n
+    phi = np.zeros((3, m))
+    xb = np.empty(m)
+    wb = np.empty(m)
+    for i in range(n):
+        for r in range(3):
+            phi[r, i] = phi_pts[r, i]
+        xb[i] = x[i]
+        wb[i] = 1e-6 if w[i] < 1e-6 else w[i]  # np.maximum: a NaN stays NaN
+    if m > n:
+        phi[2, n] = 1.0
+        xb[n] = 0.0
+        wb[n] = straight_weight
+    pphi = np.empty((3, m))
+    for r in range(3):
+        for i in range(m):
+            acc = 0.0
+            for t in range(3):
+                acc += p_old[r, t] * phi[t, i]
+            pphi[r, i] = acc
+    s = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for t in range(3):
+                acc += phi[t, i] * pphi[t, j]
+            s[i, j] = acc
+        s[i, i] += lam / wb[i]
+    pphi_t = np.ascontiguousarray(pphi.T)
+    sol = np.empty((m, 3))
+    if not _cholesky_solve(s, pphi_t, sol):
+        return False
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for i in range(m):
+                acc += sol[i, r] * pphi_t[i, c]
+            p_out[r, c] = (p_old[r, c] - acc) / lam
+    for r in range(3):
+        for c in range(r + 1, 3):
+            v = (p_out[r, c] + p_out[c, r]) * 0.5
+            p_out[r, c] = v
+            p_out[c, r] = v
+    for i in range(m):
+        xh = phi[0, i] * theta[0] + phi[1, i] * theta[1] + phi[2, i] * theta[2]
+        xb[i] = (xb[i] - xh) * wb[i]
+    g = np.zeros(3)
+    for r in range(3):
+        for i in range(m):
+            g[r] += phi[r, i] * xb[i]
+    for r in range(3):
+        theta_out[r] = theta[r] + (p_out[r, 0] * g[0] + p_out[r, 1] * g[1] + p_out[r, 2] * g[2])
+    return True
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -694,4 +863,7 @@ def warm_up() -> None:
     prior_stats(feats, np.arange(10, dtype=np.int64), np.arange(10, 40, dtype=np.int64), 8, 1e-4, means, covs)
     road = np.arange(40) % 3 == 0
     adapt_stats(feats, road, 9.0, means[1], covs[1], 1e-4, 4, 0.7, means.copy(), covs.copy(), np.array([0.5, 0.5]), True, np.empty((2, 4)), np.empty((2, 4, 4)), np.empty(2))
+    linear_discriminant(means, covs, np.array([0.4, 0.6]), 1e-4, np.empty(4))
+    bhattacharyya(means, covs, 1e-4)
+    rls_update(rng.random((3, 5)), rng.random(5), rng.random(5), 1.0, 0.35, np.zeros(3), np.eye(3), np.empty(3), np.empty((3, 3)))
     refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

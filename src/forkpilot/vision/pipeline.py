@@ -275,6 +275,37 @@ def compiled_kernels():
     return _KERNELS[0]
 
 
+class CompiledRef:
+    """A handle on the compiled kernels that classifiers and the RLS of a compiled tracker hold
+    (``kern``): it forwards attribute reads to :mod:`forkpilot.vision.kernels`, and a copy, a
+    deep copy or a pickle of a tracker takes the handle along (a module itself cannot be deep
+    copied, and the oracle evaluation and the scenarios deep-copy trackers)."""
+
+    def __getattr__(self, name: str):
+        return getattr(compiled_kernels(), name)
+
+    def __deepcopy__(self, memo) -> "CompiledRef":
+        return self
+
+    def __copy__(self) -> "CompiledRef":
+        return self
+
+    def __reduce__(self):
+        return (_compiled_ref, ())
+
+
+def _compiled_ref() -> "CompiledRef | None":
+    """The shared handle, None when the kernels are unavailable."""
+    if compiled_kernels() is None:
+        return None
+    if not _REF:
+        _REF.append(CompiledRef())
+    return _REF[0]
+
+
+_REF: list = []
+
+
 def _compiled_features8(kern, zone: np.ndarray, names: list[str], paint: tuple[int, float], scratch: "Scratch", sums: np.ndarray):
     """The band means (3 + K, 12, 320) into ``sums`` of a paint-suppressed 8-bit zone, and the
     original pixels' uint16 band sums and band means, by the compiled kernels: the same arrays as
@@ -677,17 +708,25 @@ class VergeTracker:
         # method); built here, so that the first frame does not pay for numba's import and compile
         self._compiled = bool(self.method.refine_subwindow and self.method.paint_open_px >= 2)
         if self._compiled:
-            compiled_kernels()
+            self.rls.kern = _compiled_ref()
         self.reset()
 
     def reset(self) -> None:
         self.rls.reset()
         self.tracking = False
-        self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        self.classifier = self._new_classifier()
         self._supervised: np.ndarray | None = None
         self._coasted = 0
         self._beyond = 0
         self._last: Verge | None = None
+
+    def _new_classifier(self) -> GaussianBayes:
+        """An unfitted classifier of the method, with the compiled kernels when this tracker runs
+        them (every classifier of the track descends from one of these or from the prior's)."""
+        c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        if self._compiled:
+            c.kern = _compiled_ref()
+        return c
 
     def supervise(self, road_mask: np.ndarray) -> None:
         """A supervised indication for the next (re-)initialisation: a 320x240 road mask (non-zero =
@@ -715,7 +754,7 @@ class VergeTracker:
 
         Interpretation: this is the paper's "alternative algorithm" for the first iteration; a
         fraction rather than a fixed distance threshold adapts to each image's contrast."""
-        c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        c = self._new_classifier()
         x = feats.reshape(-1, feats.shape[-1])
         seed, others, k = self._seed
         n1 = len(seed)
@@ -1025,7 +1064,7 @@ class VergeTracker:
             if self._supervised is not None:
                 sup = self._supervised[:, ::-1] if mirrored else self._supervised
                 self._supervised = None
-                init = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+                init = self._new_classifier()
                 init.fit(feats.reshape(-1, feats.shape[-1]), sup.ravel(), 2)
             else:
                 init = self._frame_prior(feats)

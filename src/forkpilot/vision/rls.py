@@ -62,6 +62,9 @@ class VergeRLS:
             raise ValueError(f"forgetting must be in (0, 1], got {forgetting}")
         self.forgetting = float(forgetting)
         self.p0 = np.diag(np.asarray(initial_variance, dtype=float))
+        # the compiled kernels (forkpilot.vision.kernels) when the tracker runs them: a block
+        # update in one call (kernels.rls_update), the numpy form when its Cholesky solve fails
+        self.kern = None
         self.reset()
 
     def reset(self, theta: np.ndarray | None = None) -> None:
@@ -88,6 +91,14 @@ class VergeRLS:
         if n == 0:
             return
         lam = self.forgetting if forgetting is None else float(forgetting)
+        if self.kern is not None:
+            theta, P = np.empty(3), np.empty((3, 3))
+            pts = np.ascontiguousarray(regressor(y) if phi is None else phi, dtype=float)
+            wts = np.ones(n) if w is None else np.ascontiguousarray(w, dtype=float)
+            if self.kern.rls_update(pts, np.ascontiguousarray(x, dtype=float), wts, float(straight_weight), lam, self.theta, self.P, theta, P):
+                self.theta, self.P = theta, P
+                self.updates += 1
+                return
         m = n + 1 if straight_weight > 0 else n
         # the block's regressor, targets and weights, the pseudo-measurement last
         if m == n and phi is not None:

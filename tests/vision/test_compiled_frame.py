@@ -206,3 +206,44 @@ def test_rls_update_kernel_close_to_numpy(seed, n, straight, lam, given_phi):
         # entries makes an entry-wise relative figure meaningless for those
         for got, ref in ((a.theta, b.theta), (a.P, b.P)):
             assert np.abs(got - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12), outliers=st.integers(0, 4), lean=st.sampled_from([0.0, 0.295, 2.0]), bend=st.sampled_from([0.0, 0.004, 0.05]))
+def test_consensus_kernel_equals_numpy(seed, n, outliers, lean, bend):
+    """The exhaustive consensus, compiled against the numpy form: the same point indices and
+    the same screen flag, on point sets with outliers, implausible bends and leans (the shortcut,
+    the screened and the unscreened hypotheses, and the fall-backs)."""
+    from forkpilot.vision.rls import regressor
+
+    rng = np.random.default_rng(seed)
+    rows = np.sort(rng.choice(12, n, replace=False))
+    y = 124.5 + 10.0 * rows
+    x = 200.0 - 0.6 * (y - 120.0) + bend * (y - 180.0) ** 2 + rng.normal(0, 1.5, n)
+    bad = rng.choice(n, min(outliers, n), replace=False)
+    x[bad] += rng.choice([-1.0, 1.0], len(bad)) * rng.uniform(15, 80, len(bad))
+    x = np.round(x) + 0.5  # the tracker's points lie on half pixels: residuals tie with the tolerance
+    w = rng.uniform(0.1, 0.5, n)
+    compiled, ref = VergeTracker("right", "enhanced"), _numpy_tracker()
+    for t in (compiled, ref):
+        t.method = t.method.model_copy(update={"min_lean": lean})
+    phi = regressor(y)
+    ka, sa = compiled._consensus(y, x, w, phi.T)
+    kb, sb = ref._consensus(y, x, w, phi.T)
+    assert np.array_equal(ka, kb) and sa == sb
+
+
+def test_consensus_residuals_bit_for_bit_numpy(rng):
+    """The consensus residuals |φᵢ·θ − xᵢ| of the compiled kernel against numpy's product
+    (OpenBLAS's fused multiply-adds) on hypotheses through half-pixel points, bit for bit."""
+    from forkpilot.vision.pipeline import _hypotheses, _triple_cols
+    from forkpilot.vision.rls import regressor
+
+    for n in (4, 7, 12):
+        y = 124.5 + 10.0 * np.arange(n)
+        x = np.round(rng.normal(150, 40, n)) + 0.5
+        phi = regressor(y)
+        hyp = np.ascontiguousarray(_hypotheses(phi[1], x, *_triple_cols(n)).T)
+        ref = np.abs(phi.T @ hyp.T - x[:, None])
+        got = np.array([[kernels._residual(phi, i, hyp, t, x) for t in range(len(hyp))] for i in range(n)])
+        assert np.array_equal(got, ref)

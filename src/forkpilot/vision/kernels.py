@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 # plane codes of the ratio band sums, in the order of the tracker's ratio names
 RATIO_CODES = {"r/s": 0, "g/s": 1, "b/s": 2, "grad": 3}
@@ -745,7 +747,8 @@ def bhattacharyya(means, covs, reg):
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _cholesky_solve(s, b, out):
     """``out`` = s⁻¹ b for a symmetric positive-definite ``s`` (m, m) and ``b`` (m, q) by the
-    Cholesky factor; returns False (``out`` unset) when ``s`` is not positive definite."""
+    Cholesky factor; returns False (``out`` unset) when a pivot falls below the machine epsilon,
+    as OpenCV's ``DECOMP_CHOLESKY`` does."""
     m, q = s.shape[0], b.shape[1]
     low = np.zeros((m, m))
     for i in range(m):
@@ -754,7 +757,8 @@ def _cholesky_solve(s, b, out):
             for t in range(j):
                 acc -= low[i, t] * low[j, t]
             if i == j:
-                if not acc > 0.0:
+                # OpenCV's test (a NaN passes, as there): a pivot below the machine epsilon fails
+                if acc < 2.220446049250313e-16:
                     return False
                 low[i, i] = np.sqrt(acc)
             else:
@@ -837,6 +841,124 @@ def rls_update(phi_pts, x, w, straight_weight, lam, theta, p_old, theta_out, p_o
     return True
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a·b + c rounded once (LLVM's fma): what OpenBLAS's kernels compute."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _residual(phi, i, hyp, t, x):
+    """|φᵢ·θ_t − xᵢ| with the product as numpy's (n, 3) @ (3, m) computes it on this build:
+    OpenBLAS's kernel chains fused multiply-adds over the 3 terms, fma(φ2, θ2, fma(φ1, θ1,
+    φ0·θ0)) (a test checks it against numpy bit for bit). The points lie on a half-pixel
+    lattice, so a hypothesis through three of them often puts another exactly at the inlier
+    tolerance: the rounding decides, and it must be the same."""
+    return abs(_fma(phi[2, i], hyp[t, 2], _fma(phi[1, i], hyp[t, 1], phi[0, i] * hyp[t, 0])) - x[i])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def consensus(phi, x, w, a_max, lean, lean_row, tol, keep):
+    """``VergeTracker._consensus`` for the points' regressor ``phi`` (3, n) (rows 1, s, s²),
+    targets ``x`` and weights ``w``: the weighted least-squares fit of all points when every
+    point lies within ``tol`` of it and it passes the screens (|α| ≤ ``a_max``; with ``lean``
+    > 0, ``lean_row``·θ ≤ −``lean``), else the quadratic through three points (every triple, in
+    itertools.combinations order, by the same divided differences as ``_hypotheses``) with the
+    largest inlier weight less 1e-3 of the inliers' residuals, the first of equals. Writes the
+    consensus indices into ``keep`` and returns (their number, whether the direction screen
+    was applied). The fit's solve and the residual products are summed in loop order (the
+    numpy form: OpenCV's Cholesky and BLAS), so only a residual or a score within rounding of
+    a threshold or of another could decide otherwise (camvid-dev: none, docs/vision.md)."""
+    n = x.shape[0]
+    if n <= 3:
+        for i in range(n):
+            keep[i] = i
+        return n, False
+    # the weighted normal equations with the 1e-9 ridge of the numpy form
+    a = np.empty((3, 3))
+    b = np.empty((3, 1))
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for i in range(n):
+                acc += phi[r, i] * w[i] * phi[c, i]
+            a[r, c] = acc + (1e-9 if r == c else 0.0)
+        acc = 0.0
+        for i in range(n):
+            acc += phi[r, i] * w[i] * x[i]
+        b[r, 0] = acc
+    th = np.empty((3, 1))
+    fits = _cholesky_solve(a, b, th) and abs(th[2, 0]) <= a_max
+    if fits:
+        for i in range(n):
+            if not abs(phi[0, i] * th[0, 0] + phi[1, i] * th[1, 0] + phi[2, i] * th[2, 0] - x[i]) <= tol:
+                fits = False  # also for a NaN, as numpy's max of the residuals
+                break
+    if fits and (lean <= 0 or lean_row[0] * th[0, 0] + lean_row[1] * th[1, 0] + lean_row[2] * th[2, 0] <= -lean):
+        for i in range(n):
+            keep[i] = i
+        return n, lean > 0
+    m = n * (n - 1) * (n - 2) // 6
+    hyp = np.empty((m, 3))
+    ok = np.empty(m, np.bool_)
+    plausible = np.empty(m, np.bool_)
+    s = phi[1]
+    t = 0
+    any_ok = any_plausible = False
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in range(j + 1, n):
+                si, sj, sk, xi = s[i], s[j], s[k], x[i]
+                fij = (x[j] - xi) / (sj - si)
+                fjk = (x[k] - x[j]) / (sk - sj)
+                alpha = (fjk - fij) / (sk - si)
+                beta = fij - alpha * (si + sj)
+                gamma = (xi - fij * si) + (si * alpha) * sj
+                hyp[t, 0], hyp[t, 1], hyp[t, 2] = gamma, beta, alpha
+                ok[t] = abs(alpha) <= a_max
+                plausible[t] = ok[t] and lean_row[0] * gamma + lean_row[1] * beta + lean_row[2] * alpha <= -lean
+                any_ok |= ok[t]
+                any_plausible |= plausible[t]
+                t += 1
+    screened = False
+    if lean > 0:
+        if any_plausible:
+            ok, screened = plausible, True
+        elif fits:
+            for i in range(n):
+                keep[i] = i
+            return n, False
+    if not any_ok:
+        for i in range(n):
+            keep[i] = i
+        return n, screened
+    best, best_score = -1, -np.inf
+    for t in range(m):
+        if not ok[t]:
+            continue
+        inl_w = 0.0
+        res_sum = 0.0
+        for i in range(n):
+            e = _residual(phi, i, hyp, t, x)
+            if e <= tol:
+                inl_w += w[i]
+                res_sum += e
+        score = inl_w - 1e-3 * res_sum
+        if best < 0 or score > best_score:
+            best, best_score = t, score
+    count = 0
+    for i in range(n):
+        if _residual(phi, i, hyp, best, x) <= tol:
+            keep[count] = i
+            count += 1
+    return count, screened
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel for the argument types the tracker
     passes, on a small zone, so that no frame pays for it."""
@@ -866,4 +988,7 @@ def warm_up() -> None:
     linear_discriminant(means, covs, np.array([0.4, 0.6]), 1e-4, np.empty(4))
     bhattacharyya(means, covs, 1e-4)
     rls_update(rng.random((3, 5)), rng.random(5), rng.random(5), 1.0, 0.35, np.zeros(3), np.eye(3), np.empty(3), np.empty((3, 3)))
+    ys = np.array([124.5, 144.5, 164.5, 184.5, 204.5, 234.5])
+    ph = np.stack([np.ones(6), (ys - 180.0) / 60.0, ((ys - 180.0) / 60.0) ** 2])
+    consensus(ph, np.array([100.0, 90.0, 80.0, 300.0, 60.0, 45.0]), np.full(6, 0.3), 72.0, 0.295, np.array([0.0, 1.0 / 60.0, 2.0 / 60.0]), 8.0, np.empty(6, np.int64))
     refine_points(np.zeros((2, 16, 4)), np.ones(4), -1.0, np.array([0, 1], np.int64), np.array([1, 2], np.int64), True, 4, np.empty(2), np.empty((2, 8)))

@@ -877,6 +877,10 @@ class VergeTracker:
         if n <= 3:
             return np.arange(n), False
         phi = regressor(y).T if phi is None else phi  # (n, 3)
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            keep = np.empty(n, np.int64)
+            count, screened = kern.consensus(np.ascontiguousarray(phi.T), np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(w, dtype=float), float(self.config.tracker.max_abs_curvature * 3600.0), float(self.method.min_lean), _LEAN_BOTTOM, float(self.config.tracker.inlier_px), keep)
+            return keep[:count], bool(screened)
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         lean = self.method.min_lean

@@ -602,9 +602,9 @@ def prior_stats(x, seed, others, k, reg, means, covs):
     """``VergeTracker._prior_classifier`` of the window features ``x`` (N, D): the road class
     from the ``seed`` rows, the non-road class from the ``k`` rows of ``others`` farthest
     (Mahalanobis, covariance + ``reg``·I) from it, into ``means`` (2, D) and ``covs`` (2, D, D)
-    (index 0 non-road). The k farthest are taken by a stable sort, so of equal distances the
-    first; numpy's ``argpartition`` leaves that order open and sums the k in its own order, and
-    BLAS sums in its own: the statistics agree to rounding (tests: 1e-9 relative)."""
+    (index 0 non-road). Of equal distances at the k-th the first in index order is taken;
+    numpy's ``argpartition`` leaves that open and sums the k in its own order, and BLAS sums in
+    its own: the statistics agree to rounding (tests: 1e-9 relative)."""
     d = x.shape[1]
     _row_stats(x, seed, means[1], covs[1])
     a = covs[1].copy()
@@ -612,11 +612,24 @@ def prior_stats(x, seed, others, k, reg, means, covs):
         a[j, j] += reg
     inv = np.empty((d, d))
     _inverse_into(a, inv)
-    maha = np.empty(others.shape[0])
-    for i in range(others.shape[0]):
+    n_o = others.shape[0]
+    maha = np.empty(n_o)
+    for i in range(n_o):
         maha[i] = -_mahalanobis(x, others[i], means[1], inv)
-    far = others[np.argsort(maha, kind="mergesort")[:k]]
-    _row_stats(x, far, means[0], covs[0])
+    # the k smallest of −distance: those below the k-th smallest, then those equal to it in
+    # index order (the set of a stable sort's first k, without the sort)
+    kth = np.partition(maha, k - 1)[k - 1]
+    far = np.empty(k, np.int64)
+    t = 0
+    for i in range(n_o):
+        if maha[i] < kth:
+            far[t] = others[i]
+            t += 1
+    for i in range(n_o):
+        if t < k and maha[i] == kth:
+            far[t] = others[i]
+            t += 1
+    _row_stats(x, far[:t], means[0], covs[0])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -131,6 +131,30 @@ def to_working_zone(rgb: np.ndarray) -> np.ndarray:
     return to_working(rgb)[ZONE_TOP:]
 
 
+def to_working_zone_u8(rgb: np.ndarray, kern=None, scratch: "Scratch | None" = None) -> np.ndarray:
+    """The active zone of :func:`to_working` (uint8, bit for bit ``to_working(rgb)[120:]``),
+    scaling only the lower half of a frame of even height that is shrunk. Interpretation: the
+    enhanced method's compiled passes take 8-bit zones, so a 480x360 frame goes through them
+    rounded to 8 bits, as ``detect`` and ``eval`` feed it, instead of through the float path of
+    :func:`to_working_zone`. A 3:2 shrink (480x360) runs the compiled
+    :func:`forkpilot.vision.kernels.area_3to2_u8` when ``kern`` is given (OpenCV's 8-bit area
+    resampling of the half frame costs about 0.36 ms there); ``scratch`` holds its zone."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    if (w, h) == (WIDTH, HEIGHT):
+        return rgb[ZONE_TOP:]
+    if not (w >= WIDTH and h >= HEIGHT and h % 2 == 0):
+        return to_working(rgb)[ZONE_TOP:]
+    half = rgb[h // 2 :]
+    if kern is not None and 2 * w == 3 * WIDTH and 2 * h == 3 * HEIGHT and rgb.dtype == np.uint8:
+        scratch = scratch or Scratch()
+        out = scratch("zone_u8", (HEIGHT - ZONE_TOP, WIDTH, 3), np.uint8)
+        kern.area_3to2_u8(np.ascontiguousarray(half), out, scratch("area_v0", (3 * w,), np.uint16), scratch("area_v1", (3 * w,), np.uint16))
+        return out
+    return cv2.resize(half, (WIDTH, HEIGHT - ZONE_TOP), interpolation=cv2.INTER_AREA)
+
+
 def preprocess(rgb: np.ndarray) -> np.ndarray:
     """The paper's P = B/255 + B/(R+G+B) per pixel, float32 in [0, 2]."""
     f = rgb.astype(np.float32)
@@ -249,6 +273,37 @@ def compiled_kernels():
             kernels = None
         _KERNELS.append(kernels)
     return _KERNELS[0]
+
+
+class CompiledRef:
+    """A handle on the compiled kernels that classifiers and the RLS of a compiled tracker hold
+    (``kern``): it forwards attribute reads to :mod:`forkpilot.vision.kernels`, and a copy, a
+    deep copy or a pickle of a tracker takes the handle along (a module itself cannot be deep
+    copied, and the oracle evaluation and the scenarios deep-copy trackers)."""
+
+    def __getattr__(self, name: str):
+        return getattr(compiled_kernels(), name)
+
+    def __deepcopy__(self, memo) -> "CompiledRef":
+        return self
+
+    def __copy__(self) -> "CompiledRef":
+        return self
+
+    def __reduce__(self):
+        return (_compiled_ref, ())
+
+
+def _compiled_ref() -> "CompiledRef | None":
+    """The shared handle, None when the kernels are unavailable."""
+    if compiled_kernels() is None:
+        return None
+    if not _REF:
+        _REF.append(CompiledRef())
+    return _REF[0]
+
+
+_REF: list = []
 
 
 def _compiled_features8(kern, zone: np.ndarray, names: list[str], paint: tuple[int, float], scratch: "Scratch", sums: np.ndarray):
@@ -653,17 +708,25 @@ class VergeTracker:
         # method); built here, so that the first frame does not pay for numba's import and compile
         self._compiled = bool(self.method.refine_subwindow and self.method.paint_open_px >= 2)
         if self._compiled:
-            compiled_kernels()
+            self.rls.kern = _compiled_ref()
         self.reset()
 
     def reset(self) -> None:
         self.rls.reset()
         self.tracking = False
-        self.classifier = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        self.classifier = self._new_classifier()
         self._supervised: np.ndarray | None = None
         self._coasted = 0
         self._beyond = 0
         self._last: Verge | None = None
+
+    def _new_classifier(self) -> GaussianBayes:
+        """An unfitted classifier of the method, with the compiled kernels when this tracker runs
+        them (every classifier of the track descends from one of these or from the prior's)."""
+        c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        if self._compiled:
+            c.kern = _compiled_ref()
+        return c
 
     def supervise(self, road_mask: np.ndarray) -> None:
         """A supervised indication for the next (re-)initialisation: a 320x240 road mask (non-zero =
@@ -691,15 +754,20 @@ class VergeTracker:
 
         Interpretation: this is the paper's "alternative algorithm" for the first iteration; a
         fraction rather than a fixed distance threshold adapts to each image's contrast."""
-        c = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+        c = self._new_classifier()
         x = feats.reshape(-1, feats.shape[-1])
         seed, others, k = self._seed
+        n1 = len(seed)
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            means, covs = np.empty((2, x.shape[1])), np.empty((2, x.shape[1], x.shape[1]))
+            kern.prior_stats(np.ascontiguousarray(x), seed, others, k, float(self.config.classifier.regularisation), means, covs)
+            c.set_stats(means, covs, np.array([k / (k + n1), n1 / (k + n1)]))
+            return c
         m1, c1 = GaussianBayes.class_stats(x.take(seed, axis=0))
         d = x.take(others, axis=0)
         d -= m1
         maha = ((d @ inverse(c1 + self.config.classifier.regularisation * np.eye(len(m1)))) * d) @ np.ones(len(m1))
         m0, c0 = GaussianBayes.class_stats(x.take(others[np.argpartition(-maha, k)[:k]], axis=0))
-        n1 = len(seed)
         # what fit() would give on the seed (road) and the k farthest windows (non-road)
         c.set_stats(np.array([m0, m1]), np.array([c0, c1]), np.array([k / (k + n1), n1 / (k + n1)]))
         return c
@@ -809,6 +877,10 @@ class VergeTracker:
         if n <= 3:
             return np.arange(n), False
         phi = regressor(y).T if phi is None else phi  # (n, 3)
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            keep = np.empty(n, np.int64)
+            count, screened = kern.consensus(np.ascontiguousarray(phi.T), np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(w, dtype=float), float(self.config.tracker.max_abs_curvature * 3600.0), float(self.method.min_lean), _LEAN_BOTTOM, float(self.config.tracker.inlier_px), keep)
+            return keep[:count], bool(screened)
         pw = phi.T * w
         a_max = self.config.tracker.max_abs_curvature * 3600.0
         lean = self.method.min_lean
@@ -941,7 +1013,11 @@ class VergeTracker:
     def process_scaled(self, rgb: np.ndarray) -> FrameResult:
         """Track the verge in an RGB uint8 frame of any size, scaling only its active zone
         (:func:`to_working_zone`). This is ``process(to_working(rgb))`` without rounding the
-        scaled levels to 8 bits."""
+        scaled levels to 8 bits; for a method that runs the compiled passes it is exactly
+        ``process(to_working(rgb))`` (:func:`to_working_zone_u8`), since those passes take 8-bit
+        zones only."""
+        if self._compiled and (kern := compiled_kernels()) is not None:
+            return self.process_zone(to_working_zone_u8(rgb, kern, self._scratch))
         return self.process_zone(to_working_zone(rgb))
 
     def process_zone(self, zone: np.ndarray) -> FrameResult:
@@ -992,7 +1068,7 @@ class VergeTracker:
             if self._supervised is not None:
                 sup = self._supervised[:, ::-1] if mirrored else self._supervised
                 self._supervised = None
-                init = GaussianBayes(self.method.classifier, self.config.classifier.regularisation)
+                init = self._new_classifier()
                 init.fit(feats.reshape(-1, feats.shape[-1]), sup.ravel(), 2)
             else:
                 init = self._frame_prior(feats)
@@ -1254,6 +1330,8 @@ class VergeTracker:
         road = (comp & road_side).ravel()
         x = feats.reshape(-1, feats.shape[-1])
         gate = self.method.adapt_gate
+        if not self.method.adapt_clear_px and self._compiled and (kern := compiled_kernels()) is not None:
+            return self._adapted_compiled(kern, classifier, x, road, gate)
         if gate > 0 and classifier.fitted and road.any():
             # only windows that the current road model explains: a shadow band or a vehicle inside
             # the road component must not drag the road statistics towards it
@@ -1268,4 +1346,19 @@ class VergeTracker:
             clear = (np.abs(COL_CENTRES[None, :] - x_verge[:, None]) >= m_clear).ravel()
             x, road = x[clear], road[clear]
         c.fit(x, road, cc.min_samples, cc.adapt_rate)
+        return c
+
+    def _adapted_compiled(self, kern, classifier: GaussianBayes, x: np.ndarray, road: np.ndarray, gate: float) -> GaussianBayes:
+        """:meth:`_adapted` (without ``adapt_clear_px``) by the compiled kernel: the gate and
+        :meth:`GaussianBayes.fit` in one call, the same statistics to rounding."""
+        cc = self.config.classifier
+        c = classifier.successor()
+        d = x.shape[1]
+        gated = gate > 0 and classifier.fitted and road.any()
+        m_road, c_road = (classifier.means[1], classifier.covs[1]) if gated else (np.zeros(d), np.zeros((d, d)))
+        old = (classifier.means, classifier.covs, classifier.priors) if classifier.fitted else (np.zeros((2, d)), np.zeros((2, d, d)), np.zeros(2))
+        means, covs, priors = np.empty((2, d)), np.empty((2, d, d)), np.empty(2)
+        blend = classifier.fitted and cc.adapt_rate < 1.0
+        if kern.adapt_stats(np.ascontiguousarray(x), road, float(gate * d) if gated else 0.0, m_road, c_road, float(cc.regularisation), int(cc.min_samples), float(cc.adapt_rate), *old, bool(blend), means, covs, priors):
+            c.set_stats(means, covs, priors)
         return c

@@ -107,6 +107,65 @@ def test_contradiction_needs_coverage_and_one_far_point():
     assert mem.contradiction(VergeMemory.world_points(bent, ORIGIN)) is not None
 
 
+def _skirt_memory() -> VergeMemory:
+    """A straight right verge at y = -2.75 m (world), seen from the truck driving 1.25 m inside it
+    along the x axis from x = 0 to 10 m (a frame every 0.1 m): the memory before a skirt."""
+    mem = _memory()
+    for k in range(101):
+        pose = Pose2D(0.1 * k, 0.0, 0.0)
+        assert mem.add(0.1 * k, _verge(-2.75 - pose.y_m), pose)
+    return mem
+
+
+def test_an_obstacles_flank_is_followed_but_not_remembered():
+    """The failure of ``obstacles`` at its first skirt, at the core level (docs/vision.md): a box on
+    the lane near the right verge, its left flank 1.3 m inside the verge, re-acquired from a pose
+    whose look-ahead the memory covers only at its near end (2 samples, below ``reacquire_points``),
+    so it cannot be refused. Accepting it as the verge (the former rule: any accepted
+    re-initialisation resumes remembering) puts the flank into the memory, and the true verge found
+    again beside it is then refused as 1.3 m outside; with the confirmation rule the flank is
+    followed but not remembered, and the true verge is accepted."""
+    flank_pose = Pose2D(13.5, 0.3, 0.0)  # swerved 0.3 m left: the flank's samples at x = 17.5-21.5 m
+    flank = _verge(-1.45 - flank_pose.y_m)  # world y = -1.45: 1.3 m inside the verge
+    true_pose = Pose2D(14.5, 0.3, 0.0)
+    true_pts = VergeMemory.world_points(_verge(-2.75 - true_pose.y_m), true_pose)
+    # the reference: distances to the remembered straight verge, by hand
+    mem = _skirt_memory()
+    wf = VergeMemory.world_points(flank, flank_pose)
+    d = mem.offsets_m(wf, signed=True)
+    assert np.isfinite(d).sum() == 2 and d[np.isfinite(d)] == pytest.approx([-1.3, -1.3])
+    # the former rule: accepted (too little coverage to judge), remembered, then the true verge refused
+    old = _skirt_memory()
+    assert old.contradiction(wf) is None
+    old.resume()
+    for k in range(10):  # the flank's track, 1 m of travel
+        p = Pose2D(flank_pose.x_m + 0.1 * k, flank_pose.y_m, 0.0)
+        assert old.add(10.0 + 3.5 + 0.1 * k, _verge(-1.45 - p.y_m), p)
+    assert "1.3 m outside" in old.contradiction(true_pts)
+    # the confirmation rule: the flank is accepted, not confirmed, and its track not remembered
+    problem, confirmed = mem.judge(wf)
+    assert problem is None and not confirmed
+    mem.suspend()
+    n = len(mem)
+    for k in range(10):
+        p = Pose2D(flank_pose.x_m + 0.1 * k, flank_pose.y_m, 0.0)
+        assert not mem.add(13.5 + 0.1 * k, _verge(-1.45 - p.y_m), p)
+    assert len(mem) == n
+    problem, _ = mem.judge(true_pts)
+    assert problem is None
+    # a re-initialisation the memory covers and confirms resumes remembering
+    back = Pose2D(9.0, 0.0, 0.0)
+    problem, confirmed = mem.judge(VergeMemory.world_points(_verge(-2.6), back))
+    assert problem is None and confirmed
+    # ... but not one 0.8 m inside (accepted: below reacquire_inward_m; not confirmed: above memory_tol_m)
+    assert mem.judge(VergeMemory.world_points(_verge(-1.95), back)) == (None, False)
+    # an edge in the grass 1.5 m outside is refused, as before
+    problem, confirmed = mem.judge(VergeMemory.world_points(_verge(-4.25), back))
+    assert "1.5 m outside" in problem and not confirmed
+    # an empty memory trusts
+    assert _memory().judge(wf) == (None, True)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi),

@@ -179,12 +179,15 @@ class VisionNode(NodeCore):
                 lat, _ = lateral_heading(v.coeffs, self.mount, self._memory_x_m)
                 ground = np.stack([self._memory_x_m, lat], axis=1)
                 if result.reinitialised:
-                    problem = self.memory.contradiction(self.memory.world_points(ground, odom.pose))
+                    problem, confirmed = self.memory.judge(self.memory.world_points(ground, odom.pose))
                     if problem is not None:
                         self.tracker.drop()
                         self._hold_kappa = None
                         return self._invalid(t_ns, f"verge is not the road's edge: {problem}")
-                    self.memory.resume()
+                    if confirmed:
+                        self.memory.resume()
+                    else:
+                        self.memory.suspend()
                 if not predicted:
                     self.memory.add(odom.distance_m, ground, odom.pose)
         lat, head = lateral_heading(v.coeffs, self.mount, n.lookahead_m)

@@ -152,9 +152,35 @@ class VergeMemory:
             self._straying = False
 
     def resume(self) -> None:
-        """A re-initialised verge agreed with the memory (or met ground it never saw): the track
-        is remembered again."""
+        """A re-initialised verge agreed with the memory: the track is remembered again."""
         self._straying = False
+
+    def suspend(self) -> None:
+        """A re-initialised verge was accepted without the memory confirming it: the track is
+        followed but not remembered (:meth:`judge`)."""
+        self._straying = True
+
+    def judge(self, world_pts: np.ndarray) -> tuple[str | None, bool]:
+        """A re-initialised verge (its world points) against the memory: (why it is refused or
+        None, whether the memory confirms it).
+
+        Interpretation (confirmation): a re-initialisation that is not refused is not therefore the
+        verge. One found where the memory saw no verge (fewer than ``reacquire_points`` covered
+        samples) or inside the remembered verge may be an obstacle's flank, static in the world
+        like a verge: at the first skirt of ``obstacles`` two such re-initialisations (2.3 and
+        1.1-1.8 m inside the true verge, 2 samples covered) were taken in as the verge, and from
+        then on the memory refused the true verge found again as 1.1-2.0 m "outside" and the truck
+        stopped for good. So only a re-initialisation the memory confirms (at least
+        ``reacquire_points`` covered samples, median distance within ``memory_tol_m``, the rule a
+        measured verge is remembered by) resumes remembering; any other accepted one is followed
+        but not remembered until one is confirmed or the memory runs empty by travel. An empty
+        memory trusts any re-initialisation."""
+        problem = self.contradiction(world_pts)
+        if problem is not None:
+            return problem, False
+        d = self.offsets_m(world_pts)
+        d = d[np.isfinite(d)]
+        return None, bool(len(d) == 0 or float(np.median(d)) <= self.cfg.memory_tol_m)
 
     def add(self, distance_m: float, ground_truck: np.ndarray, pose) -> bool:
         """Remember the verge ``ground_truck`` (truck-frame samples) seen from ``pose`` at odometry

@@ -199,8 +199,8 @@ MEMORY_M = 20.0
 
 def _node_config(check: bool = True, memory_m: float | None = None):
     """The shipped configuration with the node's border rules on (``node.beyond_border``), with or
-    without the road-edge check, and with the verge memory at ``memory_m`` when given (it ships
-    off, docs/vision.md)."""
+    without the road-edge check, and with the verge memory at ``memory_m`` when given (else as
+    shipped, docs/vision.md)."""
     base = default_config()
     rc = {"enabled": check} if memory_m is None else {"enabled": check, "memory_m": memory_m}
     return base.model_copy(update={

@@ -22,7 +22,7 @@ from forkpilot.vision.config import RoadCheckConfig, default_config
 from forkpilot.vision.node import CAMERA, ODOMETRY, VERGE, VisionNode
 from forkpilot.vision.roadcheck import VergeMemory
 
-# the memory's measured setting (docs/vision.md); it ships off (``road_check.memory_m: 0``)
+# the memory's shipped setting (``road_check.memory_m``, docs/vision.md)
 MEMORY_M = 20.0
 
 # ---------------------------------------------------------------- the memory against closed forms
@@ -162,7 +162,8 @@ def test_an_obstacles_flank_is_followed_but_not_remembered():
     # an edge in the grass 1.5 m outside is refused, as before
     problem, confirmed = mem.judge(VergeMemory.world_points(_verge(-4.25), back))
     assert "1.5 m outside" in problem and not confirmed
-    # an empty memory trusts
+    # ground the memory never saw (nothing covered) and an empty memory: trusted
+    assert mem.judge(VergeMemory.world_points(_verge(-1.45), Pose2D(30.0, 0.0, 0.0))) == (None, True)
     assert _memory().judge(wf) == (None, True)
 
 
@@ -181,6 +182,12 @@ def test_world_points_and_offsets_are_frame_free(x, y, th, ahead, side, verge_y)
     mem = _memory()
     mem.add(0.0, _verge(verge_y), pose)
     assert mem.offsets_m(w)[0] == pytest.approx(abs(side - verge_y), abs=1e-9)
+
+
+def test_the_memory_ships_on_at_its_measured_setting():
+    """The closed-loop figures of docs/vision.md were measured with the memory at 20 m; the tests
+    of this file judge it there."""
+    assert default_config().road_check.memory_m == MEMORY_M
 
 
 def test_memory_parameters_are_validated():

@@ -18,7 +18,9 @@ Interpretation (road-edge check): every valid verge passes :func:`forkpilot.visi
 before it is reported; a verge that fails it is reported invalid with the reason and the track is
 dropped, so the truck stops rather than follow an edge that is not the road's. With odometry, a
 re-initialised verge must also lie where the verge was seen (:class:`forkpilot.vision.roadcheck.VergeMemory`):
-one that contradicts the dead-reckoned memory of the measured verges is refused the same way.
+one that contradicts the dead-reckoned memory of the measured verges is refused the same way, and
+one it accepts without confirming it (an obstacle's flank) is followed but not remembered
+(:meth:`forkpilot.vision.roadcheck.VergeMemory.judge`).
 """
 
 from __future__ import annotations

@@ -165,16 +165,17 @@ class VergeMemory:
         None, whether the memory confirms it).
 
         Interpretation (confirmation): a re-initialisation that is not refused is not therefore the
-        verge. One found where the memory saw no verge (fewer than ``reacquire_points`` covered
-        samples) or inside the remembered verge may be an obstacle's flank, static in the world
-        like a verge: at the first skirt of ``obstacles`` two such re-initialisations (2.3 and
-        1.1-1.8 m inside the true verge, 2 samples covered) were taken in as the verge, and from
-        then on the memory refused the true verge found again as 1.1-2.0 m "outside" and the truck
-        stopped for good. So only a re-initialisation the memory confirms (at least
-        ``reacquire_points`` covered samples, median distance within ``memory_tol_m``, the rule a
-        measured verge is remembered by) resumes remembering; any other accepted one is followed
-        but not remembered until one is confirmed or the memory runs empty by travel. An empty
-        memory trusts any re-initialisation."""
+        verge. One found inside the remembered verge, or where the memory saw too little of it to
+        refuse it (fewer than ``reacquire_points`` covered samples), may be an obstacle's flank,
+        static in the world like a verge. At the first skirt of ``obstacles`` two such
+        re-initialisations (2.3 m and 1.1-1.8 m inside the true verge, 2 samples covered) were
+        taken in as the verge; from then on the memory refused the true verge found again as
+        1.1-2.0 m "outside" and the truck stopped for good at 28.2 m. So a re-initialisation resumes
+        remembering only when its covered samples lie within ``memory_tol_m`` of the memory
+        (median; the rule a measured verge is remembered by), or when none is covered (ground the
+        memory never saw: nothing speaks against it, and a memory that stopped learning there would
+        not cover the next departure, random:25). Any other accepted one is followed but its track
+        is not remembered, until a re-initialisation is confirmed or the memory runs empty."""
         problem = self.contradiction(world_pts)
         if problem is not None:
             return problem, False

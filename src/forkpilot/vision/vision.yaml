@@ -79,9 +79,9 @@ road_check:                   # the node's check that the verge is the road's ed
   min_road_width_m: 4.0       # a held verge whose implied road is narrower than this [m] on width_rows rows contradicts the frame (0 = off);
                               # the narrowest road of the site less 0.5 m (random roads 4.5-6.5 m, campus 5.5 m; the 3.6 m narrow lane needs 3.0)
   width_rows: 3
-  memory_m: 0.0               # measured verges are remembered in the odometry's world frame for this much travel [m] (0 = off; needs vehicle/odometry). Measured at 20: no whole random road leaves the road, but obstacles stops for good at 28.2 m (362.5 m off), docs/vision.md
+  memory_m: 20.0              # measured verges are remembered in the odometry's world frame for this much travel [m] (0 = off; needs vehicle/odometry): random:25, 30, 47 stay on the road, obstacles 362.5 m (docs/vision.md)
   memory_frames: 300          # ... at most this many frames (a standing truck)
-  memory_tol_m: 0.5           # a measured verge whose covered points stray farther than this (median) from the memory is not remembered, nor the rest of its track [m]
+  memory_tol_m: 0.5           # a measured verge whose covered points stray farther than this (median) from the memory is not remembered, nor the rest of its track; nor is the track of a re-initialisation whose covered points do (an obstacle's flank) [m]
   reacquire_tol_m: 1.0        # a re-initialised verge with a covered point farther than this outside the remembered verge (away from the road) is refused [m]
   reacquire_inward_m: 1.0     # ... or farther than this inside it [m]; 2.0 (the road-width bound) let random:10 leave the road by 21.9 m in the 120 s campaign (docs/vision.md)
   reacquire_points: 3         # ... judged only when at least this many of its points are covered by the memory

@@ -302,3 +302,88 @@ def test_true_verge_found_again_is_accepted():
     assert len(node.memory) > 0
     assert all(ok for ok, _ in out[20:])
     assert max(abs(e) for _, e in out[40:]) <= 0.3
+
+
+# ---------------------------------------------------------------- the obstacles failure, in the simulator
+
+# (t [s], s [m], lateral of P [m], heading relative to the road [deg]) of the truck in ``forkpilot run
+# --scenario obstacles`` from t = 12 s: the lane, the skirt round the pallet (s = 25 m) and the box
+# (s = 27 m) standing on it near the right verge, the ramp back at up to 40° towards the verge, and
+# the stop facing it at 13° (keyframes of the closed-loop run with the memory on, 3d3dad7)
+OBSTACLES_SKIRT = (
+    (12.0, 13.11, -1.40, 0.0), (19.0, 20.14, -1.40, 0.0), (19.5, 20.56, -1.39, 4.4), (20.0, 20.84, -1.35, 15.8),
+    (20.5, 21.08, -1.26, 21.1), (21.5, 21.54, -1.06, 25.0), (22.5, 22.0, -0.84, 28.5), (23.5, 22.44, -0.59, 28.7),
+    (24.5, 22.88, -0.38, 21.3), (25.5, 23.36, -0.23, 14.4), (26.5, 23.75, -0.14, 10.4), (28.0, 24.36, -0.05, 6.4),
+    (30.0, 25.28, 0.02, 2.9), (32.0, 26.2, 0.05, 1.0), (34.0, 27.1, 0.06, -0.2), (35.5, 27.8, 0.05, -1.5),
+    (36.0, 28.11, 0.02, -9.8), (36.5, 28.37, -0.07, -29.4), (37.0, 28.59, -0.22, -38.6), (37.5, 28.78, -0.39, -40.2),
+    (38.5, 29.18, -0.70, -35.3), (39.5, 29.6, -0.95, -27.0), (40.5, 30.06, -1.14, -16.3), (41.0, 30.21, -1.18, -13.3),
+    (44.0, 30.21, -1.18, -13.3),
+)
+
+
+@pytest.fixture(scope="module")
+def obstacles_skirt():
+    """Simulator frames every 0.1 s along OBSTACLES_SKIRT (interpolated), exact odometry, and the true
+    right verge at 4 m ahead: (t, frame, odometry, true y)."""
+    from forkpilot.sim.camera import render_camera, world_to_truck
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.sim.world import World
+
+    world = World(load_scenario("obstacles"))
+    road, hw = world.road, world.half_width_m
+    key = np.array(OBSTACLES_SKIRT)
+    rng = np.random.default_rng(5)
+    out, dist, prev = [], 0.0, None
+    for k, t in enumerate(np.arange(12.0, 44.0, 0.1)):
+        s, lat, hd = (float(np.interp(t, key[:, 0], key[:, j])) for j in (1, 2, 3))
+        x, y, hr = (v[0] for v in road.pose_at(np.array([s])))
+        pose = Pose2D(x - lat * math.sin(hr), y + lat * math.cos(hr), hr + math.radians(hd))
+        if prev is not None:
+            dist += math.hypot(pose.x_m - prev.x_m, pose.y_m - prev.y_m)
+        prev = pose
+        t_ns = int(round(t * 1e9))
+        img = render_camera(world, pose, t_s=float(t), rng=rng, settle=(k == 0))
+        frame = CameraFrame(t_ns=t_ns, valid=True, seq=k, encoding="rgb8", image=Array.from_numpy(img))
+        odom = Odometry(t_ns=t_ns, valid=True, pose=pose, speed_mps=0.5, yaw_rate_radps=0.0, steer_rad=0.0, distance_m=dist)
+        sv = s + np.arange(-3.0, 25.0, 0.05)
+        xv, yv, hv = road.pose_at(sv)
+        pt = world_to_truck(pose, np.stack([xv + hw * np.sin(hv), yv - hw * np.cos(hv)], axis=1))
+        order = np.argsort(pt[:, 0])
+        out.append((float(t), frame, odom, float(np.interp(4.0, pt[order, 0], pt[order, 1]))))
+    return out
+
+
+def _drive_obstacles(frames, memory_m: float, former_rule: bool = False):
+    cfg = default_config()
+    node = VisionNode(cfg.model_copy(update={"road_check": cfg.road_check.model_copy(update={"memory_m": memory_m})}))
+    if former_rule:
+        # before the confirmation rule: every accepted re-initialisation resumed remembering
+        mem = node.memory
+        mem.judge = lambda w: (mem.contradiction(w), mem.contradiction(w) is None)
+    rows = []
+    for t, frame, odom, true4 in frames:
+        v = node.update(frame.t_ns, {CAMERA: frame, ODOMETRY: odom})[VERGE]
+        rows.append((t, v.valid, v.lateral_m[0] - true4 if v.valid else math.nan, v.reason or ""))
+    return rows
+
+
+def test_obstacles_flank_no_longer_blinds_the_memory(obstacles_skirt):
+    """The stop of ``obstacles`` at 28.2 m with the memory on (docs/vision.md, "What stopped
+    obstacles"), the node fed the frames of that skirt. With the former rule the memory takes in the
+    obstacles' flanks, and once the truck stands facing the verge (t >= 41 s) the true verge found
+    there is refused on every frame as lying outside where the verge was seen; without the memory
+    it is reported. With the confirmation rule it is reported too, within 0.2 m of the true verge,
+    and no verge reported after the skirt begins lies more than 1 m outside the true one (the
+    departure case the memory is for)."""
+    frames = obstacles_skirt
+    tail = [k for k, (t, *_) in enumerate(frames) if t >= 41.0]
+    former = _drive_obstacles(frames, MEMORY_M, former_rule=True)
+    assert not any(former[k][1] for k in tail)
+    assert all("re-acquired verge lies" in former[k][3] and "outside" in former[k][3] for k in tail)
+    off = _drive_obstacles(frames, 0.0)
+    assert all(off[k][1] for k in tail)
+    new = _drive_obstacles(frames, MEMORY_M)
+    assert all(new[k][1] for k in tail), [new[k][3] for k in tail if not new[k][1]][:3]
+    assert max(abs(new[k][2]) for k in tail) <= 0.2
+    outside = [e for t, ok, e, _ in new if ok and t >= 19.0 and e < -1.0]
+    assert not outside, outside[:5]

@@ -367,6 +367,7 @@ def _drive_obstacles(frames, memory_m: float, former_rule: bool = False):
     return rows
 
 
+@pytest.mark.slow
 def test_obstacles_flank_no_longer_blinds_the_memory(obstacles_skirt):
     """The stop of ``obstacles`` at 28.2 m with the memory on (docs/vision.md, "What stopped
     obstacles"), the node fed the frames of that skirt. With the former rule the memory takes in the

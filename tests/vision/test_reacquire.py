@@ -22,7 +22,7 @@ from forkpilot.vision.config import RoadCheckConfig, default_config
 from forkpilot.vision.node import CAMERA, ODOMETRY, VERGE, VisionNode
 from forkpilot.vision.roadcheck import VergeMemory
 
-# the memory's measured setting (docs/vision.md); it ships off (``road_check.memory_m: 0``)
+# the memory's shipped setting (``road_check.memory_m``, docs/vision.md)
 MEMORY_M = 20.0
 
 # ---------------------------------------------------------------- the memory against closed forms
@@ -107,6 +107,66 @@ def test_contradiction_needs_coverage_and_one_far_point():
     assert mem.contradiction(VergeMemory.world_points(bent, ORIGIN)) is not None
 
 
+def _skirt_memory() -> VergeMemory:
+    """A straight right verge at y = -2.75 m (world), seen from the truck driving 1.25 m inside it
+    along the x axis from x = 0 to 10 m (a frame every 0.1 m): the memory before a skirt."""
+    mem = _memory()
+    for k in range(101):
+        pose = Pose2D(0.1 * k, 0.0, 0.0)
+        assert mem.add(0.1 * k, _verge(-2.75 - pose.y_m), pose)
+    return mem
+
+
+def test_an_obstacles_flank_is_followed_but_not_remembered():
+    """The failure of ``obstacles`` at its first skirt, at the core level (docs/vision.md): a box on
+    the lane near the right verge, its left flank 1.3 m inside the verge, re-acquired from a pose
+    whose look-ahead the memory covers only at its near end (2 samples, below ``reacquire_points``),
+    so it cannot be refused. Accepting it as the verge (the former rule: any accepted
+    re-initialisation resumes remembering) puts the flank into the memory, and the true verge found
+    again beside it is then refused as 1.3 m outside; with the confirmation rule the flank is
+    followed but not remembered, and the true verge is accepted."""
+    flank_pose = Pose2D(13.5, 0.3, 0.0)  # swerved 0.3 m left: the flank's samples at x = 17.5-21.5 m
+    flank = _verge(-1.45 - flank_pose.y_m)  # world y = -1.45: 1.3 m inside the verge
+    true_pose = Pose2D(14.5, 0.3, 0.0)
+    true_pts = VergeMemory.world_points(_verge(-2.75 - true_pose.y_m), true_pose)
+    # the reference: distances to the remembered straight verge, by hand
+    mem = _skirt_memory()
+    wf = VergeMemory.world_points(flank, flank_pose)
+    d = mem.offsets_m(wf, signed=True)
+    assert np.isfinite(d).sum() == 2 and d[np.isfinite(d)] == pytest.approx([-1.3, -1.3])
+    # the former rule: accepted (too little coverage to judge), remembered, then the true verge refused
+    old = _skirt_memory()
+    assert old.contradiction(wf) is None
+    old.resume()
+    for k in range(10):  # the flank's track, 1 m of travel
+        p = Pose2D(flank_pose.x_m + 0.1 * k, flank_pose.y_m, 0.0)
+        assert old.add(10.0 + 3.5 + 0.1 * k, _verge(-1.45 - p.y_m), p)
+    assert "1.3 m outside" in old.contradiction(true_pts)
+    # the confirmation rule: the flank is accepted, not confirmed, and its track not remembered
+    problem, confirmed = mem.judge(wf)
+    assert problem is None and not confirmed
+    mem.suspend()
+    n = len(mem)
+    for k in range(10):
+        p = Pose2D(flank_pose.x_m + 0.1 * k, flank_pose.y_m, 0.0)
+        assert not mem.add(13.5 + 0.1 * k, _verge(-1.45 - p.y_m), p)
+    assert len(mem) == n
+    problem, _ = mem.judge(true_pts)
+    assert problem is None
+    # a re-initialisation the memory covers and confirms resumes remembering
+    back = Pose2D(9.0, 0.0, 0.0)
+    problem, confirmed = mem.judge(VergeMemory.world_points(_verge(-2.6), back))
+    assert problem is None and confirmed
+    # ... but not one 0.8 m inside (accepted: below reacquire_inward_m; not confirmed: above memory_tol_m)
+    assert mem.judge(VergeMemory.world_points(_verge(-1.95), back)) == (None, False)
+    # an edge in the grass 1.5 m outside is refused, as before
+    problem, confirmed = mem.judge(VergeMemory.world_points(_verge(-4.25), back))
+    assert "1.5 m outside" in problem and not confirmed
+    # ground the memory never saw (nothing covered) and an empty memory: trusted
+    assert mem.judge(VergeMemory.world_points(_verge(-1.45), Pose2D(30.0, 0.0, 0.0))) == (None, True)
+    assert _memory().judge(wf) == (None, True)
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi),
@@ -122,6 +182,12 @@ def test_world_points_and_offsets_are_frame_free(x, y, th, ahead, side, verge_y)
     mem = _memory()
     mem.add(0.0, _verge(verge_y), pose)
     assert mem.offsets_m(w)[0] == pytest.approx(abs(side - verge_y), abs=1e-9)
+
+
+def test_the_memory_ships_on_at_its_measured_setting():
+    """The closed-loop figures of docs/vision.md were measured with the memory at 20 m; the tests
+    of this file judge it there."""
+    assert default_config().road_check.memory_m == MEMORY_M
 
 
 def test_memory_parameters_are_validated():
@@ -236,3 +302,89 @@ def test_true_verge_found_again_is_accepted():
     assert len(node.memory) > 0
     assert all(ok for ok, _ in out[20:])
     assert max(abs(e) for _, e in out[40:]) <= 0.3
+
+
+# ---------------------------------------------------------------- the obstacles failure, in the simulator
+
+# (t [s], s [m], lateral of P [m], heading relative to the road [deg]) of the truck in ``forkpilot run
+# --scenario obstacles`` from t = 12 s: the lane, the skirt round the pallet (s = 25 m) and the box
+# (s = 27 m) standing on it near the right verge, the ramp back at up to 40° towards the verge, and
+# the stop facing it at 13° (keyframes of the closed-loop run with the memory on, 3d3dad7)
+OBSTACLES_SKIRT = (
+    (12.0, 13.11, -1.40, 0.0), (19.0, 20.14, -1.40, 0.0), (19.5, 20.56, -1.39, 4.4), (20.0, 20.84, -1.35, 15.8),
+    (20.5, 21.08, -1.26, 21.1), (21.5, 21.54, -1.06, 25.0), (22.5, 22.0, -0.84, 28.5), (23.5, 22.44, -0.59, 28.7),
+    (24.5, 22.88, -0.38, 21.3), (25.5, 23.36, -0.23, 14.4), (26.5, 23.75, -0.14, 10.4), (28.0, 24.36, -0.05, 6.4),
+    (30.0, 25.28, 0.02, 2.9), (32.0, 26.2, 0.05, 1.0), (34.0, 27.1, 0.06, -0.2), (35.5, 27.8, 0.05, -1.5),
+    (36.0, 28.11, 0.02, -9.8), (36.5, 28.37, -0.07, -29.4), (37.0, 28.59, -0.22, -38.6), (37.5, 28.78, -0.39, -40.2),
+    (38.5, 29.18, -0.70, -35.3), (39.5, 29.6, -0.95, -27.0), (40.5, 30.06, -1.14, -16.3), (41.0, 30.21, -1.18, -13.3),
+    (44.0, 30.21, -1.18, -13.3),
+)
+
+
+@pytest.fixture(scope="module")
+def obstacles_skirt():
+    """Simulator frames every 0.1 s along OBSTACLES_SKIRT (interpolated), exact odometry, and the true
+    right verge at 4 m ahead: (t, frame, odometry, true y)."""
+    from forkpilot.sim.camera import render_camera, world_to_truck
+    from forkpilot.sim.scenario import load_scenario
+    from forkpilot.sim.world import World
+
+    world = World(load_scenario("obstacles"))
+    road, hw = world.road, world.half_width_m
+    key = np.array(OBSTACLES_SKIRT)
+    rng = np.random.default_rng(5)
+    out, dist, prev = [], 0.0, None
+    for k, t in enumerate(np.arange(12.0, 44.0, 0.1)):
+        s, lat, hd = (float(np.interp(t, key[:, 0], key[:, j])) for j in (1, 2, 3))
+        x, y, hr = (v[0] for v in road.pose_at(np.array([s])))
+        pose = Pose2D(x - lat * math.sin(hr), y + lat * math.cos(hr), hr + math.radians(hd))
+        if prev is not None:
+            dist += math.hypot(pose.x_m - prev.x_m, pose.y_m - prev.y_m)
+        prev = pose
+        t_ns = int(round(t * 1e9))
+        img = render_camera(world, pose, t_s=float(t), rng=rng, settle=(k == 0))
+        frame = CameraFrame(t_ns=t_ns, valid=True, seq=k, encoding="rgb8", image=Array.from_numpy(img))
+        odom = Odometry(t_ns=t_ns, valid=True, pose=pose, speed_mps=0.5, yaw_rate_radps=0.0, steer_rad=0.0, distance_m=dist)
+        sv = s + np.arange(-3.0, 25.0, 0.05)
+        xv, yv, hv = road.pose_at(sv)
+        pt = world_to_truck(pose, np.stack([xv + hw * np.sin(hv), yv - hw * np.cos(hv)], axis=1))
+        order = np.argsort(pt[:, 0])
+        out.append((float(t), frame, odom, float(np.interp(4.0, pt[order, 0], pt[order, 1]))))
+    return out
+
+
+def _drive_obstacles(frames, memory_m: float, former_rule: bool = False):
+    cfg = default_config()
+    node = VisionNode(cfg.model_copy(update={"road_check": cfg.road_check.model_copy(update={"memory_m": memory_m})}))
+    if former_rule:
+        # before the confirmation rule: every accepted re-initialisation resumed remembering
+        mem = node.memory
+        mem.judge = lambda w: (mem.contradiction(w), mem.contradiction(w) is None)
+    rows = []
+    for t, frame, odom, true4 in frames:
+        v = node.update(frame.t_ns, {CAMERA: frame, ODOMETRY: odom})[VERGE]
+        rows.append((t, v.valid, v.lateral_m[0] - true4 if v.valid else math.nan, v.reason or ""))
+    return rows
+
+
+@pytest.mark.slow
+def test_obstacles_flank_no_longer_blinds_the_memory(obstacles_skirt):
+    """The stop of ``obstacles`` at 28.2 m with the memory on (docs/vision.md, "What stopped
+    obstacles"), the node fed the frames of that skirt. With the former rule the memory takes in the
+    obstacles' flanks, and once the truck stands facing the verge (t >= 41 s) the true verge found
+    there is refused on every frame as lying outside where the verge was seen; without the memory
+    it is reported. With the confirmation rule it is reported too, within 0.2 m of the true verge,
+    and no verge reported after the skirt begins lies more than 1 m outside the true one (the
+    departure case the memory is for)."""
+    frames = obstacles_skirt
+    tail = [k for k, (t, *_) in enumerate(frames) if t >= 41.0]
+    former = _drive_obstacles(frames, MEMORY_M, former_rule=True)
+    assert not any(former[k][1] for k in tail)
+    assert all("re-acquired verge lies" in former[k][3] and "outside" in former[k][3] for k in tail)
+    off = _drive_obstacles(frames, 0.0)
+    assert all(off[k][1] for k in tail)
+    new = _drive_obstacles(frames, MEMORY_M)
+    assert all(new[k][1] for k in tail), [new[k][3] for k in tail if not new[k][1]][:3]
+    assert max(abs(new[k][2]) for k in tail) <= 0.2
+    outside = [e for t, ok, e, _ in new if ok and t >= 19.0 and e < -1.0]
+    assert not outside, outside[:5]

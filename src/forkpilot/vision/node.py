@@ -18,7 +18,9 @@ Interpretation (road-edge check): every valid verge passes :func:`forkpilot.visi
 before it is reported; a verge that fails it is reported invalid with the reason and the track is
 dropped, so the truck stops rather than follow an edge that is not the road's. With odometry, a
 re-initialised verge must also lie where the verge was seen (:class:`forkpilot.vision.roadcheck.VergeMemory`):
-one that contradicts the dead-reckoned memory of the measured verges is refused the same way.
+one that contradicts the dead-reckoned memory of the measured verges is refused the same way, and
+one it accepts without confirming it (an obstacle's flank) is followed but not remembered
+(:meth:`forkpilot.vision.roadcheck.VergeMemory.judge`).
 """
 
 from __future__ import annotations
@@ -179,12 +181,15 @@ class VisionNode(NodeCore):
                 lat, _ = lateral_heading(v.coeffs, self.mount, self._memory_x_m)
                 ground = np.stack([self._memory_x_m, lat], axis=1)
                 if result.reinitialised:
-                    problem = self.memory.contradiction(self.memory.world_points(ground, odom.pose))
+                    problem, confirmed = self.memory.judge(self.memory.world_points(ground, odom.pose))
                     if problem is not None:
                         self.tracker.drop()
                         self._hold_kappa = None
                         return self._invalid(t_ns, f"verge is not the road's edge: {problem}")
-                    self.memory.resume()
+                    if confirmed:
+                        self.memory.resume()
+                    else:
+                        self.memory.suspend()
                 if not predicted:
                     self.memory.add(odom.distance_m, ground, odom.pose)
         lat, head = lateral_heading(v.coeffs, self.mount, n.lookahead_m)

@@ -124,6 +124,16 @@ class PathConfig(BaseModel):
     sonar_clear_margin_m: float = Field(ge=0.0, le=5.0)
     sonar_clear_beam_frac: float = Field(ge=0.0, le=1.0)
     skirt_keep_ahead_m: float = Field(ge=0.0, le=20.0)
+    reverse: bool
+    reverse_after_s: float = Field(gt=0.0, le=600.0)
+    reverse_trigger_m: float = Field(ge=0.0, le=5.0)
+    reverse_m: float = Field(gt=0.0, le=10.0)
+    reverse_speed_mps: float = Field(gt=0.0, le=1.0)
+    reverse_margin_m: float = Field(ge=0.0, le=2.0)
+    reverse_recent_s: float = Field(gt=0.0, le=3600.0)
+    reverse_heading_max_rad: float = Field(ge=0.0, le=math.pi)
+    reverse_max: int = Field(ge=0, le=100)
+    reverse_reset_m: float = Field(ge=0.0, le=100.0)
     obstacle_forget_behind_m: float = Field(ge=0.0, le=20.0)
     sonar_reflectors: bool
     sonar_max_range_m: float = Field(gt=0.0, le=20.0)
@@ -194,6 +204,8 @@ class TrackingConfig(BaseModel):
     path_timeout_s: float = Field(gt=0.0, le=10.0)
     min_speed_mps: float = Field(ge=0.0, le=2.0)
     path_slow_after_periods: float = Field(gt=0.0, le=100.0)
+    reverse_steer_rad: float = Field(gt=0.0, le=1.0)
+    reverse_lookahead_m: float = Field(gt=0.05, le=5.0)
 
 
 class GuidanceConfig(BaseModel):

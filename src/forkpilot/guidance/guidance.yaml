@@ -82,6 +82,16 @@ path:
   sonar_clear_margin_m: 0.3     # ... "short of" by at least this much (range spread of one reflector)
   sonar_clear_beam_frac: 0.8    # ... "inside the beam" within this fraction of the beam half-angle
   skirt_keep_ahead_m: 1.0       # while skirting, only cells this far past the front edge may be cleared
+  reverse: true                 # standing for good before an obstacle: back along the truck's own track, then skirt (PathGenerationNode.reverse_check)
+  reverse_after_s: 3.0          # ... once standing this long
+  reverse_trigger_m: 0.8        # ... with a real obstacle this close to the footprint, ahead of the rear axle
+  reverse_m: 1.5                # ... this far back along the truck's own track
+  reverse_speed_mps: 0.3        # ... at most this fast (the sensors face forwards)
+  reverse_margin_m: 0.15        # ... the footprint widened this much each side along that track keeps clear of remembered obstacles
+  reverse_recent_s: 60.0        # ... the track driven within this long (nothing that moves is about: no mover tracked, heard or zoned)
+  reverse_heading_max_rad: 0.2  # ... and the truck standing along it (its last 0.3 m within this of its heading: backing then retraces it)
+  reverse_max: 2                # ... at most this many reverses ...
+  reverse_reset_m: 6.0          # ... until the truck has driven this far forwards after the last one (meanwhile planned from its heading, without the grid: backed_off)
   obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
   sonar_reflectors: true        # sonar reflectors with a listening angle are obstacle points too (earlier than the stripe)
   sonar_max_range_m: 5.0
@@ -136,3 +146,5 @@ tracking:
   path_timeout_s: 0.5           # a path older than this is stale -> stop proposal
   min_speed_mps: 0.15           # below this a proposed speed is rounded to a stop
   path_slow_after_periods: 2.5  # guidance/path (P 0.1 s) older than this many periods: slow, by 0.3 s (path_timeout_s: stop)
+  reverse_steer_rad: 0.05       # reversing (path generation's manoeuvre) waits until the wheel is this close to its angle
+  reverse_lookahead_m: 0.8      # ... pure pursuit on a target this far back along the track

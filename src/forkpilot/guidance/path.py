@@ -50,6 +50,10 @@ mover approaching: an obstacle when the truck can still stop short of it, otherw
 escapes (drives on, shifted away from its side). See :meth:`PathGenerationNode._track_sonar`,
 :meth:`PathGenerationNode.sonar_mover_points`, :meth:`PathGenerationNode.mover_zone_points`.
 
+Backing off. A truck that stands for good with an obstacle close ahead backs along its own
+recorded track for a short, bounded distance, when nothing that moves is about, and plans the way
+on from where it then stands (:meth:`PathGenerationNode.reverse_check`).
+
 Speed profile along the path: the cruise speed capped by √(a_lat/|κ|), by √(2·a·remaining) to stop
 at the end, and by obstacle proximity (linear from 1 to ``slow_factor_min`` as an obstacle comes
 within ``clearance_m + slow_band_m`` of the footprint).
@@ -68,6 +72,7 @@ from forkpilot.guidance.config import resolve, resolve_spec, GuidanceConfig, Pat
 from forkpilot.guidance.geometry import (
     densify_polygon,
     polyline_lengths,
+    project_on_polyline,
     truck_from_world,
     world_from_truck,
 )
@@ -242,6 +247,15 @@ class PathGenerationNode(NodeCore):
         self._commit_until_m: float | None = None  # odometry distance to which a crossing accepted in a gap is driven on
         self._commit_deadline_ns = 0  # ... and the time by which it should be across
         self.crossings = 0
+        self._track: deque[tuple[int, float, float, float]] = deque(maxlen=400)  # (t, x, y, θ) every 0.05 m driven: the ground the footprint has covered
+        self._track_dist = -math.inf
+        self._stand_since: int | None = None  # time the truck came to a standstill
+        self._reverse: dict | None = None  # the reverse manoeuvre under way (see reverse_check)
+        self._reversals_here = 0  # reverses since the truck last drove reverse_reset_m forwards
+        self._reverse_end_m: float | None = None  # odometry distance where the last reverse ended
+        self._after_reverse = False
+        self.reversals = 0
+        self.last_reverse_refusal = ""
 
     # ------------------------------------------------------------------ pose history
     def _pose_at(self, t_ns: int) -> tuple[float, float, float] | None:
@@ -263,6 +277,9 @@ class PathGenerationNode(NodeCore):
         for o in inputs.get("vehicle/odometry") or []:
             if o.valid:
                 self._poses.append((o.t_ns, o.pose.x_m, o.pose.y_m, o.pose.theta_rad, o.distance_m))
+                if o.distance_m - self._track_dist >= 0.05:
+                    self._track.append((o.t_ns, o.pose.x_m, o.pose.y_m, o.pose.theta_rad))
+                    self._track_dist = o.distance_m
         verge = inputs.get("vision/verge")
         # Interpretation: while skirting, the camera looks past the obstacle or across the road (the
         # truck yaws by tens of degrees) and the verge it reports drifts with low confidence (the first
@@ -901,6 +918,29 @@ class PathGenerationNode(NodeCore):
             return None
         return y, dy, float(p[sel, 0].max())
 
+    def road_tail(self, t_ns: int, pose) -> tuple[float, float, float] | None:
+        """(y, dy/dx, x) of the remembered road path at its farthest point, when that lies
+        behind the stretch :meth:`road_fit` uses (all of it more than ``fit_back_m`` behind P), from
+        the points within ``skirt_blind_m`` behind P; None when too few.
+
+        Interpretation: a skirt drives on the remembered road carried on as its tangent beyond its
+        end (verge unused while shifted); a long skirt (the box at s = 360 m of `obstacles`, backed
+        off from and skirted again) outlasted the memory ahead of P, and the ramp back, 10 m past
+        where the skirt began, stood at "no verge in memory" though the tangent was as good as before."""
+        if not self._verge_pts:
+            return None
+        pts, t_pts, conf = self._verge_arrays()
+        p = truck_from_world(pose, pts)
+        sel = (p[:, 0] >= -self.cfg.skirt_blind_m) & (p[:, 0] <= self.cfg.fit_ahead_m)
+        if sel.sum() < 3 or float(np.ptp(p[sel, 0])) < 0.5:
+            return None
+        w = conf[sel] * np.exp2(-((t_ns - t_pts[sel]) * 1e-9) / self.cfg.half_life_s)
+        x_end = float(p[sel, 0].max())
+        y, dy = local_quadratic_fit(p[sel, 0], p[sel, 1], w, np.array([x_end]), self.cfg.fit_bandwidth_m, self.cfg.curvature_prior)
+        if not (np.isfinite(y).all() and np.isfinite(dy).all()):
+            return None
+        return float(y[0]), float(dy[0]), x_end
+
     def driven_curvature(self) -> float | None:
         """Curvature [1/m] of the way the truck drove on the road path over the last
         ``skirt_curve_driven_m``: the least-squares slope of its odometry heading along the distance
@@ -1098,7 +1138,191 @@ class PathGenerationNode(NodeCore):
         # the default log (sonar/grid@0.5), which keeps replay of this node exact on that log
         if grid is not None and (self._grid is None or grid.t_ns - self._grid.t_ns >= int(round(self.cfg.grid_period_s * 1e9))):
             self._grid = grid
-        return {"guidance/path": self._plan(t_ns, self._grid)}
+        return {"guidance/path": self._plan_or_reverse(t_ns, self._grid)}
+
+    # ------------------------------------------------------------------ reversing
+    def _plan_or_reverse(self, t_ns: int, grid) -> s.PathMsg:
+        """The forward plan, or the bounded reverse manoeuvre (:meth:`reverse_check`) when the
+        truck stands for good before an obstacle."""
+        if self._reverse is not None:
+            msg = self._reverse_path(t_ns)
+            if msg is not None:
+                return msg
+        out = self._plan(t_ns, self._grid)
+        if not self.cfg.reverse or not self._poses:
+            return out
+        dist_m = self._poses[-1][4]
+        if self._reverse_end_m is not None and dist_m - self._reverse_end_m >= self.cfg.reverse_reset_m:
+            self._reversals_here, self._reverse_end_m = 0, None
+        if abs(self._speed_now()) >= 0.05:
+            self._stand_since = None
+            return out
+        if self._stand_since is None:
+            self._stand_since = t_ns
+        if (t_ns - self._stand_since) * 1e-9 < self.cfg.reverse_after_s:
+            return out
+        started = self.reverse_check(t_ns, out, grid)
+        if started is None:
+            return out
+        return self._reverse_path(t_ns) or out
+
+    def reverse_check(self, t_ns: int, out: s.PathMsg, grid) -> dict | None:
+        """Start a reverse manoeuvre if the truck, standing for ``reverse_after_s`` although its path
+        asks it to drive (the safety node's field holds it), is held before an obstacle with free
+        ground behind; returns the manoeuvre (also kept in ``_reverse``) or
+        None, with the reason it was not started in ``last_reverse_refusal``.
+
+        Conditions, all: no wait for a mover (yield, crossing) and no mover known about (a tracked
+        walker, a side-sonar mover, a lost walker, a mover zone: a person may walk behind); not a
+        stop for want of a road or a verge; a real obstacle point (the stripe's or the reflectors'
+        memory; not the grid: see :meth:`backed_off`; none under the footprint) lies within ``reverse_trigger_m`` of the footprint, ahead of the rear axle (what holds
+        it); fewer than ``reverse_max`` reverses since the truck last drove ``reverse_reset_m``
+        forwards; the truck's own track covers ``reverse_m`` within the last ``reverse_recent_s``
+        and its last 0.3 m run within ``reverse_heading_max_rad`` of the truck's heading,
+        and the footprint widened by ``reverse_margin_m`` each side, placed along that track,
+        keeps clear of every remembered obstacle cell.
+
+        Interpretation: the paper's truck never reverses; its sensors all face forwards, so what
+        is behind is known only from where the truck has just been. The manoeuvre therefore backs
+        along the truck's own recorded track (the ground its footprint has just swept), at most
+        ``reverse_m`` at ``reverse_speed_mps``, and assumes that ground is still free: nothing that
+        moves is about (the mover conditions above). Then the planner skirts from there, with the
+        room the ramps need and the obstacle now remembered. A real truck would add a rear sensor
+        or bumper; the safety node's field of a truck moving backwards sweeps the footprint
+        backwards against everything it is given (the forward sensors' points do not hold it; the
+        scoring probe tests that sweep against the true obstacles)."""
+        cfg, g = self.cfg, self.spec.geometry
+        self.last_reverse_refusal = ""
+
+        def refuse(why: str):
+            self.last_reverse_refusal = why
+            return None
+
+        if out.reason.startswith(("yielding", "no verge", "remembered road", "no odometry")) or "crossing" in out.reason or "stopped" in out.reason:
+            return refuse(f"not for this stop ({out.reason})")
+        if not self._path_says_go(out):
+            # "no free path" (or a path that ends here): the planner's own wait, as before; backing
+            # off then, in the 50-seed campaign, only added stops (26 vision-loss and 8 "no free
+            # path" stops against 21 and 6, random:4 31.4 m with two reverses)
+            return refuse(f"the path does not ask to drive ({out.reason})")
+        if self._yield_since is not None or self._commit_until_m is not None:
+            return refuse("waiting for a mover")
+        if self._reversals_here >= cfg.reverse_max:
+            return refuse(f"{self._reversals_here} reverses here already")
+        hold_ns = int(cfg.mover_zone_hold_s * 1e9)
+        if any(tr.get("mover") for tr in self._tracks) or self._sonar_movers or self._lost_walkers or any(t_ns - v <= hold_ns for v in self._mover_zone.values()):
+            return refuse("a mover is about")
+        _, px, py, pth, dist_m = self._poses[-1]
+        pose = (px, py, pth)
+        # the stripe's and the reflectors' memory only: see backed_off
+        obst = self._obstacle_points_truck(pose, None)
+        if len(obst):
+            # a remembered cell under the truck's own footprint is a ghost (a solid there would be
+            # a collision): it neither holds the truck nor blocks the way back
+            under = (obst[:, 0] >= -g.rear_overhang_m) & (obst[:, 0] <= g.front_m) & (np.abs(obst[:, 1]) <= g.width_m / 2.0)
+            obst = obst[~under]
+        ahead = obst[obst[:, 0] > 0.0] if len(obst) else obst
+        if not len(ahead):
+            return refuse("nothing ahead")
+        gap = float(self.body_clearance(np.array([[0.0, 0.0], [0.1, 0.0]]), ahead)[0])
+        if gap > cfg.reverse_trigger_m:
+            return refuse(f"nearest obstacle {gap:.2f} m from the footprint")
+        back = self.track_back(t_ns, cfg.reverse_m)
+        if back is None:
+            return refuse(f"less than {cfg.reverse_m:.1f} m of track driven within {cfg.reverse_recent_s:.0f} s")
+        # backing retraces the track only if the truck stands along it (P leads when backing; a
+        # truck turned on the spot would swing its body off the ground it swept: 0.31 m in the
+        # harness after a 0.77 rad turn, against 0.03 m aligned in `obstacles`)
+        j = int(np.searchsorted(polyline_lengths(back), 0.3))
+        j = min(max(j, 1), len(back) - 1)
+        d = back[0] - back[j]
+        off = abs(math.remainder(math.atan2(d[1], d[0]) - pth, 2 * math.pi))
+        if off > cfg.reverse_heading_max_rad:
+            return refuse(f"the truck stands {off:.2f} rad off its track")
+        if len(obst):
+            # the widened footprint at every pose of the way back keeps clear of every remembered cell
+            wide = self._body_distances_wide(back, obst, cfg.reverse_margin_m)
+            if (wide <= 0.0).any():
+                return refuse("a remembered obstacle on the way back")
+        self._reverse = {"t0": t_ns, "xy": back, "gap": gap}
+        self._reversals_here += 1
+        self.reversals += 1
+        return self._reverse
+
+    def _path_says_go(self, out: s.PathMsg) -> bool:
+        """Whether ``out`` asks the truck to drive: valid, and its speed at the sample nearest P
+        above 0.1 m/s (the truck stands all the same: something else holds it)."""
+        if not out.valid or len(out.xs) < 2 or len(out.speeds_mps) != len(out.xs):
+            return False
+        _, px, py, _, _ = self._poses[-1]
+        i = int(np.argmin(np.hypot(np.asarray(out.xs) - px, np.asarray(out.ys) - py)))
+        return float(out.speeds_mps[i]) > 0.1
+
+    def backed_off(self, dist_m: float) -> bool:
+        """Whether the truck is within ``reverse_reset_m`` of forward driving after a reverse.
+
+        Interpretation: then the way on is planned from the truck as it stands (curves along its
+        own heading) and without the sonar grid. The grid's certainty is built by repetition
+        (CV ← m·f + (1 − m)·CV every sweep); for a truck that stood before an obstacle for
+        seconds, a spurious reading repeated at every sweep (the `obstacles` box at s = 360 m:
+        cells 0.4-1.1 m left of a truck standing 0.4 m right of the box, one under its own
+        footprint) became near-certain and, left of the truck, blocked every shift away from the
+        box ("no free path" beside it). The stripe's outlines and the reflectors, which place what
+        they see with a bearing, are kept."""
+        return self._reverse_end_m is not None and dist_m - self._reverse_end_m < self.cfg.reverse_reset_m
+
+    def track_back(self, t_ns: int, length_m: float) -> np.ndarray | None:
+        """World (x, y) of the truck's own recorded track from where it stands back over
+        ``length_m`` of arc length (driven within ``reverse_recent_s``), newest first; None when
+        the recent track is shorter."""
+        recent = [p for p in self._track if (t_ns - p[0]) * 1e-9 <= self.cfg.reverse_recent_s]
+        if len(recent) < 2:
+            return None
+        xy = np.asarray([[p[1], p[2]] for p in reversed(recent)])
+        _, px, py, _, _ = self._poses[-1]
+        xy = np.concatenate([[[px, py]], xy[np.hypot(xy[:, 0] - px, xy[:, 1] - py) > 0.01]])
+        s_cum = polyline_lengths(xy)
+        if s_cum[-1] < length_m:
+            return None
+        n = int(np.searchsorted(s_cum, length_m)) + 1
+        out = xy[:n].copy()
+        seg = s_cum[n - 1] - s_cum[n - 2]
+        u = (length_m - s_cum[n - 2]) / max(seg, 1e-9)
+        out[-1] = xy[n - 2] + u * (xy[n - 1] - xy[n - 2])
+        return out
+
+    def _body_distances_wide(self, xy_world: np.ndarray, pts_truck: np.ndarray, margin_m: float) -> np.ndarray:
+        """(J, K): distance from the footprint widened by ``margin_m`` each side, placed at each
+        world sample of the way back ``xy_world`` (newest first) facing the way the truck faces on
+        it (against the order of the samples), to each truck-frame point (through the current
+        pose); ≤ 0 inside."""
+        pose = self._poses[-1][1:4]
+        xy = truck_from_world(pose, xy_world)[::-1]
+        return self._body_distances(xy, pts_truck)[::-1] - margin_m
+
+    def _reverse_path(self, t_ns: int) -> s.PathMsg | None:
+        """The reverse under way: the truck's track from where it began, back over ``reverse_m``,
+        with its speed profile (``reverse_speed_mps``, to 0 at the end at ``decel_mps2``); None (and
+        the manoeuvre over) once there, or after its time is up."""
+        cfg, rv = self.cfg, self._reverse
+        _, px, py, pth, dist_m = self._poses[-1]
+        track = rv["xy"]
+        s_cum = polyline_lengths(track)
+        done_m, _, _, _ = project_on_polyline(track, (px, py))
+        left = float(s_cum[-1]) - done_m
+        late = (t_ns - rv["t0"]) * 1e-9 > cfg.reverse_m / cfg.reverse_speed_mps + cfg.reverse_after_s + 5.0
+        if left <= 0.03 or late:
+            self._reverse = None
+            self._reverse_end_m = dist_m
+            self._after_reverse = True
+            self._stand_since = None
+            self._verge_seen = (t_ns, dist_m)  # the verge has its usual grace from here
+            return None
+        v = np.minimum(cfg.reverse_speed_mps, np.sqrt(2.0 * cfg.decel_mps2 * np.maximum(s_cum[-1] - s_cum, 0.0)))
+        xy = track
+        why = f"reversing ({done_m:.2f} of {cfg.reverse_m:.1f} m back along the track; obstacle {rv['gap']:.2f} m from the footprint)"
+        self.last_status = why
+        return s.PathMsg(t_ns=t_ns, xs=tuple(float(a) for a in xy[:, 0]), ys=tuple(float(a) for a in xy[:, 1]), speeds_mps=tuple(float(a) for a in v), reason=why)
 
     def _no_path(self, t_ns: int, why: str, valid: bool) -> s.PathMsg:
         self.last_status = why
@@ -1132,8 +1356,14 @@ class PathGenerationNode(NodeCore):
             # skirt_hidden_blind_m past the last usable verge (stale_speed_cap)
             yroad, dyroad = self.road_arc(pose, x)
             x_end = cfg.horizon_m
-        elif fit is None:
+        elif fit is None and not (self._skirting() and (tail := self.road_tail(t_ns, pose)) is not None):
             return self._no_path(t_ns, "no verge in memory", False)
+        elif fit is None:
+            # skirting past the end of the remembered road (it lies wholly behind P now): carried
+            # on as its tangent where it ends, as beyond its end in any skirt (road_tail)
+            y0, dy0, x0_tail = tail
+            yroad, dyroad = y0 + dy0 * (x - x0_tail), np.full(len(x), dy0)
+            x_end = cfg.horizon_m
         else:
             yroad, dyroad, x_support = fit
             x_end = min(cfg.horizon_m, x_support + cfg.extrapolate_m)
@@ -1152,12 +1382,19 @@ class PathGenerationNode(NodeCore):
             return self._no_path(t_ns, "remembered road too short", False)
         keep = x <= x_end + 1e-9
         x, yroad, dyroad = x[keep], yroad[keep], dyroad[keep]
+        if self._after_reverse:
+            # backed off: the truck's own offset from the road path is where any ramp starts
+            self._after_reverse = False
+            n0 = math.sqrt(1.0 + float(np.interp(0.0, x, dyroad)) ** 2)
+            self._offset_now = self._target = self._ramp_from = -float(np.interp(0.0, x, yroad)) / n0
+            self._ramp_start_m = None
 
         # the planned offset where the truck is now, on the ramp under way
         if self._ramp_start_m is not None:
             u = (dist_m - self._ramp_start_m) / self._ramp
             self._offset_now = self._ramp_from + (self._target - self._ramp_from) * float(smoothstep(np.array(u)))
-        obst = self._obstacle_points_truck(pose, grid)
+        backed_off = self.backed_off(dist_m)
+        obst = self._obstacle_points_truck(pose, None if backed_off else grid)
         moving = self.predicted_points(t_ns)
         moving = truck_from_world(pose, moving) if len(moving) else np.zeros((0, 2))
         heard, escape = self.sonar_mover_points(t_ns, pose)
@@ -1188,7 +1425,7 @@ class PathGenerationNode(NodeCore):
                 # the sonar's cells on the line the person walks are their echoes (heard as they
                 # walked out of the stripe's view): the gap check has answered for them
                 self._drop_walker_echoes(self._walk_line_cells(pose, x, dyroad), set())
-                obst = self._obstacle_points_truck(pose, grid)
+                obst = self._obstacle_points_truck(pose, None if backed_off else grid)
                 self._commit_until_m = dist_m + passed_m
                 self._yield_since = None
                 self.crossings += 1
@@ -1265,7 +1502,19 @@ class PathGenerationNode(NodeCore):
             # into its side). Blocked, the held course stops the truck short: it waits on
             order = [(self._target, self._ramp)]
         clr = None
-        for d, ramp in order[:2]:  # the usual answers first, one at a time
+        from_truck = False
+        if backed_off and order:
+            # backed off from an obstacle that held the truck: the way on is planned from the truck
+            # as it stands (curves along its own heading, what the tracker will drive), so that the
+            # skirt chosen is one the safety field lets it drive, not again one that turns its
+            # front into the obstacle on the way to a line parallel to the road
+            # (beside what it backed off from, no closer than it is: a curve along its own heading
+            # asks no more than the clearance it has now, less 2 cm)
+            batch = np.stack([self._candidate_from_truck(x, yroad, dyroad, d, r) for d, r in order])
+            hit = self._first_clear(batch, order, obst, max(0.1 * cfg.clearance_m, min(cfg.clearance_m, now - 0.02)))
+            if hit is not None:
+                (chosen, clr), from_truck = hit, True
+        for d, ramp in (order[:2] if chosen is None else ()):  # the usual answers first, one at a time
             xy = self._candidate(x, yroad, dyroad, d, ramp, dist_m)
             clr = self.body_clearance(xy, obst)
             if clr.min() >= need:
@@ -1277,7 +1526,6 @@ class PathGenerationNode(NodeCore):
             hit = self._first_clear(batch, rest, obst, need)
             if hit is not None:
                 chosen, clr = hit
-        from_truck = False
         if chosen is None and cfg.from_truck_candidates:
             # Interpretation: every candidate above starts from the planned offset, parallel to the
             # road; a truck yawed on a steep ramp (`obstacles`, the person at s = 100 m revealed 3 m

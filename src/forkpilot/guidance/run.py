@@ -447,6 +447,8 @@ def run(opts: RunOptions, progress=None) -> dict:
             rec.__exit__(None, None, None)
     wall = time.perf_counter() - wall0
     summary = summarise(opts, scorer, bus.now_ns * 1e-9, wall)
+    planner = next((n for n in nodes if hasattr(n, "reversals")), None)
+    summary["reversals"] = int(planner.reversals) if planner is not None else 0  # path generation's back-offs
     summary["_scorer"] = scorer
     summary["_mission"] = mission
     summary["_scenario"] = scenario
@@ -480,7 +482,7 @@ def _hazard_probe(world, spec, cfg):
             return math.inf, 0.0
         k = yaw_rate / speed if abs(speed) > 0.05 else 0.0
         d_stop = probe.fields(abs(speed))[1]
-        gap = probe.nearest_gap_m(0, speed, k, [(np.concatenate(pts), 0)], reach_m=d_stop + 0.5)
+        gap = probe.nearest_gap_m(0, speed, k, [(np.concatenate(pts), 0)], reach_m=d_stop + 0.5, reverse=speed < -0.05)
         return gap, d_stop
 
     return hazard

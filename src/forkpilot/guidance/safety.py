@@ -131,7 +131,7 @@ class SafetyNode(NodeCore):
                 out.append((np.concatenate(pts), obstacles.t_ns))
         return out
 
-    def nearest_gap_m(self, t_ns: int, speed_mps: float, curvature_1pm: float, sources: list[tuple[np.ndarray, int]], reach_m: float | None = None) -> float:
+    def nearest_gap_m(self, t_ns: int, speed_mps: float, curvature_1pm: float, sources: list[tuple[np.ndarray, int]], reach_m: float | None = None, reverse: bool = False) -> float:
         """Smallest gap [m]: how far P may drive on along the current arc before the footprint,
         widened by ``corridor_margin_m`` each side, touches an obstacle point
         (:func:`~forkpilot.guidance.geometry.swept_gap_m`); ``inf`` when nothing is touched within
@@ -142,14 +142,22 @@ class SafetyNode(NodeCore):
         straight or a gentle bend the two agree (the gap is the distance from the front edge); on
         the tight ramps of a skirt at a crawl (R ≈ 0.6 m) a band of the footprint's half-width round
         P's arc holds the centre of the turn, where nothing moves, and counted a box beside the
-        truck as "ahead" (the one unanswered hazard of `obstacles`, docs/guidance.md)."""
+        truck as "ahead" (the one unanswered hazard of `obstacles`, docs/guidance.md).
+
+        ``reverse``: the truck moves backwards (along the same arc of steering curvature κ): the
+        footprint sweeps towards its rear, tested as the mirror image (x → −x, the rear edge in
+        front) of driving forwards; the gap is then how far P may back before touching."""
         if reach_m is None:
             reach_m = self.fields(speed_mps)[2] + abs(speed_mps) * 1.0 + 0.5
         best = math.inf
+        rear, front = (-self._front, -self._rear) if reverse else (self._rear, self._front)
         for pts, t_meas in sources:
             age_s = max(0.0, (t_ns - t_meas) * 1e-9)
             aged = abs(speed_mps) * age_s
-            gap = swept_gap_m(pts, curvature_1pm, self._rear, self._front, self._half_width, reach_m + aged) - aged
+            p = np.asarray(pts, dtype=float).reshape(-1, 2)
+            if reverse:
+                p = p * np.array([-1.0, 1.0])
+            gap = swept_gap_m(p, curvature_1pm, rear, front, self._half_width, reach_m + aged) - aged
             best = min(best, gap)
         return best
 
@@ -188,13 +196,17 @@ class SafetyNode(NodeCore):
             curvature = 0.0
         d_estop, d_stop, d_slow = self.fields(speed)
         echoes, ir = inputs.get("sonar/echoes"), inputs.get("ir/obstacles")
-        gap = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir))
+        # Interpretation: the fields lie in the direction of travel. Backing off (path generation's
+        # reverse manoeuvre) the footprint sweeps backwards: the forward sensors' points are tested
+        # against that sweep too (they lie ahead, so they do not hold a truck moving away from them)
+        reverse = odom is not None and odom.valid and odom.speed_mps < -0.05
+        gap = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir), reverse=reverse)
         self.last_fields = {"gap_m": gap, "estop_m": d_estop, "stop_m": d_stop, "slow_m": d_slow, "speed_mps": speed}
         if self.latched is None and gap < d_estop and speed > 0.05:
             # Interpretation: a latched emergency stop (operator reset) wants the obstacle heard by two
             # transducers of a sensor or seen by the stripe; one transducer's lone echo (a campus run at
             # 2 m/s was stopped for good by one at 1.5 m, on an empty road) gets the controlled stop
-            sure = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir, corroborated=True))
+            sure = self.nearest_gap_m(t_ns, speed, curvature, self.obstacle_points(echoes, ir, corroborated=True), reverse=reverse)
             if sure < d_estop:
                 self.latched = f"obstacle {sure:.2f} m ahead inside the emergency field {d_estop:.2f} m at {speed:.2f} m/s"
                 self.emergency_stops += 1

@@ -139,6 +139,41 @@ class PathTrackingNode(NodeCore):
     def update(self, t_ns, inputs):
         return {"guidance/proposal": self._proposal(t_ns, inputs)}
 
+    def _reverse_proposal(self, t_ns: int, odom, pose, xy: np.ndarray, speeds, expiry: int, late_cap: float | None) -> s.CommandProposal:
+        """Backing along the path of path generation's reverse manoeuvre (the truck's own track):
+        once moving backwards, pure pursuit at P on a target ``reverse_lookahead_m`` further back,
+        κ = 2·y_t/(x_t² + y_t²) (the arc through P tangent to its axis, x_t < 0); from standing, the
+        wheel set straight (a stop until it is within ``reverse_steer_rad`` of it) and backed
+        straight; the speed is the path's at P, negative.
+
+        Interpretation: ranked as infrared (the obstacle avoidance it is part of), like a skirt;
+        P (the rear axle) leads when backing, and at a crawl the arc through the target holds the
+        track (the front wheel trails)."""
+        s_cum = polyline_lengths(xy)
+        s0, _, _, _ = project_on_polyline(xy, (pose[0], pose[1]))
+        v = float(np.interp(s0, s_cum, speeds)) if speeds is not None and len(speeds) == len(xy) else 0.0
+        if late_cap is not None:
+            v = min(v, late_cap)
+        if odom.speed_mps < -0.05:
+            tx, ty = point_along(xy, s_cum, s0 + self.cfg.reverse_lookahead_m)
+            tgt = truck_from_world(pose, np.array([[tx, ty]]))[0]
+            kappa = pure_pursuit_curvature(float(tgt[0]), float(tgt[1]))
+        else:
+            # standing: the wheel set straight first (the safety node's field of a standing truck
+            # lies along the steering's arc forwards; straight, an obstacle beside the front corner
+            # is outside it) and the first centimetres backed straight
+            kappa = 0.0
+        steer = math.atan(kappa * self.spec.geometry.wheelbase_m)
+        aligned = odom.speed_mps < -0.05 or abs(odom.steer_rad - steer) <= self.cfg.reverse_steer_rad
+        if v < self.cfg.min_speed_mps or not aligned:
+            v = 0.0
+        self._last_pre = self.skirting_preeminence
+        return s.CommandProposal(
+            t_ns=t_ns, valid=True, source=self.tracker.method, preeminence=self.skirting_preeminence,
+            curvature_1pm=kappa, speed_mps=-v, expiry_ns=expiry, stop=v <= 0.0,
+            reason="reversing" if aligned else "reversing: setting the wheel",
+        )
+
     def _invalid(self, t_ns: int, reason: str) -> s.CommandProposal:
         return s.CommandProposal(
             t_ns=t_ns, valid=False, source=self.tracker.method, preeminence=self.preeminence,
@@ -181,6 +216,8 @@ class PathTrackingNode(NodeCore):
         xy = np.stack([np.asarray(path.xs), np.asarray(path.ys)], axis=1)
         speeds = np.asarray(path.speeds_mps) if path.speeds_mps else None
         pose = (odom.pose.x_m, odom.pose.y_m, odom.pose.theta_rad)
+        if path.reason.startswith("reversing"):
+            return self._reverse_proposal(t_ns, odom, pose, xy, speeds, expiry, late_cap if late else None)
         cmd = self.tracker.command(pose, odom.speed_mps, xy, speeds)
         skirting = path.reason.startswith(("skirting", "blocked"))
         pre = self.skirting_preeminence if skirting else self.preeminence

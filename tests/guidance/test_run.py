@@ -260,3 +260,14 @@ def test_campaign_ranks_a_run_that_left_the_road_before_an_incomplete_one():
         {"scenario": "random:2", "seed": 2, "completed": False, "collisions": 1, "emergency_stops": 0, "min_clearance_m": 0.0, "max_abs_cross_track_m": 0.4, "off_road_m": 0.0},
     ]
     assert [r["scenario"] for r in sorted(runs, key=badness)] == ["random:2", "random:31", "random:1"]
+
+
+def test_default_budget_is_the_route_at_two_thirds_of_cruise_plus_a_minute():
+    from forkpilot.guidance.run import default_duration_s
+
+    route_m = mission_for(load_scenario("obstacles"), default_spec()).route_m
+    budget = default_duration_s(route_m, 1.0)
+    # a truck averaging two thirds of 1 m/s covers the route with one minute to spare
+    assert (budget - 60.0) * (2.0 / 3.0) == pytest.approx(route_m, rel=1e-12)
+    # and the budget scales inversely with the cruise speed
+    assert default_duration_s(route_m, 2.0) - 60.0 == pytest.approx((budget - 60.0) / 2.0, rel=1e-12)

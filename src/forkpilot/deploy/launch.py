@@ -577,7 +577,7 @@ def truck_graph_like_run(scenario: str, seed: int, duration_s: float | None, run
     path = run_dir / "truck.yaml"
     path.write_text(text)
     if duration_s is None:
-        duration_s = mission.route_m / run_mod._default_speed(opts) + 60.0
+        duration_s = run_mod.default_duration_s(mission.route_m, run_mod._default_speed(opts))
     opts.duration_s = duration_s
     scorer = run_mod.Scorer(route_m=mission.route_m, closed=mission.closed)
     return path, duration_s, (opts, scorer, run_mod.summarise)
@@ -621,7 +621,7 @@ def launch_command(
     graph: Path = typer.Argument(None, help="Graph YAML (default: the shipped truck graph)."),
     sim: str = typer.Option(None, "--sim", help="Simulator scenario (e.g. campus), passed to the simulator node."),
     seed: int = typer.Option(0, "--seed", help="Seed passed to every node that takes one."),
-    duration: float = typer.Option(None, "--duration", help="Simulated time to run, in seconds (default: as forkpilot run, the route's length at cruise speed + 60 s; 30 s for a GRAPH file)."),
+    duration: float = typer.Option(None, "--duration", help="Simulated time to run, in seconds (default: as forkpilot run, the route at two thirds of the cruise speed + 60 s; 30 s for a GRAPH file)."),
     time_scale: float = typer.Option(1.0, "--time-scale", help="Run K times faster than real time (when the machine keeps up)."),
     secure: str = typer.Option("usrpwd", "--secure", help="Locked-down bus: usrpwd, tls (needs openssl) or none."),
     kill: list[str] = typer.Option([], "--kill", help="Kill NODE at simulated SECONDS (NODE@SECONDS, repeatable)."),

@@ -398,7 +398,7 @@ def run(opts: RunOptions, progress=None) -> dict:
     if speed is not None and not (0.0 < speed <= spec.drive.max_speed_mps):
         raise ConfigError(f"--speed {speed} out of range (allowed: > 0 and <= {spec.drive.max_speed_mps}, the truck's maximum)")
     cruise = speed if speed is not None else _default_speed(opts)
-    duration = opts.duration_s if opts.duration_s is not None else mission.route_m / cruise + 60.0
+    duration = opts.duration_s if opts.duration_s is not None else default_duration_s(mission.route_m, cruise)
     if duration <= 0:
         raise ConfigError(f"--duration {duration} must be > 0")
     text = build_graph_text(opts, mission)
@@ -486,6 +486,19 @@ def _hazard_probe(world, spec, cfg):
         return gap, d_stop
 
     return hazard
+
+
+def default_duration_s(route_m: float, cruise_mps: float) -> float:
+    """The simulated time a run gets when no ``--duration`` is given.
+
+    Interpretation: the budget is a time-out, not a target: a run that completes ends there. A
+    route with things on it is not driven at cruise speed all the way: skirts and ramps at reduced
+    speed, waits for a walker's gap, stops that clear and a reverse beside an obstacle. The budget
+    is the route at two thirds of the cruise speed plus a minute; ``obstacles`` (427 m at 1 m/s,
+    700 s) completes in about 540 s (docs/guidance.md), which the former route-at-cruise + 60 s
+    (487 s) cut short 51 m before the end.
+    """
+    return route_m / (cruise_mps * 2.0 / 3.0) + 60.0
 
 
 def _default_speed(opts: RunOptions) -> float:

@@ -32,10 +32,11 @@ def odo(t_ns: int, x: float, y: float = 0.0, th: float = 0.0, v: float = 0.0, di
     return s.Odometry(t_ns=t_ns, pose=s.Pose2D(x, y, th), speed_mps=v, yaw_rate_radps=0.0, steer_rad=steer, distance_m=dist)
 
 
-def drive_then_stand(gen: PathGenerationNode, box_xy: np.ndarray, drive_m: float, stand_s: float, extra=None) -> list[s.PathMsg]:
+def drive_then_stand(gen: PathGenerationNode, box_xy: np.ndarray, drive_m: float, stand_s: float, extra=None, lost_from_m: float | None = None) -> list[s.PathMsg]:
     """Drive the planner's inputs along y = 0 at 1 m/s from x = −drive_m to 0 (odometry every
     10 ms, a verge every 0.1 s, the box's outline as the stripe's while it is within 5 m), then
-    stand at x = 0 for ``stand_s``. ``extra(gen, t_ns)`` runs before each update while standing."""
+    stand at x = 0 for ``stand_s``. ``extra(gen, t_ns)`` runs before each update while standing.
+    From x = ``lost_from_m`` on, the vision node reports the verge lost (invalid)."""
     verge = straight_verge(-1.5)
     outs = []
     t = 0
@@ -48,7 +49,10 @@ def drive_then_stand(gen: PathGenerationNode, box_xy: np.ndarray, drive_m: float
         ir = s.VirtualObstacles(t_ns=t, obstacles=(s.Polygon(xs=tuple(p[:, 0]), ys=tuple(p[:, 1])),) if p[:, 0].min() < 5.0 else ())
         if not moving and extra is not None:
             extra(gen, t)
-        outs.append(gen.update(t, {"vision/verge": verge_estimate(t, (x, 0.0, 0.0), verge), "vehicle/odometry": odos, "ir/obstacles": ir, "sonar/grid": None, "sonar/reflectors": [], "sonar/echoes": []})["guidance/path"])
+        ve = verge_estimate(t, (x, 0.0, 0.0), verge)
+        if lost_from_m is not None and x >= lost_from_m:
+            ve = s.VergeEstimate(t_ns=t, valid=False, side=ve.side, reason="verge lost: too few verge points (0 < 3)")
+        outs.append(gen.update(t, {"vision/verge": ve, "vehicle/odometry": odos, "ir/obstacles": ir, "sonar/grid": None, "sonar/reflectors": [], "sonar/echoes": []})["guidance/path"])
         t += 100 * MS
     return outs
 
@@ -140,3 +144,27 @@ def test_safety_field_of_a_truck_backing_lies_behind_it():
 
     assert level(0.3, ahead) == "stop" and level(-0.3, ahead) != "stop"
     assert level(-0.3, behind) == "stop" and level(0.3, behind) == "clear"
+
+
+def test_no_reverse_once_the_camera_has_lost_the_road():
+    """The same stand with the verge reported lost from 3 m before it: after ``reverse_verge_age_s``
+    without a valid verge the truck does not back off (it would have no road to rejoin); with the
+    verge lost only for less than that, it does."""
+    p = CFG.path
+    stand_s = p.reverse_after_s + 0.5
+    late = PathGenerationNode(SPEC, CFG)
+    # lost 3 m (3 s at 1 m/s) before the stand: older than reverse_verge_age_s by the time it would reverse
+    assert 3.0 + p.reverse_after_s > p.reverse_verge_age_s
+    outs = drive_then_stand(late, BOX, drive_m=4.0, stand_s=stand_s, lost_from_m=-3.0)
+    assert late.reversals == 0 and not any(o.reason.startswith("reversing") for o in outs)
+    assert late.last_reverse_refusal.startswith("no usable verge for")
+    fresh = PathGenerationNode(SPEC, CFG)
+    # lost only at the stand, reversing is checked after reverse_after_s < reverse_verge_age_s
+    assert p.reverse_after_s + 0.1 < p.reverse_verge_age_s
+    drive_then_stand(fresh, BOX, drive_m=4.0, stand_s=stand_s, lost_from_m=0.0)
+    assert fresh.reversals == 1
+    # and it is the verge's age that refuses: the same lost verge with the age limit lifted reverses
+    lifted = CFG.model_copy(update={"path": p.model_copy(update={"reverse_verge_age_s": 600.0})})
+    unguarded = PathGenerationNode(SPEC, lifted)
+    drive_then_stand(unguarded, BOX, drive_m=4.0, stand_s=stand_s, lost_from_m=-3.0)
+    assert unguarded.reversals == 1

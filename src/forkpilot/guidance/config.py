@@ -134,6 +134,7 @@ class PathConfig(BaseModel):
     reverse_heading_max_rad: float = Field(ge=0.0, le=math.pi)
     reverse_max: int = Field(ge=0, le=100)
     reverse_reset_m: float = Field(ge=0.0, le=100.0)
+    reverse_verge_age_s: float = Field(ge=0.0, le=600.0)
     obstacle_forget_behind_m: float = Field(ge=0.0, le=20.0)
     sonar_reflectors: bool
     sonar_max_range_m: float = Field(gt=0.0, le=20.0)

@@ -92,6 +92,7 @@ path:
   reverse_heading_max_rad: 0.2  # ... and the truck standing along it (its last 0.3 m within this of its heading: backing then retraces it)
   reverse_max: 2                # ... at most this many reverses ...
   reverse_reset_m: 6.0          # ... until the truck has driven this far forwards after the last one (meanwhile planned from its heading, without the grid: backed_off)
+  reverse_verge_age_s: 5.0      # ... and only with a usable verge seen within this long: after a reverse the truck must rejoin a road it sees (random:25 reversed 15 s after losing the verge and followed wrong edges 2.9 m off the road)
   obstacle_forget_behind_m: 1.0 # and dropped once this far behind the truck's rear
   sonar_reflectors: true        # sonar reflectors with a listening angle are obstacle points too (earlier than the stripe)
   sonar_max_range_m: 5.0

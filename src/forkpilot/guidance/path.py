@@ -207,6 +207,7 @@ class PathGenerationNode(NodeCore):
         self._verge_cache = None
         self._last_verge_ns: int | None = None
         self._verge_seen: tuple[int, float] | None = None  # (t, odometry distance) of the last usable verge
+        self._verge_valid_ns: int | None = None  # time of the last valid verge the vision node reported, skirting or not
         self._rejecting_since: int | None = None
         self.rejected_frames = 0
         self.implausible_frames = 0
@@ -286,6 +287,8 @@ class PathGenerationNode(NodeCore):
         # skirt of `obstacles` followed such a drift 2.3 m across the road and lost the verge for
         # good); the road is then the remembered one, driven on odometry, for at most skirt_blind_m
         skirting = self._skirting()
+        if verge is not None and verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side:
+            self._verge_valid_ns = verge.t_ns  # the camera sees a road (skirting or not): reverse_check
         if verge is not None and verge.t_ns != self._last_verge_ns and not skirting:
             self._last_verge_ns = verge.t_ns
             usable = verge.valid and verge.confidence >= self.cfg.min_confidence and verge.side == self.verge_side
@@ -1174,7 +1177,7 @@ class PathGenerationNode(NodeCore):
 
         Conditions, all: no wait for a mover (yield, crossing) and no mover known about (a tracked
         walker, a side-sonar mover, a lost walker, a mover zone: a person may walk behind); not a
-        stop for want of a road or a verge; a real obstacle point (the stripe's or the reflectors'
+        stop for want of a road or a verge, and a valid verge reported within ``reverse_verge_age_s`` (skirting or not); a real obstacle point (the stripe's or the reflectors'
         memory; not the grid: see :meth:`backed_off`; none under the footprint) lies within ``reverse_trigger_m`` of the footprint, ahead of the rear axle (what holds
         it); fewer than ``reverse_max`` reverses since the truck last drove ``reverse_reset_m``
         forwards; the truck's own track covers ``reverse_m`` within the last ``reverse_recent_s``
@@ -1209,6 +1212,12 @@ class PathGenerationNode(NodeCore):
             return refuse("waiting for a mover")
         if self._reversals_here >= cfg.reverse_max:
             return refuse(f"{self._reversals_here} reverses here already")
+        verge_age_s = math.inf if self._verge_valid_ns is None else (t_ns - self._verge_valid_ns) * 1e-9
+        if verge_age_s > cfg.reverse_verge_age_s:
+            # a truck that stands because the camera lost the road has no road to rejoin past the
+            # obstacle: the skirt from its heading then follows whatever edge the vision re-finds
+            # (random:25 whole road: reversed 15 s after its last verge and left the road by 2.9 m)
+            return refuse(f"no usable verge for {verge_age_s:.1f} s")
         hold_ns = int(cfg.mover_zone_hold_s * 1e9)
         if any(tr.get("mover") for tr in self._tracks) or self._sonar_movers or self._lost_walkers or any(t_ns - v <= hold_ns for v in self._mover_zone.values()):
             return refuse("a mover is about")

@@ -388,3 +388,63 @@ def test_obstacles_flank_no_longer_blinds_the_memory(obstacles_skirt):
     assert max(abs(new[k][2]) for k in tail) <= 0.2
     outside = [e for t, ok, e, _ in new if ok and t >= 19.0 and e < -1.0]
     assert not outside, outside[:5]
+
+
+def _offsets_frame_by_frame(mem: VergeMemory, world_pts: np.ndarray, signed: bool = False) -> np.ndarray:
+    """The memory's offsets one remembered frame at a time (the form before the padded arrays):
+    the reference the all-frames form must equal bit for bit."""
+    q = np.asarray(world_pts, dtype=float).reshape(-1, 2)
+    out = np.full(len(q), np.nan)
+    lo, hi = mem.span_m
+    per_frame = np.full((len(mem._frames), len(q)), np.nan)
+    for f, (_, (x0, y0, th), g) in enumerate(mem._frames):
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = q[:, 0] - x0, q[:, 1] - y0
+        xq, yq = c * dx + s * dy, -s * dx + c * dy
+        seen = (xq >= lo) & (xq <= hi)
+        if not seen.any():
+            continue
+        a, ab = g[:-1], g[1:] - g[:-1]
+        L2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+        pq = np.stack([xq[seen], yq[seen]], axis=1)
+        t = np.clip(((pq[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
+        near = a[None] + t[..., None] * ab[None]
+        dist = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2))
+        k = dist.argmin(axis=1)
+        best = dist[np.arange(len(pq)), k]
+        if signed:
+            aq = pq - a[k]
+            cross = ab[k, 0] * aq[:, 1] - ab[k, 1] * aq[:, 0]
+            best = np.where(cross * mem._outward >= 0.0, best, -best)
+        per_frame[f, seen] = best
+    for i in np.nonzero(np.isfinite(per_frame).any(axis=0))[0]:
+        d = per_frame[:, i]
+        d = d[np.isfinite(d)]
+        out[i] = float(np.median(d[: (len(d) + 1) // 2]))
+    return out
+
+
+@pytest.mark.parametrize("samples", [None, 9])
+def test_all_frames_at_once_equals_frame_by_frame(rng, samples):
+    """A memory of frames with 2-12 samples each (``samples`` None: the padded arrays) or 9 each
+    (the node's usual whole span: stacked as they are) along a wandering verge, seen from a truck
+    driving and turning, queried at points around it: the all-frames offsets (plain and signed)
+    equal the frame-at-a-time reference bit for bit, also after frames are forgotten."""
+    mem = _memory(memory_m=6.0, memory_frames=40, memory_tol_m=10.0)
+    x = y = th = dist = 0.0
+    checked = 0
+    for step in range(120):
+        th += rng.normal(0.0, 0.03)
+        x, y, dist = x + 0.1 * math.cos(th), y + 0.1 * math.sin(th), dist + 0.1
+        n = int(rng.integers(2, 13)) if samples is None else samples
+        xs = np.sort(rng.uniform(4.0, 8.0, n))
+        g = np.stack([xs, -2.0 + 0.3 * np.sin(xs + step * 0.05) + rng.normal(0.0, 0.05, n)], axis=1)
+        pose = Pose2D(x, y, th)
+        assert mem.add(dist, g, pose)
+        if step % 7 == 0:
+            q = VergeMemory.world_points(np.stack([rng.uniform(2.0, 10.0, 15), rng.uniform(-5.0, 1.0, 15)], axis=1), pose)
+            for signed in (False, True):
+                got, ref = mem.offsets_m(q, signed=signed), _offsets_frame_by_frame(mem, q, signed=signed)
+                assert np.array_equal(got, ref, equal_nan=True)
+                checked += int(np.isfinite(ref).sum())
+    assert len(mem) < 120 and checked > 100  # frames were forgotten, and many points judged

@@ -125,6 +125,8 @@ class VergeMemory:
         # (odometry distance [m], pose (x, y, θ), (N, 2) truck-frame ground samples of the verge)
         self._frames: list[tuple[float, tuple[float, float, float], np.ndarray]] = []
         self._straying = False  # the current track has left the remembered verge
+        self._stack = None  # (version, padded arrays of the frames): _stacked
+        self._version = 0  # bumped whenever the frames change
 
     @property
     def enabled(self) -> bool:
@@ -148,6 +150,7 @@ class VergeMemory:
         keep_from = float(distance_m) - self.cfg.memory_m
         while self._frames and (self._frames[0][0] < keep_from or len(self._frames) > self.cfg.memory_frames):
             self._frames.pop(0)
+            self._version += 1
         if not self._frames:
             self._straying = False
 
@@ -200,44 +203,90 @@ class VergeMemory:
             self._straying = True
             return False
         self._frames.append((float(distance_m), (pose.x_m, pose.y_m, pose.theta_rad), g))
+        self._version += 1
         self.prune(distance_m)
         return True
+
+    def _stacked(self):
+        """The remembered frames as padded arrays, rebuilt only when the frames changed: poses
+        (F, 3) and, per frame, its segments' starts ``a`` and directions ``ab`` (F, M, 2), their
+        squared lengths (F, M) and which are real (F, M; a frame with fewer samples is padded)."""
+        key = self._version
+        if self._stack is not None and self._stack[0] == key:
+            return self._stack[1]
+        sizes = [len(g) - 1 for _, _, g in self._frames]
+        m, n = max(sizes), len(self._frames)
+        if min(sizes) == m:
+            # the usual case: every frame sampled the whole look-ahead span
+            g_all = np.stack([g for _, _, g in self._frames])
+            a, ab = g_all[:, :-1], g_all[:, 1:] - g_all[:, :-1]
+            real = np.ones((n, m), dtype=bool)
+        else:
+            a = np.zeros((n, m, 2))
+            ab = np.zeros((n, m, 2))
+            real = np.zeros((n, m), dtype=bool)
+            for f, (_, _, g) in enumerate(self._frames):
+                k = len(g) - 1
+                a[f, :k] = g[:-1]
+                ab[f, :k] = g[1:] - g[:-1]
+                real[f, :k] = True
+        L2 = np.maximum((ab * ab).sum(axis=2), 1e-12)
+        poses = np.array([p for _, p, _ in self._frames], dtype=float)
+        # math's cos/sin, as the frame-at-a-time form had (numpy's may differ in the last bit)
+        cs = np.array([(math.cos(p[2]), math.sin(p[2])) for _, p, _ in self._frames], dtype=float)
+        stack = (poses, cs, a, ab, L2, real)
+        self._stack = (key, stack)
+        return stack
 
     def offsets_m(self, world_pts: np.ndarray, signed: bool = False) -> np.ndarray:
         """Per world point (N,), the median over the older half of the remembered frames that saw
         its ground of its distance [m] to that frame's verge curve (NaN where no frame saw it);
-        ``signed``: positive on the verge's outer side (away from the road), negative inside."""
+        ``signed``: positive on the verge's outer side (away from the road), negative inside.
+
+        All frames at once on padded arrays (the node calls this every frame, over up to
+        ``memory_frames`` frames); element for element the same operations as one frame at a time
+        (``tests/vision/test_reacquire.py`` keeps that form as the reference)."""
         q = np.asarray(world_pts, dtype=float).reshape(-1, 2)
         out = np.full(len(q), np.nan)
         if not self._frames or not len(q):
             return out
         lo, hi = self.span_m
-        per_frame = np.full((len(self._frames), len(q)), np.nan)
-        for f, (_, (x0, y0, th), g) in enumerate(self._frames):
-            c, s = math.cos(th), math.sin(th)
-            dx, dy = q[:, 0] - x0, q[:, 1] - y0
-            xq, yq = c * dx + s * dy, -s * dx + c * dy  # the query in that frame's truck coordinates
-            seen = (xq >= lo) & (xq <= hi)
-            if not seen.any():
-                continue
-            a, ab = g[:-1], g[1:] - g[:-1]
-            L2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
-            pq = np.stack([xq[seen], yq[seen]], axis=1)
-            t = np.clip(((pq[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
-            near = a[None] + t[..., None] * ab[None]
-            dist = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2))
-            k = dist.argmin(axis=1)
-            best = dist[np.arange(len(pq)), k]
-            if signed:
-                # the side of the nearest segment (samples run forward, so left of it is +y)
-                aq = pq - a[k]
-                cross = ab[k, 0] * aq[:, 1] - ab[k, 1] * aq[:, 0]
-                best = np.where(cross * self._outward >= 0.0, best, -best)
-            per_frame[f, seen] = best
-        for i in np.nonzero(np.isfinite(per_frame).any(axis=0))[0]:
-            d = per_frame[:, i]
-            d = d[np.isfinite(d)]  # oldest first
-            out[i] = float(np.median(d[: (len(d) + 1) // 2]))
+        poses, cs, a, ab, L2, real = self._stacked()
+        c, s = cs[:, 0:1], cs[:, 1:2]
+        dx, dy = q[None, :, 0] - poses[:, 0:1], q[None, :, 1] - poses[:, 1:2]
+        xq, yq = c * dx + s * dy, -s * dx + c * dy  # (F, N): the queries in each frame's truck coordinates
+        seen = (xq >= lo) & (xq <= hi)
+        # only the (frame, point) pairs a frame saw: a frame sees a few metres of the road, so of a
+        # 20 m memory about a fifth of the frames see any given point
+        fi, pi = np.nonzero(seen)
+        pq = np.stack([xq[fi, pi], yq[fi, pi]], axis=1)  # (P, 2)
+        af, abf, rf = a[fi], ab[fi], real[fi]  # (P, M, 2), (P, M, 2), (P, M)
+        t = np.clip(((pq[:, None, :] - af) * abf).sum(axis=2) / L2[fi], 0.0, 1.0)
+        near = af + t[..., None] * abf
+        dist = np.sqrt(((pq[:, None, :] - near) ** 2).sum(axis=2))  # (P, M)
+        dist = np.where(rf, dist, np.inf)
+        k = dist.argmin(axis=1)
+        rows = np.arange(len(pq))
+        best_p = dist[rows, k]
+        if signed:
+            # the side of the nearest segment (samples run forward, so left of it is +y)
+            aq = pq - af[rows, k]
+            cross = abf[rows, k, 0] * aq[:, 1] - abf[rows, k, 1] * aq[:, 0]
+            best_p = np.where(cross * self._outward >= 0.0, best_p, -best_p)
+        best = np.full(seen.shape, np.inf)
+        best[fi, pi] = best_p
+        # per point, the median of the older half of the frames that saw it (frames run oldest
+        # first): the first ceil(n/2) of its n seen frames, sorted; the middle one, or the mean of
+        # the middle two as numpy's median takes it
+        n = seen.sum(axis=0)
+        half = (n + 1) // 2
+        older = seen & (np.cumsum(seen, axis=0) <= half[None, :])
+        vals = np.sort(np.where(older, best, np.inf), axis=0)
+        cols = np.nonzero(n > 0)[0]
+        h = half[cols]
+        lo_v = vals[(h - 1) // 2, cols]
+        hi_v = vals[h // 2, cols]
+        out[cols] = np.where(h % 2 == 1, lo_v, (lo_v + hi_v) / 2.0)
         return out
 
     def contradiction(self, world_pts: np.ndarray) -> str | None:

@@ -36,9 +36,13 @@ def verge_polyline(coeffs: tuple[float, float, float], mount: CameraMount, step_
     return g[np.isfinite(g).all(axis=1)]
 
 
-def lateral_heading(coeffs: tuple[float, float, float], mount: CameraMount, lookahead_m: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """(lateral_m, heading_rad) of the verge at each truck-frame look-ahead distance x [m]."""
-    g = verge_polyline(coeffs, mount)
+def lateral_heading(
+    coeffs: tuple[float, float, float], mount: CameraMount, lookahead_m: tuple[float, ...], polyline: np.ndarray | None = None
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(lateral_m, heading_rad) of the verge at each truck-frame look-ahead distance x [m].
+    ``polyline``: ``verge_polyline(coeffs, mount)`` when the caller already has it (the node asks
+    four questions of one verge a frame; each distance is read off the same polyline)."""
+    g = verge_polyline(coeffs, mount) if polyline is None else polyline
     lat, head = [], []
     if len(g) < 2:
         return tuple(float("nan") for _ in lookahead_m), tuple(float("nan") for _ in lookahead_m)

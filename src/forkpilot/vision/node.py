@@ -33,7 +33,7 @@ from forkpilot.bus.node import Inputs, NodeCore, Outputs
 from forkpilot.bus.schema import Array, CameraFrame, CommandProposal, Odometry, Preeminence, VergeEstimate
 from forkpilot.vehicle.spec import CameraMount, default_spec
 from forkpilot.vision.config import VisionConfig, default_config
-from forkpilot.vision.ground import lateral_heading, pursuit_curvature
+from forkpilot.vision.ground import lateral_heading, pursuit_curvature, verge_polyline
 from forkpilot.vision.motion import held_warp, relative_pose
 from forkpilot.vision.pipeline import HEIGHT, WIDTH, VergeTracker
 from forkpilot.vision.roadcheck import PREDICTED_REASONS, VergeMemory, road_edge_problem
@@ -139,11 +139,11 @@ class VisionNode(NodeCore):
         ds = math.copysign(ds, delta[0])  # reversing moves the follower backwards too
         self.tracker.warp_prediction(held_warp(self.mount, delta, self._hold_kappa, ds))
 
-    def _pursuit(self, coeffs: tuple[float, float, float]) -> float:
+    def _pursuit(self, coeffs: tuple[float, float, float], polyline: np.ndarray | None = None) -> float:
         """The proposal's pure-pursuit curvature for a verge (NaN when the verge does not reach the
         pursuit look-ahead)."""
         n = self.config.node
-        (gl,), (gh,) = lateral_heading(coeffs, self.mount, (n.pursuit_lookahead_m,))
+        (gl,), (gh,) = lateral_heading(coeffs, self.mount, (n.pursuit_lookahead_m,), polyline)
         if not (math.isfinite(gl) and math.isfinite(gh)):
             return math.nan
         towards_road = 1.0 if self.side == "right" else -1.0
@@ -160,17 +160,18 @@ class VisionNode(NodeCore):
             self._hold_kappa = None
             return self._invalid(t_ns, f"verge lost: {result.reason}")
         v = result.verge
+        poly = verge_polyline(v.coeffs, self.mount)  # the verge on the ground, asked four times below
         predicted = result.reason is not None and result.reason.startswith(PREDICTED_REASONS)
         if self.tracker.holding:
             if self._hold_kappa is None:
                 # the bend as the verge showed it when the hold began; kept through the hold
-                k = self._pursuit(v.coeffs)
+                k = self._pursuit(v.coeffs, poly)
                 self._hold_kappa = k if math.isfinite(k) else None
         else:
             self._hold_kappa = None
         rc = self.config.road_check
         if rc.enabled:
-            problem = road_edge_problem(v.coeffs, result.windows, self.side, self.mount, rc, predicted)
+            problem = road_edge_problem(v.coeffs, result.windows, self.side, self.mount, rc, predicted, poly)
             if problem is not None:
                 self.tracker.drop()
                 self._hold_kappa = None
@@ -178,7 +179,7 @@ class VisionNode(NodeCore):
             odom = self._odom
             if odom is not None and self.memory.enabled:
                 self.memory.prune(odom.distance_m)
-                lat, _ = lateral_heading(v.coeffs, self.mount, self._memory_x_m)
+                lat, _ = lateral_heading(v.coeffs, self.mount, self._memory_x_m, poly)
                 ground = np.stack([self._memory_x_m, lat], axis=1)
                 if result.reinitialised:
                     problem, confirmed = self.memory.judge(self.memory.world_points(ground, odom.pose))
@@ -192,13 +193,13 @@ class VisionNode(NodeCore):
                         self.memory.suspend()
                 if not predicted:
                     self.memory.add(odom.distance_m, ground, odom.pose)
-        lat, head = lateral_heading(v.coeffs, self.mount, n.lookahead_m)
+        lat, head = lateral_heading(v.coeffs, self.mount, n.lookahead_m, poly)
         verge = VergeEstimate(
             t_ns=frame.t_ns, valid=True, side=self.side, coeffs=v.coeffs, rows=v.rows,
             points=Array.from_numpy(v.points.astype(np.float32)), confidence=v.confidence,
             lookahead_m=n.lookahead_m, lateral_m=lat, heading_rad=head,
         )
-        kappa = self._pursuit(v.coeffs)
+        kappa = self._pursuit(v.coeffs, poly)
         if not math.isfinite(kappa):
             prop = CommandProposal(
                 t_ns=t_ns, valid=False, source=self.name, preeminence=int(Preeminence.VISION), curvature_1pm=0.0,

@@ -74,12 +74,13 @@ def road_widths_m(coeffs: tuple[float, float, float], windows: np.ndarray, side:
 
 
 def road_edge_problem(
-    coeffs: tuple[float, float, float], windows: np.ndarray, side: str, mount: CameraMount, cfg: RoadCheckConfig, predicted: bool
+    coeffs: tuple[float, float, float], windows: np.ndarray, side: str, mount: CameraMount, cfg: RoadCheckConfig, predicted: bool,
+    polyline: np.ndarray | None = None,
 ) -> str | None:
     """Why the verge ``coeffs`` (320x240 working image) is not the road's edge, or None.
     ``windows`` is the frame's ego road component (12, 32), ``predicted`` whether the estimate is a
     prediction (held beyond the border or coasted) rather than a measurement."""
-    (y_near,), _ = lateral_heading(coeffs, mount, (cfg.clearance_at_m,))
+    (y_near,), _ = lateral_heading(coeffs, mount, (cfg.clearance_at_m,), polyline)
     beside = -y_near if side == "right" else y_near  # distance to the verge's side of the axis
     if math.isfinite(beside) and beside < cfg.clearance_m:
         return f"verge runs under the truck ({beside:+.2f} m beside its axis at {cfg.clearance_at_m:g} m, below {cfg.clearance_m:g} m)"
@@ -127,6 +128,9 @@ class VergeMemory:
         self._straying = False  # the current track has left the remembered verge
         self._stack = None  # (version, padded arrays of the frames): _stacked
         self._version = 0  # bumped whenever the frames change
+        # (F, S, 2) samples and (F, 5) x, y, θ, cos θ, sin θ of the frames, kept in step with them
+        # while every frame has the same S samples (None: rebuilt from the frames when needed)
+        self._inc: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def enabled(self) -> bool:
@@ -148,9 +152,13 @@ class VergeMemory:
         """Forget the frames seen more than ``memory_m`` of travel before odometry distance
         ``distance_m``; an emptied memory trusts the track again."""
         keep_from = float(distance_m) - self.cfg.memory_m
+        popped = 0
         while self._frames and (self._frames[0][0] < keep_from or len(self._frames) > self.cfg.memory_frames):
             self._frames.pop(0)
             self._version += 1
+            popped += 1
+        if popped and self._inc is not None:
+            self._inc = (self._inc[0][popped:], self._inc[1][popped:]) if self._frames else None
         if not self._frames:
             self._straying = False
 
@@ -204,6 +212,14 @@ class VergeMemory:
             return False
         self._frames.append((float(distance_m), (pose.x_m, pose.y_m, pose.theta_rad), g))
         self._version += 1
+        # math's cos/sin, as the frame-at-a-time form had (numpy's may differ in the last bit)
+        row = np.array([[pose.x_m, pose.y_m, pose.theta_rad, math.cos(pose.theta_rad), math.sin(pose.theta_rad)]], dtype=float)
+        if len(self._frames) == 1:
+            self._inc = (g[None].copy(), row)
+        elif self._inc is not None and self._inc[0].shape[1] == len(g):
+            self._inc = (np.concatenate([self._inc[0], g[None]]), np.concatenate([self._inc[1], row]))
+        else:
+            self._inc = None
         self.prune(distance_m)
         return True
 
@@ -214,10 +230,18 @@ class VergeMemory:
         key = self._version
         if self._stack is not None and self._stack[0] == key:
             return self._stack[1]
+        if self._inc is not None and len(self._inc[0]) == len(self._frames):
+            # the usual case: every frame sampled the whole look-ahead span, stacked as they came
+            g_all, rows = self._inc
+            a, ab = g_all[:, :-1], g_all[:, 1:] - g_all[:, :-1]
+            real = np.ones(a.shape[:2], dtype=bool)
+            L2 = np.maximum((ab * ab).sum(axis=2), 1e-12)
+            stack = (rows[:, :3], rows[:, 3:5], a, ab, L2, real)
+            self._stack = (key, stack)
+            return stack
         sizes = [len(g) - 1 for _, _, g in self._frames]
         m, n = max(sizes), len(self._frames)
         if min(sizes) == m:
-            # the usual case: every frame sampled the whole look-ahead span
             g_all = np.stack([g for _, _, g in self._frames])
             a, ab = g_all[:, :-1], g_all[:, 1:] - g_all[:, :-1]
             real = np.ones((n, m), dtype=bool)

@@ -524,6 +524,21 @@ def snap_spans(rows, x, s_max, grid_rows, span, start):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _partial_pivot(m, c):
+    """Partial pivoting at column ``c``: swap into row ``c`` the first row at or below it with the
+    largest |m[r, c]|, over all of ``m``'s columns; returns whether rows were swapped."""
+    p = c
+    for r in range(c + 1, m.shape[0]):
+        if abs(m[r, c]) > abs(m[p, c]):
+            p = r
+    if p == c:
+        return False
+    for j in range(m.shape[1]):
+        m[c, j], m[p, j] = m[p, j], m[c, j]
+    return True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _inverse_into(a, out):
     """``out`` = the inverse of the small square matrix ``a`` by Gauss-Jordan elimination with
     partial pivoting (the classifier's regularised covariances, never singular; a singular one
@@ -535,13 +550,7 @@ def _inverse_into(a, out):
             m[i, j] = a[i, j]
             m[i, d + j] = 1.0 if i == j else 0.0
     for c in range(d):
-        p = c
-        for r in range(c + 1, d):
-            if abs(m[r, c]) > abs(m[p, c]):
-                p = r
-        if p != c:
-            for j in range(2 * d):
-                m[c, j], m[p, j] = m[p, j], m[c, j]
+        _partial_pivot(m, c)
         piv = m[c, c]
         for j in range(2 * d):
             m[c, j] /= piv
@@ -691,13 +700,7 @@ def _log_det(a):
     m = a.copy()
     det = 1.0
     for c in range(d):
-        p = c
-        for r in range(c + 1, d):
-            if abs(m[r, c]) > abs(m[p, c]):
-                p = r
-        if p != c:
-            for j in range(d):
-                m[c, j], m[p, j] = m[p, j], m[c, j]
+        if _partial_pivot(m, c):
             det = -det
         piv = m[c, c]
         det *= piv

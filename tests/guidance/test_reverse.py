@@ -168,3 +168,19 @@ def test_no_reverse_once_the_camera_has_lost_the_road():
     unguarded = PathGenerationNode(SPEC, lifted)
     drive_then_stand(unguarded, BOX, drive_m=4.0, stand_s=stand_s, lost_from_m=-3.0)
     assert unguarded.reversals == 1
+
+
+def test_the_run_summary_counts_the_reverses_from_the_bus():
+    """`forkpilot run` (and `forkpilot launch`, whose planner runs in another process) counts the
+    back-offs from the paths on the bus: equal to the planner's own count, here one, and none in
+    the control case."""
+    from forkpilot.guidance.run import Scorer
+
+    for on in (True, False):
+        cfg = CFG if on else CFG.model_copy(update={"path": CFG.path.model_copy(update={"reverse": False})})
+        gen = PathGenerationNode(SPEC, cfg)
+        outs = drive_then_stand(gen, BOX, drive_m=4.0, stand_s=CFG.path.reverse_after_s + 3.0)
+        sc = Scorer(route_m=100.0, closed=False)
+        for o in outs:
+            sc("guidance/path", o, o.t_ns)
+        assert sc.reversals == gen.reversals == (1 if on else 0)

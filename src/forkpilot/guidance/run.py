@@ -273,6 +273,7 @@ class Scorer:
     road_half_m: float = math.inf  # half the road's width
     truck_half_m: float = 0.0  # half the truck's width
     off_road_m: float = 0.0
+    reversals: int = 0  # path generation's back-offs, counted where its path turns to "reversing"
     _hazard_since: float | None = None
     _prev_th: float | None = None
     _in_collision: bool = False
@@ -309,7 +310,10 @@ class Scorer:
             self.last_grid = msg
         elif topic == "guidance/path":
             self._path_state = "invalid" if not msg.valid else ("empty" if not msg.xs else "ok")
-            self._path_reason = msg.reason or ""
+            reason = msg.reason or ""
+            if reason.startswith("reversing") and not self._path_reason.startswith("reversing"):
+                self.reversals += 1
+            self._path_reason = reason
             if msg.valid and msg.xs and (not self.paths or msg.t_ns - self.paths[-1][0] >= 2_000_000_000):
                 self.paths.append((msg.t_ns, msg.xs, msg.ys))
 
@@ -447,8 +451,6 @@ def run(opts: RunOptions, progress=None) -> dict:
             rec.__exit__(None, None, None)
     wall = time.perf_counter() - wall0
     summary = summarise(opts, scorer, bus.now_ns * 1e-9, wall)
-    planner = next((n for n in nodes if hasattr(n, "reversals")), None)
-    summary["reversals"] = int(planner.reversals) if planner is not None else 0  # path generation's back-offs
     summary["_scorer"] = scorer
     summary["_mission"] = mission
     summary["_scenario"] = scenario
@@ -539,6 +541,7 @@ def summarise(opts: RunOptions, sc: Scorer, duration_s: float, wall_s: float) ->
         "speed_mps": opts.speed_mps,
         "tracker": opts.tracker,
         "sensors": list(opts.sensors),
+        "reversals": int(sc.reversals),  # path generation's back-offs
     }
 
 

@@ -235,17 +235,9 @@ class VergeMemory:
             g_all, rows = self._inc
             a, ab = g_all[:, :-1], g_all[:, 1:] - g_all[:, :-1]
             real = np.ones(a.shape[:2], dtype=bool)
-            L2 = np.maximum((ab * ab).sum(axis=2), 1e-12)
-            stack = (rows[:, :3], rows[:, 3:5], a, ab, L2, real)
-            self._stack = (key, stack)
-            return stack
-        sizes = [len(g) - 1 for _, _, g in self._frames]
-        m, n = max(sizes), len(self._frames)
-        if min(sizes) == m:
-            g_all = np.stack([g for _, _, g in self._frames])
-            a, ab = g_all[:, :-1], g_all[:, 1:] - g_all[:, :-1]
-            real = np.ones((n, m), dtype=bool)
         else:
+            # frames of different sizes: padded (the padding is never nearest, ``real`` is False)
+            m, n = max(len(g) for _, _, g in self._frames) - 1, len(self._frames)
             a = np.zeros((n, m, 2))
             ab = np.zeros((n, m, 2))
             real = np.zeros((n, m), dtype=bool)
@@ -254,11 +246,10 @@ class VergeMemory:
                 a[f, :k] = g[:-1]
                 ab[f, :k] = g[1:] - g[:-1]
                 real[f, :k] = True
+            # math's cos/sin, as the frame-at-a-time form had (numpy's may differ in the last bit)
+            rows = np.array([(x, y, th, math.cos(th), math.sin(th)) for _, (x, y, th), _ in self._frames], dtype=float)
         L2 = np.maximum((ab * ab).sum(axis=2), 1e-12)
-        poses = np.array([p for _, p, _ in self._frames], dtype=float)
-        # math's cos/sin, as the frame-at-a-time form had (numpy's may differ in the last bit)
-        cs = np.array([(math.cos(p[2]), math.sin(p[2])) for _, p, _ in self._frames], dtype=float)
-        stack = (poses, cs, a, ab, L2, real)
+        stack = (rows[:, :3], rows[:, 3:5], a, ab, L2, real)
         self._stack = (key, stack)
         return stack
 
